@@ -1,0 +1,3 @@
+from tdofdi_cli.cli.main import cli
+
+cli()

@@ -1,0 +1,102 @@
+"""The ``tdofdi`` command group: error translation, verbosity, subcommand registry.
+
+Errors become one line on stderr and an exit code here, and nowhere else; ``--traceback``
+shows the Python traceback instead.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import sys
+
+import click
+
+from tdofdi_cli import __version__
+from tdofdi_cli.errors import ExitStatus, TdofdiError
+
+# name -> module in tdofdi_cli.cli; each module defines a click command named ``command``.
+# Imported on demand so that ``tdofdi --help`` does not load numpy, pinocchio or pandas.
+COMMANDS = {
+    "inspect": "inspect_cmd",
+    "residuals": "residuals_cmd",
+    "calibrate": "calibrate_cmd",
+    "detect": "detect_cmd",
+    "plot": "plot_cmd",
+    "simulate": "simulate_cmd",
+    "demo": "demo_cmd",
+}
+
+
+class TdofdiGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return [name for name in COMMANDS if self.get_command(ctx, name) is not None]
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        module = COMMANDS.get(name)
+        if module is None:
+            return None
+        try:
+            mod = importlib.import_module(f"tdofdi_cli.cli.{module}")
+        except ModuleNotFoundError as err:
+            if err.name == f"tdofdi_cli.cli.{module}":
+                return None  # command not built yet
+            raise
+        return mod.command
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except TdofdiError as err:
+            if ctx.meta.get("tdofdi.traceback"):
+                raise
+            fail(str(err))
+        except KeyboardInterrupt:
+            click.echo("tdofdi: interrupted", err=True)
+            sys.exit(130)
+        except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+            raise
+        except BrokenPipeError:
+            # stdout closed early (``tdofdi detect ... | head``): not an error of ours.
+            sys.stderr.close()
+            sys.exit(ExitStatus.OK)
+        except Exception as err:  # a bug: still one line, unless --traceback
+            if ctx.meta.get("tdofdi.traceback"):
+                raise
+            fail(f"internal error: {type(err).__name__}: {err} (rerun with --traceback)")
+
+
+def fail(message: str, status: ExitStatus = ExitStatus.ERROR):
+    """Print one error line on stderr and exit."""
+    click.echo(f"tdofdi: error: {message}", err=True)
+    sys.exit(int(status))
+
+
+@click.group(cls=TdofdiGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, "--version", prog_name="tdofdi")
+@click.option("-v", "--verbose", count=True, help="More log output on stderr (-vv: debug).")
+@click.option("-q", "--quiet", is_flag=True, help="No progress or warnings on stderr.")
+@click.option("--traceback", is_flag=True, help="Show the Python traceback of an error.")
+@click.pass_context
+def cli(ctx: click.Context, verbose: int, quiet: bool, traceback: bool) -> None:
+    """Fault detection and isolation for industrial robot arms from recorded logs.
+
+    tdofdi runs the discrete-time time-delayed observer of Caccavale, Chiacchio and Walker
+    on a nominal Pinocchio model, calibrates residual thresholds from fault-free logs and
+    reports, per joint, whether a sensor or an actuator fault happened, when, and how large.
+
+    \b
+    Typical use:
+      tdofdi calibrate healthy/*.mcap -o thresholds.json
+      tdofdi detect --thresholds thresholds.json new.mcap
+    Exit codes: 0 success (detect: all healthy), 1 detect found a fault, 2 error.
+    """
+    ctx.meta["tdofdi.traceback"] = traceback
+    ctx.meta["tdofdi.quiet"] = quiet
+    level = logging.ERROR if quiet else [logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)]
+    logging.basicConfig(level=level, format="tdofdi: %(message)s", stream=sys.stderr)
+    logging.getLogger("tdofdi").setLevel(level)
+
+
+def main() -> None:  # pragma: no cover
+    cli()

@@ -1,0 +1,47 @@
+"""The in-memory form of a robot log, whatever file it came from."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class JointLog:
+    """Joint positions and commanded torques on the controller's sample grid.
+
+    ``time`` is in seconds after ``start_time`` (the log time of the first sample, kept apart
+    so that epoch timestamps lose no precision). ``torque[k]`` is the command that acts over
+    [t_k, t_k + T) (the paper's held-constant input). ``grid[k]`` is the index of sample k on
+    the controller's grid of period ``sample_time``: samples k-1 and k are consecutive
+    controller periods iff ``grid[k] - grid[k-1] == 1``; anything else is a gap where the
+    observer restarts. ``velocity`` holds logged velocities (rad/s) when the log has them.
+    """
+
+    path: str
+    format: str
+    joints: tuple[str, ...]
+    time: np.ndarray
+    start_time: float
+    position: np.ndarray
+    torque: np.ndarray
+    sample_time: float
+    grid: np.ndarray
+    velocity: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
+    defects: dict[str, Any] = field(default_factory=dict)
+    signals: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def samples(self) -> int:
+        return len(self.time)
+
+    def segments(self) -> list[tuple[int, int]]:
+        """[start, stop) index ranges of consecutive controller periods."""
+        if self.samples == 0:
+            return []
+        breaks = np.flatnonzero(np.diff(self.grid) != 1) + 1
+        edges = np.concatenate([[0], breaks, [self.samples]])
+        return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]

@@ -1,0 +1,280 @@
+"""The time-delayed diagnostic observer and its decoupled residual, eqs. (12)-(32).
+
+Notation (the paper's): z(k) = [q(k); v(k)] is the measured state, v by backward difference
+(eq. 12) or logged; u(k) the commanded torque, held over [kT, (k+1)T]. The nominal
+discrete-time model (eqs. 9-11, 13) is
+
+    f(z, u) = A_d z + h_d(z) + B_d(z) u = [q + T v;  v + T M̂(q)⁻¹ (u - n̂(q, v))],
+
+with n̂ the terms selected by ``dynamics`` and M̂ the inertia selected by ``inertia`` (the
+same M̂ in h_d, B_d and B_d*).
+
+Two implementations:
+
+- :func:`reference_residuals` follows eq. (19) literally, sample by sample: h_d and B_d at
+  the observer state x̂, the time-delayed estimate (21), the gain matrix (20), the residual (31).
+- :func:`batch_residuals` evaluates h_d and B_d at the measured state z instead (METHOD.md,
+  "measured-state evaluation"). Then the error equation (24) holds exactly,
+  ε(k+1) = F ε(k) + Δη_d(k), so r(k) = B_d*(z(k-1)) [ε(k) - F ε(k-1)] = B_d*(z(k-1)) Δη_d(k-1)
+  for any gains and any initial x̂; without delay compensation r(k) = B_d*(z(k-1)) η_d(k-1).
+  Every term is a difference of measured quantities, computed for the whole log at once.
+
+The two differ only by h_d(z) - h_d(x̂) + (B_d(z) - B_d(x̂)) u, second order in the
+observation error; ``tests/test_observer.py`` bounds the difference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from tdofdi_cli.errors import BadLog, BadOptions
+from tdofdi_cli.logs.types import JointLog
+from tdofdi_cli.model import Dynamics, Inertia, NominalModel
+
+Velocity = Literal["difference", "logged"]
+Method = Literal["batch", "reference"]
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """Observer settings; ``k1``/``k2`` hold one gain or one per joint, 0 < k < 2."""
+
+    dynamics: Dynamics = "gravity"
+    inertia: Inertia = "diagonal"
+    k1: tuple[float, ...] = (1.0,)
+    k2: tuple[float, ...] = (1.0,)
+    delay_compensation: bool = True
+    velocity: Velocity = "difference"
+
+    def __post_init__(self) -> None:
+        if self.dynamics not in ("gravity", "full", "none"):
+            raise BadOptions(f"--dynamics must be gravity, full or none, not {self.dynamics!r}")
+        if self.inertia not in ("diagonal", "full"):
+            raise BadOptions(f"--inertia must be diagonal or full, not {self.inertia!r}")
+        if self.velocity not in ("difference", "logged"):
+            raise BadOptions(f"--velocity must be difference or logged, not {self.velocity!r}")
+        for name, gains in (("k1", self.k1), ("k2", self.k2)):
+            if len(gains) == 0:
+                raise BadOptions(f"--{name} needs at least one value")
+            for k in gains:
+                if not (0.0 < k < 2.0):
+                    raise BadOptions(
+                        f"--{name} {k:g} is out of range: observer gains must satisfy "
+                        "0 < k < 2 (eq. 27: F = I - K must have norm below 1)"
+                    )
+
+    def gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """K1 and K2 diagonals, (n,) each."""
+        out = []
+        for name, gains in (("k1", self.k1), ("k2", self.k2)):
+            if len(gains) == 1:
+                out.append(np.full(n, gains[0]))
+            elif len(gains) == n:
+                out.append(np.asarray(gains, dtype=float))
+            else:
+                raise BadOptions(
+                    f"--{name} has {len(gains)} values; give one, or one per joint ({n})"
+                )
+        return out[0], out[1]
+
+    @property
+    def warmup(self) -> int:
+        """Samples at the start of each segment without a residual.
+
+        The backward difference needs q(k-1), the prediction error z(k-1), and the delayed
+        estimate (21) the prediction error one sample earlier.
+        """
+        return (1 if self.velocity == "difference" else 0) + (2 if self.delay_compensation else 1)
+
+    def describe(self) -> dict:
+        return {
+            "dynamics": self.dynamics,
+            "inertia": self.inertia,
+            "k1": list(self.k1),
+            "k2": list(self.k2),
+            "delay_compensation": self.delay_compensation,
+            "velocity": self.velocity,
+        }
+
+
+@dataclass
+class Residuals:
+    """The residual vector (31) at every sample of a log.
+
+    ``values`` is (N, 2n): columns 0..n-1 are the position residuals (rad), n..2n-1 the torque
+    residuals (N m), NaN where a sample has none (warm-up, gaps). ``time`` is seconds after
+    ``start_time``.
+    """
+
+    joints: tuple[str, ...]
+    time: np.ndarray
+    start_time: float
+    sample_time: float
+    values: np.ndarray
+    grid: np.ndarray
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def names(self) -> list[str]:
+        return [f"r_pos.{j}" for j in self.joints] + [f"r_tau.{j}" for j in self.joints]
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.values[:, : len(self.joints)]
+
+    @property
+    def torque(self) -> np.ndarray:
+        return self.values[:, len(self.joints) :]
+
+    @property
+    def valid(self) -> np.ndarray:
+        return np.isfinite(self.values).all(axis=1)
+
+
+def measured_velocity(q: np.ndarray, T: float) -> np.ndarray:
+    """Eq. (12): x_2n(k) = (x_1(k) - x_1(k-1)) / T; row 0 is NaN."""
+    v = np.empty_like(q)
+    v[0] = np.nan
+    v[1:] = np.diff(q, axis=0) / T
+    return v
+
+
+def _segment_state(
+    log: JointLog, a: int, b: int, config: ObserverConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    q = log.position[a:b]
+    u = log.torque[a:b]
+    if config.velocity == "logged":
+        if log.velocity is None:
+            raise BadLog(f"{log.path}: --velocity logged, but the log has no velocities")
+        v = log.velocity[a:b]
+    else:
+        v = measured_velocity(q, log.sample_time)
+    return q, v, u
+
+
+def batch_segment(
+    q: np.ndarray,
+    v: np.ndarray,
+    u: np.ndarray,
+    T: float,
+    model: NominalModel,
+    config: ObserverConfig,
+) -> np.ndarray:
+    """Residuals (31) of one segment with measured-state evaluation; (L, 2n), NaN in warm-up.
+
+    Prediction error, the delayed estimate (21) read at k: η̂(k) = z(k) - f(z(k-1), u(k-1)).
+    Residual: r(k) = B_d*(z(k-1)) [η̂(k) - η̂(k-1)] (with delay compensation) or
+    B_d*(z(k-1)) η̂(k) (without), B_d* = blockdiag(I, M̂/T), eq. (32).
+    """
+    L, n = q.shape
+    out = np.full((L, 2 * n), np.nan)
+    first = config.warmup
+    if L <= first:
+        return out
+    z0 = 1 if config.velocity == "difference" else 0  # first sample with a state z
+    vv = np.where(np.isfinite(v), v, 0.0)
+    # Terms at z(j) for j = z0 .. L-2 (the states predictions start from).
+    terms = model.batch_terms(q[z0 : L - 1], vv[z0 : L - 1], config.dynamics, config.inertia)
+    M, nb = terms.inertia, terms.bias
+    force = u[z0 : L - 1] - nb
+    if config.inertia == "diagonal":
+        acc = force / M
+    else:
+        acc = np.linalg.solve(M, force[..., None])[..., 0]
+    # η̂(k) for k = z0+1 .. L-1, eq. (21)
+    eta_q = q[z0 + 1 :] - q[z0:-1] - T * v[z0:-1]
+    eta_v = v[z0 + 1 :] - v[z0:-1] - T * acc
+    if config.delay_compensation:
+        dq = eta_q[1:] - eta_q[:-1]
+        dv = eta_v[1:] - eta_v[:-1]
+        Mk = M[1:]  # B_d*(z(k-1)) for k = z0+2 ..
+    else:
+        dq, dv, Mk = eta_q, eta_v, M
+    if config.inertia == "diagonal":
+        rt = Mk * dv / T
+    else:
+        rt = np.einsum("kij,kj->ki", Mk, dv) / T
+    out[first:, :n] = dq
+    out[first:, n:] = rt
+    return out
+
+
+def reference_segment(
+    q: np.ndarray,
+    v: np.ndarray,
+    u: np.ndarray,
+    T: float,
+    model: NominalModel,
+    config: ObserverConfig,
+) -> np.ndarray:
+    """Residuals of one segment by eqs. (19)-(21) and (31) literally, one sample at a time."""
+    L, n = q.shape
+    out = np.full((L, 2 * n), np.nan)
+    if L <= config.warmup:
+        return out
+    k1, k2 = config.gains(n)
+    F = np.concatenate([1.0 - k1, 1.0 - k2])  # eq. (24), diagonal
+    diag = config.inertia == "diagonal"
+
+    def inertia(qk: np.ndarray) -> np.ndarray:
+        M = model.inertia(qk)
+        return np.diag(np.diag(M)) if diag else M
+
+    def f(xq: np.ndarray, xv: np.ndarray, uk: np.ndarray) -> np.ndarray:
+        """A_d x + h_d(x) + B_d(x) u, eqs. (9)-(11)."""
+        acc = np.linalg.solve(inertia(xq), uk - model.bias(xq, xv, config.dynamics))
+        return np.concatenate([xq + T * xv, xv + T * acc])
+
+    z = np.concatenate([q, v], axis=1)
+    z0 = 1 if config.velocity == "difference" else 0
+    start = z0 + 1 if config.delay_compensation else z0  # first k with x̂(k) and η̂(k)
+    xhat = z[start].copy()  # initial estimate: the measurement, so ε(start) = 0
+    eps_prev = z[start] - xhat
+    for k in range(start, L - 1):
+        eps = z[k] - xhat
+        if config.delay_compensation:
+            eta_hat = z[k] - f(q[k - 1], v[k - 1], u[k - 1])  # eq. (21)
+        else:
+            eta_hat = np.zeros(2 * n)
+        Ko_eps = np.concatenate([k1 * eps[:n] + T * eps[n:], k2 * eps[n:]])  # eq. (20)
+        xhat = f(xhat[:n], xhat[n:], u[k]) + Ko_eps + eta_hat  # eq. (19)
+        eps_prev = eps
+        eps = z[k + 1] - xhat
+        dr = eps - F * eps_prev
+        Mstar = inertia(q[k]) / T  # B_d*(z(k)) lower block, eq. (32)
+        out[k + 1, :n] = dr[:n]
+        out[k + 1, n:] = Mstar @ dr[n:]  # eq. (31)
+    return out
+
+
+def compute_residuals(
+    log: JointLog,
+    model: NominalModel,
+    config: ObserverConfig,
+    method: Method = "batch",
+) -> Residuals:
+    """Residuals (31) of a whole log, segment by segment (the observer restarts at gaps)."""
+    if tuple(log.joints) != tuple(model.joints):
+        raise BadLog(
+            f"{log.path}: log joints {', '.join(log.joints)} differ from the model's "
+            f"{', '.join(model.joints)}"
+        )
+    config.gains(model.n)  # validate the gain vector lengths early
+    segment = batch_segment if method == "batch" else reference_segment
+    values = np.full((log.samples, 2 * model.n), np.nan)
+    for a, b in log.segments():
+        q, v, u = _segment_state(log, a, b, config)
+        values[a:b] = segment(q, v, u, log.sample_time, model, config)
+    return Residuals(
+        joints=model.joints,
+        time=log.time,
+        start_time=log.start_time,
+        sample_time=log.sample_time,
+        values=values,
+        grid=log.grid,
+        warnings=list(log.warnings),
+    )
