@@ -198,9 +198,7 @@ class NominalModel:
         """C(q, v) v + g(q), (n,), N m (no friction)."""
         import pinocchio as pin
 
-        nle = pin.nonLinearEffects(
-            self.model, self._data, self.configuration(q), self._to_model(v)
-        )
+        nle = pin.nonLinearEffects(self.model, self._data, self.configuration(q), self._to_model(v))
         return self._to_log(np.array(nle))
 
     def bias(self, q: np.ndarray, v: np.ndarray, dynamics: Dynamics) -> np.ndarray:

@@ -24,5 +24,8 @@ def open_log(path: str, settings: Settings, model: NominalModel) -> JointLog:
 
 def log_residuals(log: JointLog, settings: Settings, model: NominalModel) -> Residuals:
     return compute_residuals(
-        log, model, settings.observer_config(), method=settings.implementation  # type: ignore[arg-type]
+        log,
+        model,
+        settings.observer_config(),
+        method=settings.implementation,  # type: ignore[arg-type]
     )

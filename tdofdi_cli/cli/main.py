@@ -44,6 +44,22 @@ class TdofdiGroup(click.Group):
             raise
         return mod.command
 
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        """Run the group; usage errors become one line on stderr, like every other error."""
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.UsageError as err:
+            hint = f" (see '{err.ctx.command_path} --help')" if err.ctx is not None else ""
+            fail(f"{err.format_message()}{hint}")
+        except click.ClickException as err:
+            fail(err.format_message(), err.exit_code)
+        except click.exceptions.Abort:
+            click.echo("tdofdi: aborted", err=True)
+            sys.exit(ExitStatus.ERROR)
+        if not standalone_mode:
+            return rv
+        sys.exit(rv if isinstance(rv, int) else ExitStatus.OK)
+
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
@@ -93,7 +109,9 @@ def cli(ctx: click.Context, verbose: int, quiet: bool, traceback: bool) -> None:
     """
     ctx.meta["tdofdi.traceback"] = traceback
     ctx.meta["tdofdi.quiet"] = quiet
-    level = logging.ERROR if quiet else [logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)]
+    level = (
+        logging.ERROR if quiet else [logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)]
+    )
     logging.basicConfig(level=level, format="tdofdi: %(message)s", stream=sys.stderr)
     logging.getLogger("tdofdi").setLevel(level)
 

@@ -47,9 +47,7 @@ model_options_list = [
         default=None,
         help="Settings file (TOML). Default: ./tdofdi.toml when present.",
     ),
-    click.option(
-        "--robot", default=None, help="Built-in nominal model (default: puma560)."
-    ),
+    click.option("--robot", default=None, help="Built-in nominal model (default: puma560)."),
     click.option(
         "--urdf",
         type=click.Path(dir_okay=False),

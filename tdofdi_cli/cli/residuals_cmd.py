@@ -10,8 +10,14 @@ from tdofdi_cli.cli.options import all_observer_options, pop_settings
 
 @click.command("residuals")
 @click.argument("log", type=str)
-@click.option("-o", "--output", "output", default=None, metavar="OUT",
-              help="Residual CSV to write (default: stdout).")
+@click.option(
+    "-o",
+    "--output",
+    "output",
+    default=None,
+    metavar="OUT",
+    help="Residual CSV to write (default: stdout).",
+)
 @all_observer_options
 def command(log: str, output: str | None, **kwargs) -> None:
     """Compute the residuals of LOG (a path, or - for a CSV log on stdin).

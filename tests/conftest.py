@@ -1,0 +1,110 @@
+"""Shared test helpers: small logs written from arrays."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tdofdi_cli.logs.types import JointLog
+
+PUMA_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
+REAL = Path(__file__).resolve().parents[1].parent / "shared" / "real"
+
+
+def make_log(q, u, T, v=None, joints=PUMA_JOINTS, start_time=0.0) -> JointLog:
+    """A JointLog on a uniform grid from arrays (N, n)."""
+    N = len(q)
+    grid = np.arange(N)
+    return JointLog(
+        path="<test>",
+        format="memory",
+        joints=tuple(joints),
+        time=grid * T,
+        start_time=start_time,
+        position=np.asarray(q, float),
+        torque=np.asarray(u, float),
+        sample_time=T,
+        grid=grid,
+        velocity=None if v is None else np.asarray(v, float),
+    )
+
+
+def write_csv(path: Path, log: JointLog, velocity: bool = False) -> Path:
+    import pandas as pd
+
+    cols = {"time": log.start_time + log.time}
+    for i, j in enumerate(log.joints):
+        cols[f"pos.{j}"] = log.position[:, i]
+    for i, j in enumerate(log.joints):
+        cols[f"tau.{j}"] = log.torque[:, i]
+    if velocity and log.velocity is not None:
+        for i, j in enumerate(log.joints):
+            cols[f"vel.{j}"] = log.velocity[:, i]
+    pd.DataFrame(cols).to_csv(path, index=False, float_format="%.17g")
+    return path
+
+
+def closed_loop_log(duration=1.0, T=1e-3, payload=1.5, seed=0, substeps=10) -> JointLog:
+    """A 6-DOF PUMA log with model mismatch, made here independently of the simulator.
+
+    True robot: the nominal PUMA plus a payload on link 6 and viscous friction; RK4 with
+    ``substeps`` per period; computed-torque control on the nominal model; positions
+    quantised to 1 µrad. Small and self-contained so that the observer tests do not depend
+    on tdofdi's simulator.
+    """
+    import pinocchio as pin
+
+    from tdofdi_cli.model import NominalModel
+
+    nom = NominalModel.load()
+    true = nom.model.copy()
+    inert = true.inertias[6]
+    true.inertias[6] = inert + pin.Inertia.FromSphere(payload, 0.05).se3Action(
+        pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.1]))
+    )
+    data = true.createData()
+    damping = np.array([5.8, 9.5, 4.0, 0.41, 0.43, 0.22])
+    rng = np.random.default_rng(seed)
+    q0 = np.array([np.pi / 2, -2 * np.pi / 3, np.pi / 6, -np.pi / 2, np.pi / 2, 0.0])
+    dq = np.array([np.pi / 4, np.pi / 4, -np.pi / 4, 0.0, -np.pi / 2, np.pi / 2]) * 0.3
+    N = int(round(duration / T))
+
+    def ref(t):
+        s = min(max(t / duration, 0.0), 1.0)
+        p = 10 * s**3 - 15 * s**4 + 6 * s**5
+        dp = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
+        ddp = (60 * s - 180 * s**2 + 120 * s**3) / duration**2
+        return q0 + dq * p, dq * dp, dq * ddp
+
+    def accel(q, v, tau):
+        return pin.aba(true, data, q, v, tau - damping * v)
+
+    q, v = q0.copy(), np.zeros(6)
+    qs, us = np.empty((N, 6)), np.empty((N, 6))
+    qm_prev = None
+    kp, kd = 400.0, 40.0
+    for k in range(N):
+        qm = np.round(q / 1e-6) * 1e-6
+        vm = np.zeros(6) if qm_prev is None else (qm - qm_prev) / T
+        qd, vd, ad = ref(k * T)
+        a_cmd = ad + kd * (vd - vm) + kp * (qd - qm)
+        u = nom.inertia(qm) @ a_cmd + nom.nonlinear(qm, vm)
+        qs[k], us[k] = qm, u
+        tau = u + rng.normal(0.0, 0.05, 6)
+        h = T / substeps
+        for _ in range(substeps):  # RK4, torque held over the period
+            k1q, k1v = v, accel(q, v, tau)
+            k2q, k2v = v + h / 2 * k1v, accel(q + h / 2 * k1q, v + h / 2 * k1v, tau)
+            k3q, k3v = v + h / 2 * k2v, accel(q + h / 2 * k2q, v + h / 2 * k2v, tau)
+            k4q, k4v = v + h * k3v, accel(q + h * k3q, v + h * k3v, tau)
+            q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+            v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        qm_prev = qm
+    return make_log(qs, us, T)
+
+
+@pytest.fixture(scope="session")
+def mismatch_log() -> JointLog:
+    return closed_loop_log()
