@@ -1,11 +1,18 @@
-"""From a log path and settings to residuals: the one path every command takes."""
+"""From a log path and settings to residuals, thresholds and reports: the one path every
+command takes."""
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
+
+from tdofdi_cli.errors import TdofdiError
 from tdofdi_cli.logs import JointLog, read_log
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import Residuals, compute_residuals
 from tdofdi_cli.settings import Settings
+from tdofdi_cli.thresholds import CalibrationRun, Thresholds, check_match
 
 
 def open_log(path: str, settings: Settings, model: NominalModel) -> JointLog:
@@ -29,3 +36,32 @@ def log_residuals(log: JointLog, settings: Settings, model: NominalModel) -> Res
         settings.observer_config(),
         method=settings.implementation,  # type: ignore[arg-type]
     )
+
+
+def inertia_max(log: JointLog, model: NominalModel, stride: int = 10) -> np.ndarray:
+    """Per joint, the largest diagonal entry of M̂ over the log (every ``stride``-th sample:
+    M̂ varies smoothly with the configuration)."""
+    q = log.position[::stride]
+    return model.batch_terms(q, None, "none", "diagonal").inertia.max(axis=0)
+
+
+def calibration_run(path: str, settings: Settings, model: NominalModel) -> CalibrationRun:
+    log = open_log(path, settings, model)
+    return CalibrationRun(path, log, log_residuals(log, settings, model), inertia_max(log, model))
+
+
+def detect_log(
+    path: str, settings: Settings, model: NominalModel, th: Thresholds
+) -> tuple[dict[str, Any], JointLog | None, Residuals | None]:
+    """The report of one log; a log that cannot be processed gives a report with status
+    "error" instead of an exception, so that the other logs are still processed."""
+    from tdofdi_cli.detect import detect, error_report
+
+    try:
+        log = open_log(path, settings, model)
+        config = settings.observer_config()
+        check_match(th, model, config, log.sample_time)
+        res = log_residuals(log, settings, model)
+        return detect(log, res, th, model, config), log, res
+    except TdofdiError as err:
+        return error_report(path, str(err)), None, None

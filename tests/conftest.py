@@ -46,13 +46,16 @@ def write_csv(path: Path, log: JointLog, velocity: bool = False) -> Path:
     return path
 
 
-def closed_loop_log(duration=1.0, T=1e-3, payload=1.5, seed=0, substeps=10) -> JointLog:
+def closed_loop_log(
+    duration=1.0, T=1e-3, payload=1.5, seed=0, substeps=10, sensor=None, actuator=None, scale=0.3
+) -> JointLog:
     """A 6-DOF PUMA log with model mismatch, made here independently of the simulator.
 
     True robot: the nominal PUMA plus a payload on link 6 and viscous friction; RK4 with
     ``substeps`` per period; computed-torque control on the nominal model; positions
     quantised to 1 µrad. Small and self-contained so that the observer tests do not depend
-    on tdofdi's simulator.
+    on tdofdi's simulator. ``sensor=(joint, bias, k_f)`` adds a bias to the measured position
+    from sample k_f; ``actuator=(joint, δu, k_f)`` adds δu to the applied torque from k_f.
     """
     import pinocchio as pin
 
@@ -68,7 +71,7 @@ def closed_loop_log(duration=1.0, T=1e-3, payload=1.5, seed=0, substeps=10) -> J
     damping = np.array([5.8, 9.5, 4.0, 0.41, 0.43, 0.22])
     rng = np.random.default_rng(seed)
     q0 = np.array([np.pi / 2, -2 * np.pi / 3, np.pi / 6, -np.pi / 2, np.pi / 2, 0.0])
-    dq = np.array([np.pi / 4, np.pi / 4, -np.pi / 4, 0.0, -np.pi / 2, np.pi / 2]) * 0.3
+    dq = np.array([np.pi / 4, np.pi / 4, -np.pi / 4, 0.0, -np.pi / 2, np.pi / 2]) * scale
     N = int(round(duration / T))
 
     def ref(t):
@@ -87,12 +90,16 @@ def closed_loop_log(duration=1.0, T=1e-3, payload=1.5, seed=0, substeps=10) -> J
     kp, kd = 400.0, 40.0
     for k in range(N):
         qm = np.round(q / 1e-6) * 1e-6
+        if sensor is not None and k >= sensor[2]:
+            qm[sensor[0]] += sensor[1]
         vm = np.zeros(6) if qm_prev is None else (qm - qm_prev) / T
         qd, vd, ad = ref(k * T)
         a_cmd = ad + kd * (vd - vm) + kp * (qd - qm)
         u = nom.inertia(qm) @ a_cmd + nom.nonlinear(qm, vm)
         qs[k], us[k] = qm, u
         tau = u + rng.normal(0.0, 0.05, 6)
+        if actuator is not None and k >= actuator[2]:
+            tau[actuator[0]] += actuator[1]
         h = T / substeps
         for _ in range(substeps):  # RK4, torque held over the period
             k1q, k1v = v, accel(q, v, tau)

@@ -60,3 +60,13 @@ def output_file(path: str | None, force: bool = True, binary: bool = False) -> I
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+@contextmanager
+def progress(items: list, label: str) -> Iterator:
+    """A progress bar on stderr over ``items`` on a terminal; the bare items otherwise."""
+    if show_progress() and len(items) > 1:
+        with click.progressbar(items, label=label, file=sys.stderr) as bar:
+            yield bar
+    else:
+        yield items

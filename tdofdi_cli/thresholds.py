@@ -1,0 +1,333 @@
+"""Residual thresholds: calibration from fault-free runs, the thresholds file, matching.
+
+The paper (section IV) sets "upper and lower threshold bounds" per residual component by
+inspecting the residuals of fault-free runs under various operating conditions. tdofdi does
+the same, mechanically:
+
+- ``extremes`` (default, the paper's): each bound is the observed extreme pushed out by
+  ``margin`` times the observed range of that component. The default margin, 0.25 of the
+  range (about 50 % beyond the extreme of a zero-mean residual), is there because the
+  extreme of a few calibration runs underestimates the extreme of the next run: on
+  simulated unseen trajectories the healthy peaks of the torque residual exceed the
+  calibration peaks by up to 30 % (``tests/test_detect_acceptance.py``), and the
+  leave-one-out count in the file shows the user what is left of that risk.
+- ``quantile``: the ``quantile`` and ``1 - quantile`` quantiles, pushed out by the margin.
+
+No bound is tighter than the floor that encoder quantisation makes unavoidable: with
+backward-difference velocities the position residual is the third difference of the
+measured positions (r = Δη_d with η_d,q = Δ²q), so quantisation of step Δ alone produces up
+to (1 + 3 + 3 + 1) Δ/2 = 4 Δ, and the torque residual T⁻¹ M̂ Δη_d,v up to 4 Δ M̂ / T²
+(with logged velocities, 2 Δ and 2 Δ M̂/T² from the velocity path are not counted: the floor
+is then 2 Δ on positions only). Δ is the encoder resolution: given, or estimated per joint as
+the smallest non-zero position step in the calibration logs.
+
+A thresholds file carries the configuration that produced it; :func:`check_match` refuses
+a log or an option set that differs.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tdofdi_cli import __version__
+from tdofdi_cli.errors import BadOptions, ThresholdsMismatch
+from tdofdi_cli.logs.types import JointLog
+from tdofdi_cli.model import NominalModel
+from tdofdi_cli.observer import ObserverConfig, Residuals
+
+FORMAT_VERSION = 1
+DEFAULT_MARGIN = 0.25
+DEFAULT_QUANTILE = 0.999
+# Logs whose sample times differ by more than this fraction are not the same setup.
+SAMPLE_TIME_TOLERANCE = 0.01
+
+
+@dataclass
+class Thresholds:
+    """Lower and upper bounds per residual component (rad for r_pos, N m for r_tau)."""
+
+    components: list[str]
+    lower: np.ndarray
+    upper: np.ndarray
+    config: dict[str, Any]
+    method: str = "extremes"
+    margin: float = DEFAULT_MARGIN
+    quantile: float | None = None
+    floor: np.ndarray | None = None
+    statistics: dict[str, Any] = field(default_factory=dict)
+    leave_one_out: list[dict[str, Any]] = field(default_factory=list)
+    created: str = ""
+
+    @property
+    def joints(self) -> list[str]:
+        return list(self.config["model"]["joints"])
+
+    @property
+    def sample_time(self) -> float:
+        return float(self.config["sample_time"])
+
+    def normalised(self, values: np.ndarray) -> np.ndarray:
+        """Residuals over their bound: > 1 is a crossing; sign kept (NaN stays NaN)."""
+        with np.errstate(invalid="ignore"):
+            return np.where(values >= 0, values / self.upper, -values / self.lower)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "tdofdi_thresholds": FORMAT_VERSION,
+            "tool_version": __version__,
+            "created": self.created,
+            "config": self.config,
+            "method": self.method,
+            "margin": self.margin,
+            "quantile": self.quantile,
+            "components": self.components,
+            "lower": [float(x) for x in self.lower],
+            "upper": [float(x) for x in self.upper],
+            "floor": None if self.floor is None else [float(x) for x in self.floor],
+            "statistics": self.statistics,
+            "leave_one_out": self.leave_one_out,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "thresholds") -> Thresholds:
+        if not isinstance(data, dict) or data.get("tdofdi_thresholds") != FORMAT_VERSION:
+            raise ThresholdsMismatch(f"{source} is not a tdofdi thresholds file (version 1)")
+        try:
+            comps = list(data["components"])
+            lower = np.asarray(data["lower"], dtype=float)
+            upper = np.asarray(data["upper"], dtype=float)
+            config = data["config"]
+            config["model"]["joints"], config["sample_time"], config["observer"]
+        except (KeyError, TypeError, ValueError) as err:
+            raise ThresholdsMismatch(f"{source} is damaged: missing or bad {err}") from err
+        if not (len(comps) == len(lower) == len(upper)) or np.any(lower >= 0) or np.any(upper <= 0):
+            raise ThresholdsMismatch(f"{source} is damaged: bounds must straddle zero")
+        floor = data.get("floor")
+        return cls(
+            components=comps,
+            lower=lower,
+            upper=upper,
+            config=config,
+            method=data.get("method", "extremes"),
+            margin=float(data.get("margin", DEFAULT_MARGIN)),
+            quantile=data.get("quantile"),
+            floor=None if floor is None else np.asarray(floor, dtype=float),
+            statistics=data.get("statistics", {}),
+            leave_one_out=data.get("leave_one_out", []),
+            created=data.get("created", ""),
+        )
+
+
+def load_thresholds(path: str) -> Thresholds:
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as err:
+        raise ThresholdsMismatch(f"cannot read thresholds {path}: {err.strerror or err}") from err
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ThresholdsMismatch(f"{path} is not JSON ({err.msg} at line {err.lineno})") from err
+    return Thresholds.from_dict(data, source=path)
+
+
+def configuration(model: NominalModel, config: ObserverConfig, sample_time: float) -> dict:
+    """What must match between calibration and detection."""
+    return {"model": model.describe(), "sample_time": sample_time, "observer": config.describe()}
+
+
+def check_match(
+    th: Thresholds, model: NominalModel, config: ObserverConfig, sample_time: float | None
+) -> None:
+    """Refuse options or a log that differ from the calibration's configuration."""
+    want = th.config
+    diffs: list[str] = []
+    mine = model.describe()
+    if list(want["model"]["joints"]) != list(mine["joints"]):
+        diffs.append(
+            f"joints {','.join(want['model']['joints'])} (thresholds) vs {','.join(mine['joints'])}"
+        )
+    elif want["model"].get("hash") != mine["hash"]:
+        diffs.append(
+            f"model {want['model'].get('name')} [{want['model'].get('hash')}] (thresholds) vs "
+            f"{mine['name']} [{mine['hash']}]"
+        )
+    obs = config.describe()
+    for key, value in want["observer"].items():
+        if key in obs and _norm(obs[key]) != _norm(value):
+            diffs.append(f"{key} {_show(value)} (thresholds) vs {_show(obs[key])}")
+    if sample_time is not None:
+        T0 = float(want["sample_time"])
+        if abs(sample_time - T0) > SAMPLE_TIME_TOLERANCE * T0:
+            diffs.append(
+                f"sample time {T0 * 1e3:.4g} ms (thresholds) vs {sample_time * 1e3:.4g} ms"
+            )
+    if diffs:
+        raise ThresholdsMismatch("thresholds do not match: " + "; ".join(diffs))
+
+
+def _norm(v: Any) -> Any:
+    return [float(x) for x in v] if isinstance(v, (list, tuple)) else v
+
+
+def _show(v: Any) -> str:
+    if isinstance(v, (list, tuple)):
+        return ",".join(f"{x:g}" for x in v)
+    if isinstance(v, bool):
+        return "on" if v else "off"
+    return str(v)
+
+
+# -- calibration ---------------------------------------------------------------------------
+def encoder_resolution(logs: list[JointLog]) -> np.ndarray:
+    """Per joint, the smallest non-zero position step in the logs (rad): an upper bound of the
+    encoder (or logging) resolution, and its value for quantised positions."""
+    n = len(logs[0].joints)
+    res = np.full(n, np.inf)
+    for log in logs:
+        d = np.abs(np.diff(log.position, axis=0))
+        for j in range(n):
+            nz = d[:, j][d[:, j] > 1e-15]
+            if nz.size:
+                res[j] = min(res[j], float(nz.min()))
+    res[~np.isfinite(res)] = 0.0
+    return res
+
+
+def quantisation_floor(
+    resolution: np.ndarray, inertia_max: np.ndarray, T: float, velocity: str
+) -> np.ndarray:
+    """The smallest honest bound per component, from encoder resolution (see module doc)."""
+    if velocity == "difference":
+        return np.concatenate([4 * resolution, 4 * resolution * inertia_max / T**2])
+    return np.concatenate([2 * resolution, np.zeros_like(resolution)])
+
+
+def bounds(
+    stacked: np.ndarray, method: str, margin: float, quantile: float | None, floor: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds per column of ``stacked`` (healthy residual samples)."""
+    if method == "extremes":
+        lo, hi = np.min(stacked, axis=0), np.max(stacked, axis=0)
+    elif method == "quantile":
+        q = DEFAULT_QUANTILE if quantile is None else quantile
+        lo, hi = np.quantile(stacked, 1 - q, axis=0), np.quantile(stacked, q, axis=0)
+    else:
+        raise BadOptions(f"unknown calibration method {method!r} (extremes or quantile)")
+    span = hi - lo
+    lower = np.minimum(lo - margin * span, 0.0)
+    upper = np.maximum(hi + margin * span, 0.0)
+    # Never tighter than quantisation allows, and never zero (a bound must straddle zero).
+    tiny = np.finfo(float).tiny
+    lower = np.minimum(lower, -np.maximum(floor, tiny))
+    upper = np.maximum(upper, np.maximum(floor, tiny))
+    return lower, upper
+
+
+@dataclass
+class CalibrationRun:
+    path: str
+    log: JointLog
+    residuals: Residuals
+    inertia_max: np.ndarray  # per joint, max of the diagonal of M̂ over the log
+
+
+def calibrate(
+    runs: list[CalibrationRun],
+    model: NominalModel,
+    config: ObserverConfig,
+    method: str = "extremes",
+    margin: float = DEFAULT_MARGIN,
+    quantile: float | None = None,
+    resolution: np.ndarray | None = None,
+) -> Thresholds:
+    """Thresholds from fault-free runs, with leave-one-out false-alarm counts."""
+    from tdofdi_cli.detect import find_events
+
+    if not runs:
+        raise BadOptions("calibrate needs at least one fault-free log")
+    if margin < 0:
+        raise BadOptions(f"--margin must be >= 0, not {margin:g}")
+    if quantile is not None and not 0.5 < quantile < 1:
+        raise BadOptions(f"--quantile must be between 0.5 and 1, not {quantile:g}")
+    T0 = runs[0].log.sample_time
+    for run in runs[1:]:
+        T = run.log.sample_time
+        if abs(T - T0) > SAMPLE_TIME_TOLERANCE * T0:
+            raise BadOptions(
+                f"logs disagree on the sample time: {runs[0].path} {T0 * 1e3:.4g} ms, "
+                f"{run.path} {T * 1e3:.4g} ms"
+            )
+        if run.log.joints != runs[0].log.joints:
+            raise BadOptions(f"logs disagree on joints: {runs[0].path} vs {run.path}")
+    T = float(np.mean([r.log.sample_time for r in runs]))
+    res_per_log = [r.residuals.values[r.residuals.valid] for r in runs]
+    empty = [r.path for r, v in zip(runs, res_per_log) if len(v) == 0]
+    if empty:
+        raise BadOptions(f"no residual samples in {', '.join(empty)} (too short?)")
+    if resolution is None:
+        resolution = encoder_resolution([r.log for r in runs])
+    inertia_max = np.max([r.inertia_max for r in runs], axis=0)
+    floor = quantisation_floor(resolution, inertia_max, T, config.velocity)
+    stacked = np.vstack(res_per_log)
+    lower, upper = bounds(stacked, method, margin, quantile, floor)
+
+    names = runs[0].residuals.names
+    th = Thresholds(
+        components=names,
+        lower=lower,
+        upper=upper,
+        config=configuration(model, config, T),
+        method=method,
+        margin=margin,
+        quantile=(quantile if quantile is not None else DEFAULT_QUANTILE)
+        if method == "quantile"
+        else None,
+        floor=floor,
+        created=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    )
+    th.statistics = {
+        "samples": int(stacked.shape[0]),
+        "encoder_resolution": [float(x) for x in resolution],
+        "logs": [
+            {
+                "log": r.path,
+                "samples": int(len(v)),
+                "sample_time": r.log.sample_time,
+                "min": [float(x) for x in v.min(axis=0)],
+                "max": [float(x) for x in v.max(axis=0)],
+                "std": [float(x) for x in v.std(axis=0)],
+                "warnings": list(r.log.warnings),
+            }
+            for r, v in zip(runs, res_per_log)
+        ],
+    }
+    # Leave-one-out: thresholds from the other logs, alarms they would raise on this one.
+    if len(runs) > 1:
+        for i, run in enumerate(runs):
+            others = np.vstack([v for j, v in enumerate(res_per_log) if j != i])
+            lo_i, hi_i = bounds(others, method, margin, quantile, floor)
+            held = Thresholds(names, lo_i, hi_i, th.config)
+            nu = held.normalised(run.residuals.values)
+            over = np.nan_to_num(nu, nan=0.0) > 1.0
+            events = find_events(over.any(axis=1))
+            worst = float(np.nanmax(nu)) if np.isfinite(nu).any() else 0.0
+            th.leave_one_out.append(
+                {
+                    "log": run.path,
+                    "alarms": len(events),
+                    "samples_over": int(over.any(axis=1).sum()),
+                    "peak_over_threshold": worst if math.isfinite(worst) else None,
+                }
+            )
+    return th
+
+
+def save_thresholds(th: Thresholds) -> str:
+    return json.dumps(th.to_dict(), indent=2) + "\n"
