@@ -1,13 +1,91 @@
 """Log readers: every supported file becomes a :class:`JointLog`.
 
-``read_log`` is the one entry point the commands use.
+``read_log`` is the one entry point the commands use; ``inspect_log`` describes a log (the
+``tdofdi inspect`` report). The format is recognised from the content (:mod:`.detect`):
+
+- CSV text (:mod:`.csvlog`): the INTERFACE convention, UR RTDE recordings, or any layout
+  through a column mapping (``columns=``);
+- MCAP (:mod:`.mcaplog`) with ROS 2 (CDR), ROS 1 or JSON encoded channels;
+- ROS 1 bags, ROS 2 bag folders (sqlite3 or mcap storage) and bare ``.db3`` files
+  (:mod:`.bags`).
+
+Signals of topic-based logs are selected and paired as :mod:`.topics` describes; log defects
+are handled as :mod:`.defects` describes.
 """
 
 from __future__ import annotations
 
+import os
+from typing import Any
+
+from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs.types import JointLog
 
-__all__ = ["JointLog", "read_log"]
+__all__ = ["JointLog", "read_log", "inspect_log"]
+
+
+def _read_topics(path: str, fmt: str, only_topics: set[str] | None):
+    from tdofdi_cli.logs.bags import open_bag1, open_db3, open_rosbag2
+    from tdofdi_cli.logs.mcaplog import open_mcap
+    from tdofdi_cli.logs.topics import Damage, TopicLog, scan
+
+    damage = Damage()
+    opener = {"mcap": open_mcap, "bag": open_bag1, "rosbag2": open_rosbag2, "db3": open_db3}[fmt]
+    topics = scan(opener(path, damage), only_topics)
+    return TopicLog(topics, damage)
+
+
+def _topic_joint_log(
+    tlog,
+    path: str,
+    fmt: str,
+    joints: tuple[str, ...],
+    sample_time: float | None,
+    want_velocity: bool,
+    position_topic: str | None,
+    torque_topic: str | None,
+    time_source: str,
+    torque_pairing: str,
+) -> JointLog:
+    from tdofdi_cli.logs.defects import condition
+    from tdofdi_cli.logs.topics import build_samples, damage_warning, select_signals
+
+    lost = damage_warning(tlog.topics, tlog.damage)
+    try:
+        pos, tq, notes = select_signals(tlog.topics, joints, position_topic, torque_topic, path)
+        raw = build_samples(pos, tq, joints, time_source, torque_pairing)
+        errors = [
+            f"{td.errors} messages on {td.channel.topic} could not be decoded ({td.first_error})"
+            for td in (pos, tq)
+            if td.errors
+        ]
+        raw.warnings = notes + ([lost] if lost else []) + errors + raw.warnings
+        raw.defects["undecodable_messages"] = sum(
+            td.errors for td in {id(pos): pos, id(tq): tq}.values()
+        )
+        log = condition(raw, path, fmt, joints, sample_time, want_velocity)
+    except BadLog as err:
+        if lost:
+            raise BadLog(f"{err} ({lost}; nothing usable remains)") from err
+        raise
+    log.defects["damage"] = _damage_dict(tlog)
+    return log
+
+
+def _damage_dict(tlog) -> dict[str, Any]:
+    d = tlog.damage
+    got = sum(td.count for td in tlog.topics.values())
+    lost = None
+    if d.expected_messages is not None and d.damaged:
+        lost = max(0, d.expected_messages - got)
+    return {
+        "damaged": d.damaged,
+        "error": d.error,
+        "bytes_total": d.bytes_total,
+        "bytes_read": d.bytes_read if d.damaged else d.bytes_total,
+        "messages_read": got,
+        "messages_lost": lost,
+    }
 
 
 def read_log(
@@ -19,11 +97,212 @@ def read_log(
     torque_topic: str | None = None,
     time_source: str = "header",
     torque_pairing: str = "next",
+    columns: str | None = None,
 ) -> JointLog:
-    """Read the log at ``path`` (``-``: a CSV log on stdin) for ``joints``.
+    """Read the log at ``path`` (``-``: a CSV log on stdin) for ``joints`` (model order).
 
-    Topic, time-source and pairing choices apply to MCAP and bags only.
+    Topic, time-source and pairing choices apply to MCAP and bags; ``columns`` (a column
+    mapping, see :mod:`.csvlog`) to CSV. Warnings (what was picked, defects found, damage)
+    are in ``JointLog.warnings``, counts in ``JointLog.defects``, the signals used in
+    ``JointLog.signals``.
     """
-    from tdofdi_cli.logs.csvlog import read_csv_log
+    from tdofdi_cli.logs.detect import sniff
 
-    return read_csv_log(path, joints, sample_time=sample_time, want_velocity=want_velocity)
+    joints = tuple(joints)
+    fmt = sniff(path)
+    if fmt == "csv":
+        from tdofdi_cli.logs.csvlog import read_csv_samples
+        from tdofdi_cli.logs.defects import condition
+
+        raw, layout = read_csv_samples(path, joints, sample_time, want_velocity, columns)
+        return condition(raw, path, layout, joints, sample_time, want_velocity)
+    only = (
+        {t for t in (position_topic, torque_topic) if t}
+        if position_topic and torque_topic
+        else None
+    )
+    tlog = _read_topics(path, fmt, only)
+    return _topic_joint_log(
+        tlog,
+        path,
+        fmt,
+        joints,
+        sample_time,
+        want_velocity,
+        position_topic,
+        torque_topic,
+        time_source,
+        torque_pairing,
+    )
+
+
+def _csv_joints(path: str) -> tuple[str, ...]:
+    from tdofdi_cli.logs.csvlog import _header
+
+    names, _ = _header(path)
+    if "actual_q_0" in names:
+        n = sum(1 for c in names if c.startswith("actual_q_"))
+        return tuple(f"joint{i}" for i in range(n))
+    return tuple(c[4:] for c in names if c.startswith("pos."))
+
+
+def inspect_log(
+    path: str,
+    joints: tuple[str, ...] | None = None,
+    sample_time: float | None = None,
+    position_topic: str | None = None,
+    torque_topic: str | None = None,
+    time_source: str = "header",
+    torque_pairing: str = "next",
+    columns: str | None = None,
+) -> dict[str, Any]:
+    """Describe a log: the ``tdofdi inspect --format json`` object (keys below).
+
+    ``log``, ``format``, ``size_bytes``; ``topics`` (topic, type, encoding, messages, rate_hz,
+    joint_names of JointState topics; empty for CSV); ``joints`` (``requested``: the model's
+    joints or None, ``used``: the joints analysed, ``source``: ``model`` or ``log`` when the
+    model's joints are not in the log and the log's own were analysed instead, ``found`` /
+    ``missing`` of the requested ones); ``usable`` (the observer can run on the log with the
+    requested joints) and ``error`` (why not); ``signals`` (position, torque, time, pairing,
+    velocity); ``samples`` (rows read, samples kept); ``start_time``, ``duration`` (s);
+    ``sample_time`` (s) and ``sample_time_source`` (``given`` / ``estimated``); ``jitter``
+    (step_min_ms, step_median_ms, step_max_ms, std_ms, max_abs_ms, clean_clock);
+    ``placement`` (``timestamps`` / ``velocities``); ``defects`` (nan_rows, out_of_order,
+    repeated_stamps, repeated_positions, skips, skipped_samples, gaps, gap_samples,
+    missing_commands, undecodable_messages, segments); ``damage`` (damaged, error,
+    bytes_total, bytes_read, messages_read, messages_lost); ``warnings``.
+    A log that cannot be read at all raises BadLog.
+    """
+    from tdofdi_cli.logs.detect import sniff
+
+    fmt = sniff(path)
+    out: dict[str, Any] = {
+        "log": path,
+        "format": fmt,
+        "size_bytes": _size(path),
+        "topics": [],
+        "joints": {
+            "requested": list(joints) if joints else None,
+            "used": None,
+            "source": None,
+            "found": [],
+            "missing": [],
+        },
+        "usable": False,
+        "error": None,
+        "signals": None,
+        "samples": None,
+        "start_time": None,
+        "duration": None,
+        "sample_time": None,
+        "sample_time_source": "given" if sample_time else "estimated",
+        "jitter": None,
+        "placement": None,
+        "defects": None,
+        "damage": {
+            "damaged": False,
+            "error": None,
+            "bytes_total": _size(path),
+            "bytes_read": _size(path),
+            "messages_read": None,
+            "messages_lost": None,
+        },
+        "warnings": [],
+    }
+    tlog = None
+    if fmt != "csv":
+        tlog = _read_topics(path, fmt, None)
+        out["damage"] = _damage_dict(tlog)
+        for td in tlog.topics.values():
+            row = td.describe()
+            row["joint_names"] = (
+                list(td.names) if td.kind in ("joint_state", "controller_state") else None
+            )
+            out["topics"].append(row)
+        log_joints = _log_joints(tlog)
+    else:
+        log_joints = _csv_joints(path)
+
+    def attempt(js: tuple[str, ...]) -> JointLog:
+        if tlog is None:
+            from tdofdi_cli.logs.csvlog import read_csv_samples
+            from tdofdi_cli.logs.defects import condition
+
+            raw, layout = read_csv_samples(path, js, sample_time, False, columns)
+            out["format"] = layout
+            return condition(raw, path, layout, js, sample_time, False)
+        return _topic_joint_log(
+            tlog,
+            path,
+            fmt,
+            js,
+            sample_time,
+            False,
+            position_topic,
+            torque_topic,
+            time_source,
+            torque_pairing,
+        )
+
+    log = None
+    if joints:
+        out["joints"]["found"] = [j for j in joints if j in log_joints] if log_joints else []
+        out["joints"]["missing"] = [j for j in joints if j not in log_joints]
+        try:
+            log = attempt(tuple(joints))
+            out["usable"] = True
+            out["joints"]["source"] = "model"
+        except BadLog as err:
+            out["error"] = str(err)
+    if log is None and log_joints and tuple(log_joints) != tuple(joints or ()):
+        try:
+            log = attempt(tuple(log_joints))
+            out["joints"]["source"] = "log"
+            if not joints:
+                out["usable"] = True
+        except BadLog as err:
+            if out["error"] is None:
+                out["error"] = str(err)
+    if log is None:
+        if out["error"] is None:
+            out["error"] = f"{path}: no joint positions found"
+        if out["damage"]["damaged"] and not any(t["messages"] for t in out["topics"]):
+            raise BadLog(f"{path}: damaged and nothing usable remains ({out['damage']['error']})")
+        return out
+    out["joints"]["used"] = list(log.joints)
+    out["signals"] = log.signals
+    d = dict(log.defects)
+    out["samples"] = {"rows": d.pop("rows", None), "kept": d.pop("samples", log.samples)}
+    out["start_time"] = log.start_time
+    out["duration"] = float(log.time[-1] - log.time[0]) if log.samples else 0.0
+    out["sample_time"] = log.sample_time
+    out["jitter"] = d.pop("jitter", None)
+    out["placement"] = d.pop("placement", None)
+    d.pop("damage", None)
+    out["defects"] = d
+    out["warnings"] = list(log.warnings)
+    return out
+
+
+def _size(path: str) -> int | None:
+    if path == "-" or not os.path.exists(path):
+        return None
+    if os.path.isdir(path):
+        return sum(os.path.getsize(os.path.join(path, f)) for f in os.listdir(path))
+    return os.path.getsize(path)
+
+
+def _log_joints(tlog) -> tuple[str, ...]:
+    """Names of the JointState topic with the most messages (the likely position topic)."""
+    js = [td for td in tlog.topics.values() if td.kind == "joint_state" and td.names]
+    if not js:
+        return ()
+    plain = [td for td in js if not _is_command_name(td.channel.topic)] or js
+    best = max(plain, key=lambda td: (len(td.names), td.count))
+    return tuple(best.names)
+
+
+def _is_command_name(topic: str) -> bool:
+    from tdofdi_cli.logs.topics import _COMMAND_HINT
+
+    return bool(_COMMAND_HINT.search(topic))

@@ -1,124 +1,214 @@
-"""CSV logs in the INTERFACE convention: ``time``, ``pos.<joint>``, ``tau.<joint>``, ``vel.<joint>``."""
+"""CSV logs: the INTERFACE convention, UR RTDE recordings, and any CSV through a column mapping.
+
+Layouts, tried in this order:
+
+- a column mapping (``columns=``, the ``--columns`` option): comma-separated ``ROLE=NAME``
+  items, ROLE one of ``time``, ``pos``, ``tau``, ``vel``, ``time_unit``. NAME of ``pos``,
+  ``tau`` and ``vel`` is a pattern with ``{joint}`` (the model's joint name), ``{i}`` (0-based
+  joint index in model order) or ``{n}`` (1-based); ``time`` is a column name;
+  ``time_unit`` is ``s`` (default), ``ms``, ``us`` or ``ns``. Example:
+  ``time=stamp,time_unit=ns,pos=q{n},tau=u_cmd{n}``. A missing ``time`` entry with
+  ``--sample-time`` numbers the rows.
+- UR RTDE recordings (``rtde`` record scripts; space-delimited; recognised by the
+  ``timestamp`` and ``actual_q_0`` columns): ``timestamp`` (s), ``actual_q_<i>`` (rad),
+  ``target_moment_<i>`` (N m, the commanded torque), ``actual_qd_<i>`` (rad/s), with 0-based
+  suffixes mapped to the model's joints in model order.
+- the INTERFACE convention: ``time`` (s), ``pos.<joint>``, ``tau.<joint>``, optional
+  ``vel.<joint>``.
+
+The delimiter (comma, semicolon, tab or white space) is taken from the header line. Only the
+needed columns are parsed (pandas' C parser).
+"""
 
 from __future__ import annotations
 
 import io
+import re
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 
-from tdofdi_cli.errors import BadLog
-from tdofdi_cli.logs.timebase import fit_grid
-from tdofdi_cli.logs.types import JointLog
+from tdofdi_cli.errors import BadLog, BadOptions
+from tdofdi_cli.logs.defects import RawSamples
 
-# Increments further than this from the fitted grid (fraction of T) mean the log is not
-# uniformly sampled.
-_MAX_JITTER = 0.25
+_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+_ROLES = ("time", "pos", "tau", "vel", "time_unit")
 
 
-def read_frame(path: str):
-    """Read a CSV file (``-``: stdin) into a pandas DataFrame; a BadLog if it is not CSV."""
-    import pandas as pd
+@dataclass(frozen=True)
+class ColumnMap:
+    """Which CSV column holds what; ``pos``/``tau``/``vel`` are patterns (see module doc)."""
 
-    source = io.BytesIO(sys.stdin.buffer.read()) if path == "-" else path
-    try:
-        return pd.read_csv(source, float_precision="round_trip", skipinitialspace=True)
-    except FileNotFoundError as err:
-        raise BadLog(f"{path}: no such file") from err
-    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise BadLog(f"{path}: not a readable CSV log ({first})") from err
+    name: str
+    time: str | None
+    pos: str
+    tau: str
+    vel: str | None
+    time_unit: str = "s"
 
-
-def numeric_columns(frame, columns: list[str], path: str) -> np.ndarray:
-    """The named columns as a float64 array; names the first missing column or bad cell."""
-    import pandas as pd
-
-    missing = [c for c in columns if c not in frame.columns]
-    if missing:
-        have = ", ".join(map(str, frame.columns[:12])) + (", ..." if frame.shape[1] > 12 else "")
-        raise BadLog(f"{path}: no column {missing[0]!r} (columns: {have})")
-    out = np.empty((len(frame), len(columns)))
-    for i, c in enumerate(columns):
-        col = frame[c]
-        if not pd.api.types.is_numeric_dtype(col):
-            conv = pd.to_numeric(col, errors="coerce")
-            bad = conv.isna() & col.notna() & (col.astype(str).str.strip() != "")
-            if bad.any():
-                row = int(np.flatnonzero(bad.to_numpy())[0])
-                raise BadLog(
-                    f"{path}: row {row + 2}, column {c!r}: {str(col.iloc[row])!r} is not a number"
-                )
-            col = conv
-        out[:, i] = col.to_numpy(dtype=float)
-    return out
+    def columns(self, pattern: str, joints: tuple[str, ...]) -> list[str]:
+        return [pattern.format(joint=j, i=i, n=i + 1) for i, j in enumerate(joints)]
 
 
-def read_csv_log(
+INTERFACE = ColumnMap("csv", "time", "pos.{joint}", "tau.{joint}", "vel.{joint}")
+RTDE = ColumnMap("rtde-csv", "timestamp", "actual_q_{i}", "target_moment_{i}", "actual_qd_{i}")
+
+
+def parse_column_map(spec: str) -> ColumnMap:
+    """Parse a ``--columns`` mapping (``ROLE=NAME,...``); BadOptions naming what is wrong."""
+    items: dict[str, str] = {}
+    for part in spec.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        role, sep, name = part.partition("=")
+        role = role.strip()
+        if not sep or role not in _ROLES or not name.strip():
+            raise BadOptions(
+                f"--columns item {part!r}: expected ROLE=NAME with ROLE one of {', '.join(_ROLES)}"
+            )
+        items[role] = name.strip()
+    for role in ("pos", "tau"):
+        if role not in items:
+            raise BadOptions(f"--columns needs a {role}=PATTERN item (e.g. {role}=q{{n}})")
+        if not re.search(r"\{(joint|i|n)\}", items[role]):
+            raise BadOptions(
+                f"--columns {role}={items[role]}: the pattern needs {{joint}}, {{i}} or {{n}}"
+            )
+    unit = items.get("time_unit", "s")
+    if unit not in _UNITS:
+        raise BadOptions(f"--columns time_unit={unit}: expected one of {', '.join(_UNITS)}")
+    return ColumnMap(
+        "csv-mapped", items.get("time"), items["pos"], items["tau"], items.get("vel"), unit
+    )
+
+
+def _source(path: str):
+    if path == "-":
+        return io.BytesIO(sys.stdin.buffer.read())
+    return path
+
+
+def _header(source) -> tuple[list[str], str]:
+    """Column names and the delimiter, from the first non-comment line."""
+    if isinstance(source, io.BytesIO):
+        raw = source.getvalue()[:65536]
+    else:
+        with open(source, "rb") as fh:
+            raw = fh.read(65536)
+    text = raw.decode("utf-8", errors="replace")
+    for line in text.splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            break
+    else:
+        raise BadLog("empty CSV log (no header row)")
+    for delim in (",", ";", "\t"):
+        if delim in line:
+            return [c.strip() for c in line.split(delim)], delim
+    return line.split(), r"\s+"
+
+
+def read_csv_samples(
     path: str,
     joints: tuple[str, ...],
     sample_time: float | None = None,
     want_velocity: bool = False,
-) -> JointLog:
-    """Read a CSV log of the INTERFACE convention for the given joints (model order)."""
-    frame = read_frame(path)
-    pos = numeric_columns(frame, [f"pos.{j}" for j in joints], path)
-    tau = numeric_columns(frame, [f"tau.{j}" for j in joints], path)
-    vel = numeric_columns(frame, [f"vel.{j}" for j in joints], path) if want_velocity else None
-    warnings: list[str] = []
-    if "time" in frame.columns:
-        t = numeric_columns(frame, ["time"], path)[:, 0]
-    elif sample_time is not None:
-        t = np.arange(len(frame)) * sample_time
-        warnings.append(f"no time column: samples taken as {sample_time:g} s apart")
-    else:
-        raise BadLog(f"{path}: no column 'time' (give --sample-time to read a log without one)")
+    columns: str | ColumnMap | None = None,
+) -> tuple[RawSamples, str]:
+    """Read the columns the observer needs; returns the raw samples and the layout name."""
+    import pandas as pd
 
-    keep = np.isfinite(t) & np.isfinite(pos).all(1) & np.isfinite(tau).all(1)
-    if vel is not None:
-        keep &= np.isfinite(vel).all(1)
-    dropped = int((~keep).sum())
-    if dropped:
-        warnings.append(f"{dropped} rows with empty or NaN fields dropped (treated as gaps)")
-        t, pos, tau = t[keep], pos[keep], tau[keep]
-        vel = vel[keep] if vel is not None else None
-    if len(t) < 4:
-        raise BadLog(f"{path}: {len(t)} usable samples; the observer needs at least 4")
-    if np.any(np.diff(t) <= 0):
-        bad = int(np.flatnonzero(np.diff(t) <= 0)[0])
+    try:
+        source = _source(path)
+        names, delim = _header(source)
+    except FileNotFoundError as err:
+        raise BadLog(f"{path}: no such file") from err
+    except OSError as err:
+        raise BadLog(f"{path}: cannot read ({err.strerror or err})") from err
+    except BadLog as err:
+        raise BadLog(f"{path}: {err}") from err
+    have = set(names)
+    if isinstance(columns, str):
+        cmap = parse_column_map(columns)
+    elif columns is not None:
+        cmap = columns
+    elif "timestamp" in have and "actual_q_0" in have:
+        cmap = RTDE
+    else:
+        cmap = INTERFACE
+    pos_c = cmap.columns(cmap.pos, joints)
+    tau_c = cmap.columns(cmap.tau, joints)
+    vel_c = cmap.columns(cmap.vel, joints) if cmap.vel else []
+    has_vel = bool(vel_c) and all(c in have for c in vel_c)
+    time_c = cmap.time if cmap.time and cmap.time in have else None
+    for c in pos_c + tau_c:
+        if c not in have:
+            shown = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
+            hint = (
+                " (an RTDE log needs target_moment_<i>, the commanded torques)"
+                if cmap is RTDE
+                else " (other layouts: --columns, see tdofdi inspect --help)"
+            )
+            raise BadLog(f"{path}: no column {c!r} for a {cmap.name} log (columns: {shown}){hint}")
+    if cmap.time and time_c is None and sample_time is None:
         raise BadLog(
-            f"{path}: time does not increase at row {bad + 3} ({t[bad + 1]!r} after {t[bad]!r})"
+            f"{path}: no column {cmap.time!r} (give --sample-time to read a log without one)"
         )
-    t0 = float(t[0])
-    t_rel = t - t0
-    tb = fit_grid(t_rel, sample_time)
-    T = tb.sample_time
-    steps = np.diff(tb.grid)
-    worst = float(np.max(np.abs(tb.jitter))) if len(t) else 0.0
-    if worst > _MAX_JITTER * T or np.any(steps < 1):
-        d = np.diff(t_rel)
-        raise BadLog(
-            f"{path}: sampling is far from uniform: steps from {d.min() * 1e3:.3g} ms to "
-            f"{d.max() * 1e3:.3g} ms around {T * 1e3:.4g} ms, timestamps up to "
-            f"{worst / T:.2f} periods off the grid"
+    if want_velocity and vel_c and not has_vel:
+        missing = next(c for c in vel_c if c not in have)
+        raise BadLog(f"{path}: --velocity logged, but there is no column {missing!r}")
+    wanted = ([time_c] if time_c else []) + pos_c + tau_c + (vel_c if has_vel else [])
+    if isinstance(source, io.BytesIO):
+        source.seek(0)
+    try:
+        frame = pd.read_csv(
+            source,
+            sep=delim,
+            usecols=wanted,
+            engine="c",
+            skipinitialspace=True,
         )
-    skipped = int(np.sum(steps - 1))
-    if skipped:
-        warnings.append(
-            f"{skipped} samples missing in {int(np.sum(steps > 1))} gaps; the observer restarts "
-            "after each"
-        )
-    return JointLog(
-        path=path,
-        format="csv",
-        joints=tuple(joints),
-        time=tb.grid * T,
-        start_time=t0,
-        position=pos,
-        torque=tau,
-        sample_time=T,
-        grid=tb.grid,
-        velocity=vel,
-        warnings=warnings,
-        defects={"dropped_rows": dropped, "missing_samples": skipped},
-    )
+    except (OSError, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise BadLog(f"{path}: not a readable CSV log ({first})") from err
+    frame.columns = [str(c).strip() for c in frame.columns]
+
+    def block(cols: list[str]) -> np.ndarray:
+        out = np.empty((len(frame), len(cols)))
+        for i, c in enumerate(cols):
+            col = frame[c]
+            if not pd.api.types.is_numeric_dtype(col):
+                conv = pd.to_numeric(col, errors="coerce")
+                bad = conv.isna() & col.notna() & (col.astype(str).str.strip() != "")
+                if bad.any():
+                    row = int(np.flatnonzero(bad.to_numpy())[0])
+                    raise BadLog(
+                        f"{path}: row {row + 2}, column {c!r}: {str(col.iloc[row])!r} "
+                        "is not a number"
+                    )
+                col = conv
+            out[:, i] = col.to_numpy(dtype=float)
+        return out
+
+    pos = block(pos_c)
+    tau = block(tau_c)
+    vel = block(vel_c) if has_vel else None
+    warnings: list[str] = []
+    if time_c is not None:
+        t = block([time_c])[:, 0] * _UNITS[cmap.time_unit]
+    else:
+        assert sample_time is not None
+        t = np.arange(len(frame)) * float(sample_time)
+        warnings.append(f"no time column: samples taken as {sample_time:g} s apart")
+    finite = t[np.isfinite(t)]
+    t0 = float(finite.min()) if finite.size else 0.0
+    raw = RawSamples(time=t - t0, t0=t0, position=pos, torque=tau, velocity=vel, warnings=warnings)
+    raw.signals = {
+        "layout": cmap.name,
+        "time": time_c or "row number",
+        "position": f"columns {pos_c[0]} .. {pos_c[-1]}",
+        "torque": f"columns {tau_c[0]} .. {tau_c[-1]}",
+        "velocity": f"columns {vel_c[0]} .. {vel_c[-1]}" if has_vel else None,
+    }
+    return raw, cmap.name

@@ -1,0 +1,246 @@
+"""ROS 1 bags and ROS 2 bags (folders with sqlite3 or mcap storage, or a bare ``.db3``).
+
+- ROS 1: rosbags' ``rosbag1.Reader`` (chunk by chunk); a bag it refuses (no index: a
+  recording that was cut off, or damaged bytes) is read by a streaming record parser here
+  that stops at the first damaged record.
+- ROS 2: ``metadata.yaml`` names the storage and the files (and the message counts, so that
+  damage can be stated in messages); sqlite3 files are read with a cursor in insertion order,
+  mcap files by :mod:`~tdofdi_cli.logs.mcaplog`.
+"""
+
+from __future__ import annotations
+
+import bz2
+import os
+import sqlite3
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.mcaplog import _short, open_mcap
+from tdofdi_cli.logs.topics import Channel, Damage
+
+_ROS1_MAGIC = b"#ROSBAG V2.0\n"
+
+
+# -- ROS 1 ------------------------------------------------------------------------------------
+def open_bag1(path: str, damage: Damage) -> Iterator[tuple[str, Any]]:
+    from rosbags.rosbag1 import Reader, ReaderError
+
+    damage.bytes_total += os.path.getsize(path)
+    try:
+        reader = Reader(path)
+        reader.open()
+    except ReaderError:
+        yield from _bag1_records(path, damage)
+        return
+    except Exception as err:
+        damage.error = _short(err)
+        return
+    try:
+        cids = {}
+        for i, conn in enumerate(reader.connections):
+            cids[conn.id] = i
+            msgdef = getattr(conn, "msgdef", None)
+            text = getattr(msgdef, "data", msgdef)
+            yield "channel", (i, Channel(conn.topic, conn.msgtype, "ros1", text))
+        damage.expected_messages = reader.message_count
+        for conn, ts, data in reader.messages():
+            yield "message", (cids[conn.id], ts, data)
+        damage.bytes_read = damage.bytes_total
+    except Exception as err:
+        damage.error = _short(err)
+    finally:
+        reader.close()
+
+
+def _fields(header: bytes) -> dict[str, bytes]:
+    out = {}
+    o = 0
+    while o + 4 <= len(header):
+        (n,) = struct.unpack_from("<I", header, o)
+        o += 4
+        item = header[o : o + n]
+        o += n
+        name, _, value = item.partition(b"=")
+        out[name.decode("ascii", errors="replace")] = value
+    return out
+
+
+def _records(buf, start: int, end: int) -> Iterator[tuple[dict[str, bytes], bytes, int]]:
+    o = start
+    while o < end:
+        if o + 4 > end:
+            raise ValueError("record header cut off")
+        (hl,) = struct.unpack_from("<I", buf, o)
+        if o + 4 + hl + 4 > end:
+            raise ValueError("record cut off")
+        header = bytes(buf[o + 4 : o + 4 + hl])
+        (dl,) = struct.unpack_from("<I", buf, o + 4 + hl)
+        d0 = o + 8 + hl
+        if d0 + dl > end:
+            raise ValueError("record data cut off")
+        yield _fields(header), buf[d0 : d0 + dl], d0 + dl
+        o = d0 + dl
+
+
+def _bag1_records(path: str, damage: Damage) -> Iterator[tuple[str, Any]]:
+    """A ROS 1 bag without a usable index: every record in file order, up to the damage."""
+    import mmap
+
+    with open(path, "rb") as fh:
+        if os.path.getsize(path) < len(_ROS1_MAGIC):
+            damage.error = "file too short"
+            return
+        buf = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        try:
+            yield from _bag1_walk(buf, damage)
+        finally:
+            buf.close()
+
+
+def _bag1_walk(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
+    import lz4.frame
+
+    seen: set[int] = set()
+    damage.error = "no index (the recording was cut off or the file is damaged)"
+    try:
+        for fields, data, end in _records(buf, len(_ROS1_MAGIC), len(buf)):
+            op = fields.get("op", b"\x00")[:1]
+            if op == b"\x05":  # chunk
+                comp = fields.get("compression", b"none")
+                if comp == b"none":
+                    inner = bytes(data)
+                elif comp == b"bz2":
+                    inner = bz2.decompress(data)
+                elif comp == b"lz4":
+                    inner = lz4.frame.decompress(data)
+                else:
+                    raise ValueError(f"unknown chunk compression {comp!r}")
+                for f2, d2, _ in _records(inner, 0, len(inner)):
+                    yield from _bag1_item(f2, d2, seen)
+                damage.bytes_read = end
+            else:
+                yield from _bag1_item(fields, data, seen)
+                damage.bytes_read = end
+    except Exception as err:
+        damage.error += f"; stopped at damaged bytes ({_short(err)})"
+
+
+def _bag1_item(fields: dict[str, bytes], data, seen: set[int]) -> Iterator[tuple[str, Any]]:
+    op = fields.get("op", b"\x00")[:1]
+    if op == b"\x07":  # connection
+        (cid,) = struct.unpack("<I", fields["conn"])
+        if cid not in seen:
+            seen.add(cid)
+            f = _fields(bytes(data))
+            topic = fields.get("topic", b"").decode("utf-8", errors="replace")
+            msgtype = f.get("type", b"").decode("utf-8", errors="replace")
+            msgdef = f.get("message_definition", b"").decode("utf-8", errors="replace")
+            yield "channel", (cid, Channel(topic, msgtype, "ros1", msgdef))
+    elif op == b"\x02":  # message data
+        (cid,) = struct.unpack("<I", fields["conn"])
+        sec, nsec = struct.unpack("<II", fields["time"])
+        yield "message", (cid, sec * 1_000_000_000 + nsec, bytes(data))
+
+
+# -- ROS 2 ------------------------------------------------------------------------------------
+def _metadata(folder: Path) -> dict[str, Any]:
+    from ruamel.yaml import YAML
+
+    try:
+        meta = YAML(typ="safe").load((folder / "metadata.yaml").read_text(encoding="utf-8"))
+        return meta["rosbag2_bagfile_information"]
+    except Exception as err:
+        raise BadLog(f"{folder}: unreadable metadata.yaml ({_short(err)})") from err
+
+
+def open_rosbag2(path: str, damage: Damage) -> Iterator[tuple[str, Any]]:
+    folder = Path(path)
+    if folder.name == "metadata.yaml":
+        folder = folder.parent
+    meta = _metadata(folder)
+    storage = meta.get("storage_identifier", "sqlite3")
+    files = meta.get("relative_file_paths") or []
+    if not files:
+        files = sorted(p.name for p in folder.iterdir() if p.suffix in (".db3", ".mcap"))
+    damage.expected_messages = meta.get("message_count")
+    present = [folder / f for f in files if (folder / f).is_file()]
+    if len(present) < len(files):
+        damage.error = f"{len(files) - len(present)} of {len(files)} storage files missing"
+    offset = 0
+    for f in present:
+        if storage == "mcap" or f.suffix == ".mcap":
+            part = Damage()
+            for what, item in open_mcap(str(f), part):
+                if what == "channel":
+                    cid, ch = item
+                    yield what, ((offset, cid), ch)
+                else:
+                    yield what, ((offset, item[0]), item[1], item[2])
+            _merge(damage, part, f.name)
+        else:
+            part = Damage()
+            for what, item in open_db3(str(f), part, count_expected=False):
+                if what == "channel":
+                    yield what, ((offset, item[0]), item[1])
+                else:
+                    yield what, ((offset, item[0]), item[1], item[2])
+            _merge(damage, part, f.name)
+        offset += 1
+
+
+def _merge(total: Damage, part: Damage, name: str) -> None:
+    total.bytes_total += part.bytes_total
+    total.bytes_read += part.bytes_read
+    if part.error:
+        total.error = (
+            f"{name}: {part.error}"
+            if total.error is None
+            else f"{total.error}; {name}: {part.error}"
+        )
+
+
+def open_db3(path: str, damage: Damage, count_expected: bool = True) -> Iterator[tuple[str, Any]]:
+    """A rosbag2 sqlite3 file: topics table, then messages in insertion order."""
+    damage.bytes_total += os.path.getsize(path)
+    try:
+        con = sqlite3.connect(f"file:{os.path.abspath(path)}?mode=ro&immutable=1", uri=True)
+    except sqlite3.Error as err:
+        damage.error = _short(err)
+        return
+    try:
+        defs: dict[str, str] = {}
+        try:
+            for typ, enc, text in con.execute(
+                "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"
+            ):
+                if enc in ("ros2msg", "ros2idl") and text:
+                    defs[typ] = text
+        except sqlite3.Error:
+            pass  # older bags carry no definitions: the typestore has the common types
+        for tid, name, typ, fmt in con.execute(
+            "SELECT id, name, type, serialization_format FROM topics"
+        ):
+            yield (
+                "channel",
+                (tid, Channel(name, typ, "cdr" if fmt == "cdr" else fmt, defs.get(typ))),
+            )
+        if count_expected:
+            try:
+                (damage.expected_messages,) = con.execute(
+                    "SELECT COUNT(*) FROM messages"
+                ).fetchone()
+            except sqlite3.Error:
+                pass
+        for tid, ts, data in con.execute(
+            "SELECT topic_id, timestamp, data FROM messages ORDER BY id"
+        ):
+            yield "message", (tid, ts, data)
+        damage.bytes_read = damage.bytes_total
+    except sqlite3.Error as err:
+        damage.error = _short(err)
+    finally:
+        con.close()

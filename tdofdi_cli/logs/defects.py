@@ -1,0 +1,320 @@
+"""From raw samples to a :class:`JointLog`: log defects found, reported and kept out of residuals.
+
+Every reader (CSV, MCAP, bags) produces :class:`RawSamples` (one row per position sample, in
+file order, times relative to ``t0``) and hands it to :func:`condition`, which
+
+1. drops rows with NaN or empty fields (the rows around them are separated by a gap);
+2. sorts out-of-order timestamps (stable sort; warned);
+3. drops repeated samples: a row with the same timestamp as the row before, or a short run
+   (at most ``MAX_REPEAT_RUN`` rows) of positions identical to the row before while the arm
+   moves (a logger that read the same robot state twice). Longer runs of identical positions
+   are kept as real samples: an arm at rest, or a frozen sensor, which is a fault to detect;
+4. estimates the sample time (median timestamp step, refined by a least-squares fit of time
+   against grid index; timestamps relative to the first, so epoch stamps lose nothing) unless
+   it is given;
+5. places every sample on the controller grid. With a clean clock (99 % of the timestamp
+   steps within 0.2 periods of a whole number) the grid index is ``round(t / T)``. With a
+   jittery clock (a PC-side logger) the timestamps do not say how many controller periods
+   lie between two rows; where the log has velocities, the number of periods between rows
+   is ``round(median_j Δq_j / (T v̄_j))`` over the joints that move (v̄ the mean logged
+   velocity of the two rows; the median keeps one faulty joint from moving the grid), and
+   ``round(Δt / T)`` where the arm barely moves;
+6. reports jitter statistics, repeats, skips (increments of 2 to ``MAX_SKIP`` periods), gaps
+   (longer jumps, NaN rows, samples without a command) and out-of-order stamps as plain
+   sentences in ``JointLog.warnings`` and as counts in ``JointLog.defects``.
+
+Every grid jump restarts the observer (:meth:`JointLog.segments`), so no residual window
+crosses a defect.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.types import JointLog
+
+# A logger that reads the same robot state twice repeats it once or a few times in a row.
+MAX_REPEAT_RUN = 4
+# Jumps of up to this many periods are "skipped samples"; longer ones are "gaps".
+MAX_SKIP = 5
+# Clean clock: this quantile of |Δt/T - round(Δt/T)| stays below CLEAN_CLOCK periods.
+CLEAN_CLOCK = 0.2
+_CLEAN_QUANTILE = 99.0
+# A joint "moves" over a step when T |v̄| exceeds this many position resolutions.
+_MOVING_RESOLUTIONS = 20.0
+_MIN_SAMPLES = 4
+
+
+@dataclass
+class RawSamples:
+    """Position samples as read, before any defect handling.
+
+    ``time`` is seconds after ``t0`` (any origin), in file order. ``position``, ``torque``,
+    ``velocity`` are (N, n) in model joint order; NaN where a field is empty or missing.
+    ``gap_after`` (optional, (N,) bool) marks samples after which the reader knows samples
+    are missing (e.g. a sample without its command was dropped).
+    """
+
+    time: np.ndarray
+    t0: float
+    position: np.ndarray
+    torque: np.ndarray
+    velocity: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
+    defects: dict[str, Any] = field(default_factory=dict)
+    signals: dict[str, Any] = field(default_factory=dict)
+
+
+def _position_resolution(q: np.ndarray) -> float:
+    """Median over joints of the smallest non-zero position increment (rad): the logged
+    precision (a 6-digit CSV: about 1e-6 rad)."""
+    d = np.abs(np.diff(q, axis=0))
+    d = np.where(d > 0, d, np.inf)
+    if d.size == 0:
+        return 0.0
+    m = d.min(axis=0)
+    m = m[np.isfinite(m)]
+    return float(np.median(m)) if m.size else 0.0
+
+
+def _repeat_mask(q: np.ndarray, v: np.ndarray | None, T: float, moving_step: float) -> np.ndarray:
+    """Rows that repeat the row before: short runs of identical positions while moving."""
+    n = len(q)
+    same = np.zeros(n, dtype=bool)
+    if n < 2:
+        return same
+    same[1:] = (q[1:] == q[:-1]).all(axis=1)
+    if not same.any():
+        return same
+    # Runs of identical rows: start/stop indices of True stretches.
+    d = np.diff(np.concatenate([[0], same.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    out = np.zeros(n, dtype=bool)
+    for a, b in zip(starts, stops):
+        if b - a > MAX_REPEAT_RUN:
+            continue  # at rest, or a frozen sensor: real samples
+        if v is not None and np.isfinite(v[a - 1 : b]).all():
+            # Logged velocity says the state should have changed within one period.
+            moving = bool(np.max(np.abs(v[a - 1 : b])) * T > moving_step)
+        else:
+            before = a - 1 >= 1 and np.any(q[a - 1] != q[a - 2])
+            after = b < n and np.any(q[b] != q[b - 1])
+            moving = bool(before and after)
+        if moving:
+            out[a:b] = True
+    return out
+
+
+def _fit_period(t: np.ndarray, g: np.ndarray) -> float:
+    gc = g - g.mean()
+    denom = float(gc @ gc)
+    if denom == 0:
+        raise BadLog("cannot estimate the sample time: the timestamps never increase")
+    return float(gc @ (t - t.mean()) / denom)
+
+
+def _median_step(t: np.ndarray) -> float:
+    steps = np.diff(t)
+    steps = steps[steps > 0]
+    if steps.size == 0:
+        raise BadLog("cannot estimate the sample time: the timestamps never increase")
+    return float(np.median(steps))
+
+
+def _velocity_steps(
+    q: np.ndarray, v: np.ndarray, T: float, moving_step: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Periods between consecutive rows from the logged velocities; NaN where none moves."""
+    dq = np.diff(q, axis=0)
+    vb = 0.5 * (v[1:] + v[:-1])
+    moving = np.isfinite(vb) & (np.abs(vb) * T > moving_step)
+    ratio = np.where(moving, dq / np.where(moving, vb * T, 1.0), np.nan)
+    has = moving.any(axis=1)
+    est = np.full(len(dq), np.nan)
+    if has.any():
+        est[has] = np.nanmedian(ratio[has], axis=1)
+    return est, has
+
+
+def _ms(x: float) -> float:
+    return round(float(x) * 1e3, 6)
+
+
+def condition(
+    raw: RawSamples,
+    path: str,
+    fmt: str,
+    joints: tuple[str, ...],
+    sample_time: float | None = None,
+    want_velocity: bool = False,
+) -> JointLog:
+    """Handle the defects of ``raw`` (see the module docstring) and build the JointLog."""
+    warnings = list(raw.warnings)
+    defects: dict[str, Any] = dict(raw.defects)
+    t = np.asarray(raw.time, dtype=float)
+    q = np.asarray(raw.position, dtype=float)
+    u = np.asarray(raw.torque, dtype=float)
+    v = None if raw.velocity is None else np.asarray(raw.velocity, dtype=float)
+    rows = len(t)
+    defects["rows"] = rows
+    gap_after = np.zeros(rows, dtype=bool)
+    if "gap_after" in raw.signals:
+        gap_after = np.asarray(raw.signals.pop("gap_after"), dtype=bool)
+
+    # 1. NaN or empty rows -> dropped; the sample after them starts a new segment.
+    good = np.isfinite(t) & np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1)
+    if want_velocity and v is not None:
+        good &= np.isfinite(v).all(axis=1)
+    nan_rows = int((~good).sum())
+    defects["nan_rows"] = nan_rows
+    if nan_rows:
+        warnings.append(
+            f"{nan_rows} rows with empty or NaN fields dropped (treated as gaps: the observer "
+            "restarts after them)"
+        )
+        # A gap after the last good row before each dropped stretch.
+        prev_good = np.maximum.accumulate(np.where(good, np.arange(rows), -1))
+        bad_idx = np.flatnonzero(~good)
+        pg = prev_good[bad_idx]
+        gap_after[pg[pg >= 0]] = True
+    keep = np.flatnonzero(good)
+    t, q, u, gap_after = t[keep], q[keep], u[keep], gap_after[keep]
+    v = v[keep] if v is not None else None
+    if len(t) < _MIN_SAMPLES:
+        raise BadLog(f"{path}: {len(t)} usable samples; the observer needs at least {_MIN_SAMPLES}")
+
+    # 2. Out-of-order stamps: sorted (stable), counted as rows earlier than the row before.
+    back = int(np.sum(np.diff(t) < 0))
+    defects["out_of_order"] = back
+    if back:
+        order = np.argsort(t, kind="stable")
+        t, q, u, gap_after = t[order], q[order], u[order], gap_after[order]
+        v = v[order] if v is not None else None
+        warnings.append(
+            f"{back} timestamps earlier than the sample before them: samples sorted by time"
+        )
+
+    # 3. Repeated samples.
+    dup_stamp = np.zeros(len(t), dtype=bool)
+    dup_stamp[1:] = np.diff(t) == 0
+    resolution = _position_resolution(q)
+    moving_step = _MOVING_RESOLUTIONS * resolution
+    T_guess = float(sample_time) if sample_time is not None else _median_step(t)
+    dup_pos = _repeat_mask(q, v, T_guess, moving_step) & ~dup_stamp
+    defects["repeated_stamps"] = int(dup_stamp.sum())
+    defects["repeated_positions"] = int(dup_pos.sum())
+    if dup_stamp.any():
+        warnings.append(
+            f"{int(dup_stamp.sum())} samples repeat the timestamp of the sample before: dropped"
+        )
+    if dup_pos.any():
+        warnings.append(
+            f"{int(dup_pos.sum())} samples repeat the positions of the sample before while the arm "
+            "moves (the logger read the same state twice): dropped"
+        )
+    drop = dup_stamp | dup_pos
+    if drop.any():
+        # A gap flag on a dropped row moves to the last kept row before it.
+        kept_before = np.maximum.accumulate(np.where(~drop, np.arange(len(t)), 0))
+        moved = gap_after & drop
+        gap_after[kept_before[moved]] = True
+        keep = ~drop
+        t, q, u, gap_after = t[keep], q[keep], u[keep], gap_after[keep]
+        v = v[keep] if v is not None else None
+    if len(t) < _MIN_SAMPLES:
+        raise BadLog(f"{path}: {len(t)} usable samples; the observer needs at least {_MIN_SAMPLES}")
+
+    # 4. Sample time: median step, then the fit below.
+    T = float(sample_time) if sample_time is not None else _median_step(t)
+    steps_t = np.diff(t) / T
+    frac = np.abs(steps_t - np.rint(steps_t))
+    clean = bool(np.percentile(frac, _CLEAN_QUANTILE) < CLEAN_CLOCK)
+
+    # 5. Grid placement.
+    placement = "timestamps"
+    if clean:
+        if sample_time is None:
+            g0 = np.rint(t / T)
+            T = _fit_period(t, g0)
+        g = np.rint(t / T).astype(np.int64)
+        steps = np.diff(g)
+    else:
+        steps = np.maximum(np.rint(steps_t), 1).astype(np.int64)
+        if v is not None:
+            est, has = _velocity_steps(q, v, T, moving_step)
+            use = has & np.isfinite(est)
+            steps = np.where(use, np.maximum(np.rint(np.where(use, est, 1.0)), 1), steps)
+            steps = steps.astype(np.int64)
+            placement = "velocities"
+        g = np.concatenate([[0], np.cumsum(steps)])
+        if sample_time is None:
+            T = _fit_period(t, g.astype(float))
+    # Known breaks (NaN rows, samples without command) and collisions.
+    need = np.where(gap_after[:-1], 2, 1)
+    steps = np.maximum(np.diff(g), need)
+    g = np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
+    jitter = t - g * T
+    jitter = jitter - np.median(jitter)
+
+    # 6. Report.
+    dt = np.diff(t)
+    jit = {
+        "step_min_ms": _ms(dt.min()),
+        "step_median_ms": _ms(np.median(dt)),
+        "step_max_ms": _ms(dt.max()),
+        "std_ms": _ms(np.std(jitter)),
+        "max_abs_ms": _ms(np.max(np.abs(jitter))),
+        "clean_clock": clean,
+    }
+    defects["jitter"] = jit
+    defects["placement"] = placement
+    jumps = steps[steps >= 2]
+    skip_jumps = jumps[jumps <= MAX_SKIP]
+    gap_jumps = jumps[jumps > MAX_SKIP]
+    defects["skips"] = int(skip_jumps.size)
+    defects["skipped_samples"] = int(np.sum(skip_jumps - 1))
+    defects["gaps"] = int(gap_jumps.size)
+    defects["gap_samples"] = int(np.sum(gap_jumps - 1))
+    defects["samples"] = int(len(t))
+    defects["segments"] = int(jumps.size + 1)
+    if not clean:
+        how = (
+            "samples placed on the controller grid from the logged velocities"
+            if placement == "velocities"
+            else "no logged velocities, so samples placed by their timestamps (skips the "
+            "timestamps do not show cannot be found)"
+        )
+        warnings.append(
+            f"timestamp jitter: steps from {jit['step_min_ms']:.3g} ms to {jit['step_max_ms']:.3g}"
+            f" ms around {T * 1e3:.4g} ms (std {jit['std_ms']:.3g} ms); {how}"
+        )
+    if skip_jumps.size:
+        warnings.append(
+            f"{defects['skipped_samples']} skipped samples in {skip_jumps.size} places (increments"
+            f" of 2 to {MAX_SKIP} periods); the observer restarts after each"
+        )
+    if gap_jumps.size:
+        warnings.append(
+            f"{gap_jumps.size} gaps ({defects['gap_samples']} missing samples); the observer "
+            "restarts after each"
+        )
+    signals = dict(raw.signals)
+    return JointLog(
+        path=path,
+        format=fmt,
+        joints=tuple(joints),
+        time=g * T,
+        start_time=float(raw.t0 + t[0]),
+        position=q,
+        torque=u,
+        sample_time=T,
+        grid=g - g[0],
+        velocity=v if want_velocity else None,
+        warnings=warnings,
+        defects=defects,
+        signals=signals,
+    )

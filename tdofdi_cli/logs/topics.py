@@ -1,0 +1,514 @@
+"""Topic-based logs (MCAP, ROS 1 and ROS 2 bags): streaming, signal selection, pairing.
+
+A *source* (:mod:`~tdofdi_cli.logs.mcaplog`, :mod:`~tdofdi_cli.logs.bags`) yields channel
+announcements and raw messages in file order; :func:`scan` counts every topic and decodes,
+into growing numpy blocks, only the topics of the types the observer reads (or the topics
+named with ``--position-topic``/``--torque-topic``). No message object outlives its decode.
+
+Signal selection (:func:`select_signals`), for the model's joints:
+
+- positions: ``sensor_msgs/JointState`` topics whose ``name`` lists cover every joint, matched
+  by name in every message. With several, the ones whose name says command/desired/reference/
+  target/setpoint are set aside; exactly one must remain, else BadLog listing the candidates.
+- commanded torque: ``std_msgs/Float64MultiArray`` with one value per joint (``data[i]`` is
+  the i-th joint of ``--joints``, or of the model's joint order without it),
+  ``control_msgs/JointTrajectoryControllerState`` (``output.effort`` by ``joint_names``), or
+  the ``effort`` of a JointState topic other than the position topic whose name says
+  command/desired/reference/target/setpoint. The measured ``effort`` of the position topic is
+  used only when ``--torque-topic`` names the position topic, and then with a warning.
+
+Time: the position samples are the clock. ``time_source="header"`` takes their header stamps
+(log time where a message has none or all stamps are zero), ``"log"`` the recorder's log
+time. Pairing (``torque_pairing``): ``next`` (default) gives sample k the first command at or
+after it and before sample k+1 — the command computed from that sample, published just after
+it, which acts over [t_k, t_k+1); ``previous`` gives it the last command at or before it and
+after sample k-1. Commands and samples are compared on header stamps when both topics are
+stamped and the time source is ``header``, on log times otherwise. A sample whose interval
+holds no command has no torque and is treated as a gap (counted as ``missing_commands``).
+When over a tenth of the samples would lose their command that way (a command topic at
+another rate), each sample takes the nearest command in the chosen direction instead.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.defects import RawSamples
+from tdofdi_cli.logs.messages import KINDS, Decoder, normalise_type
+
+_BLOCK = 16384
+_COMMAND_HINT = re.compile(r"command|cmd|desired|reference|target|setpoint|goal", re.I)
+
+
+@dataclass
+class Channel:
+    """One channel/connection of a source."""
+
+    topic: str
+    msgtype: str
+    encoding: str  # cdr | ros1 | json | other
+    msgdef: str | None = None
+
+
+@dataclass
+class Damage:
+    """What a damaged file lost: bytes read, the error, messages the index promised."""
+
+    bytes_total: int = 0
+    bytes_read: int = 0
+    error: str | None = None
+    expected_messages: int | None = None
+
+    @property
+    def damaged(self) -> bool:
+        return self.error is not None
+
+
+class _Blocks:
+    """Rows appended one at a time into fixed blocks; the width may grow (new names)."""
+
+    def __init__(self, width: int, dtype=float, fill=np.nan):
+        self.width = width
+        self.dtype = dtype
+        self.fill = fill
+        self.blocks: list[np.ndarray] = []
+        self.cur = np.full((_BLOCK, width), fill, dtype=dtype)
+        self.r = 0
+
+    def next_row(self) -> np.ndarray:
+        if self.r == _BLOCK:
+            self.blocks.append(self.cur)
+            self.cur = np.full((_BLOCK, self.width), self.fill, dtype=self.dtype)
+            self.r = 0
+        row = self.cur[self.r]
+        self.r += 1
+        return row
+
+    def widen(self, width: int) -> None:
+        if width > self.width:
+            pad = np.full((_BLOCK, width - self.width), self.fill, dtype=self.dtype)
+            self.cur = np.concatenate([self.cur, pad], axis=1)
+            self.width = width
+
+    def array(self, cols: list[int] | None = None) -> np.ndarray:
+        parts = [*self.blocks, self.cur[: self.r]]
+        rows = sum(len(p) for p in parts)
+        w = self.width if cols is None else len(cols)
+        out = np.full((rows, w), self.fill, dtype=self.dtype)
+        r = 0
+        for p in parts:
+            src = p if cols is None else _take(p, cols, self.fill)
+            out[r : r + len(p), : src.shape[1]] = src
+            r += len(p)
+        return out
+
+
+def _take(p: np.ndarray, cols: list[int], fill: float) -> np.ndarray:
+    out = np.full((len(p), len(cols)), fill)
+    for i, c in enumerate(cols):
+        if 0 <= c < p.shape[1]:
+            out[:, i] = p[:, c]
+    return out
+
+
+class TopicData:
+    """Count, times and (if decoded) the values of one topic."""
+
+    def __init__(self, channel: Channel, decode: bool):
+        self.channel = channel
+        self.msgtype = normalise_type(channel.msgtype)
+        self.kind = KINDS.get(self.msgtype)
+        self.count = 0
+        self.first_ns: int | None = None
+        self.last_ns: int | None = None
+        self.decode = decode and self.kind is not None
+        self.decoder = (
+            Decoder(channel.msgtype, channel.encoding, channel.msgdef) if self.decode else None
+        )
+        self.decoded = 0
+        self.errors = 0
+        self.first_error: str | None = None
+        self.names: list[str] = []
+        self.index: dict[str, int] = {}
+        self._maps: dict[tuple[str, ...], np.ndarray] = {}
+        self.times = _Blocks(2, dtype=np.int64, fill=-1)  # log ns, header stamp ns (-1: none)
+        self.pos = _Blocks(0)
+        self.vel = _Blocks(0)
+        self.eff = _Blocks(0)
+        self.mismatched = 0  # messages whose arrays do not match their names
+
+    def _map(self, names: tuple[str, ...]) -> np.ndarray:
+        m = self._maps.get(names)
+        if m is None:
+            for nm in names:
+                if nm not in self.index:
+                    self.index[nm] = len(self.names)
+                    self.names.append(nm)
+            w = len(self.names)
+            for b in (self.pos, self.vel, self.eff):
+                b.widen(w)
+            m = np.array([self.index[nm] for nm in names], dtype=np.intp)
+            self._maps[names] = m
+        return m
+
+    def add(self, log_ns: int, data: bytes) -> None:
+        self.count += 1
+        if self.first_ns is None or log_ns < self.first_ns:
+            self.first_ns = log_ns
+        if self.last_ns is None or log_ns > self.last_ns:
+            self.last_ns = log_ns
+        if not self.decode:
+            return
+        try:
+            d = self.decoder.decode(data)  # type: ignore[union-attr]
+        except ValueError as err:
+            self.errors += 1
+            if self.first_error is None:
+                self.first_error = str(err)
+            return
+        if d.names is None:  # Float64MultiArray: columns by position
+            names = tuple(str(i) for i in range(len(d.effort)))
+        else:
+            names = d.names
+        m = self._map(names)
+        trow = self.times.next_row()
+        trow[0] = log_ns
+        trow[1] = -1 if d.stamp is None else d.stamp
+        n = len(m)
+        for blk, vals in ((self.pos, d.position), (self.vel, d.velocity), (self.eff, d.effort)):
+            row = blk.next_row()
+            if len(vals) == n:
+                row[m] = vals
+            elif len(vals):
+                self.mismatched += 1
+        self.decoded += 1
+
+    # -- summaries ------------------------------------------------------------------------------
+    @property
+    def rate(self) -> float | None:
+        if self.count < 2 or self.first_ns is None or self.last_ns == self.first_ns:
+            return None
+        return (self.count - 1) / ((self.last_ns - self.first_ns) * 1e-9)
+
+    def covers(self, joints: tuple[str, ...]) -> bool:
+        return all(j in self.index for j in joints)
+
+    def has_values(self, blk: _Blocks, joints: tuple[str, ...]) -> bool:
+        if not self.covers(joints) or self.decoded == 0:
+            return False
+        cols = [self.index[j] for j in joints]
+        parts = [*blk.blocks, blk.cur[: blk.r]]
+        for p in parts:
+            if p.shape[1] > max(cols) and np.isfinite(p[:, cols]).all(axis=1).any():
+                return True
+        return False
+
+    def describe(self) -> dict[str, Any]:
+        rate = self.rate
+        return {
+            "topic": self.channel.topic,
+            "type": self.msgtype,
+            "encoding": self.channel.encoding,
+            "messages": self.count,
+            "rate_hz": None if rate is None else round(rate, 3),
+        }
+
+
+def scan(
+    channels_and_messages: Iterator[tuple[str, Any]],
+    only_topics: set[str] | None = None,
+) -> dict[str, TopicData]:
+    """Consume a source's stream: ``("channel", (cid, Channel))`` and ``("message", (cid,
+    log_ns, data))`` items. Decodes readable types, or only ``only_topics`` when given."""
+    by_cid: dict[Any, TopicData] = {}
+    by_topic: dict[str, TopicData] = {}
+    for what, item in channels_and_messages:
+        if what == "channel":
+            cid, ch = item
+            td = by_topic.get(ch.topic)
+            if td is None:
+                decode = only_topics is None or ch.topic in only_topics
+                td = TopicData(ch, decode)
+                by_topic[ch.topic] = td
+            by_cid[cid] = td
+        else:
+            cid, log_ns, data = item
+            td = by_cid.get(cid)
+            if td is not None:
+                td.add(log_ns, data)
+    return by_topic
+
+
+def _candidates_text(topics: dict[str, TopicData], which: list[TopicData] | None = None) -> str:
+    rows = which if which is not None else list(topics.values())
+    out = []
+    for td in rows:
+        rate = td.rate
+        out.append(
+            f"{td.channel.topic} ({td.msgtype}, {td.count} messages"
+            + (f", {rate:.4g} Hz)" if rate else ")")
+        )
+    return "; ".join(out) if out else "none"
+
+
+def select_signals(
+    topics: dict[str, TopicData],
+    joints: tuple[str, ...],
+    position_topic: str | None,
+    torque_topic: str | None,
+    path: str,
+) -> tuple[TopicData, TopicData, list[str]]:
+    """The position and command topics (see the module docstring); notes on what was picked."""
+    notes: list[str] = []
+    listing = _candidates_text(topics)
+    if position_topic is not None:
+        pos = topics.get(position_topic)
+        if pos is None:
+            raise BadLog(f"{path}: no topic {position_topic!r}; topics: {listing}")
+        if pos.kind != "joint_state":
+            raise BadLog(
+                f"{path}: --position-topic {position_topic} is a {pos.msgtype}, not a JointState"
+            )
+        _need_joints(pos, joints, "positions", path)
+    else:
+        cands = [
+            td
+            for td in topics.values()
+            if td.kind == "joint_state" and td.has_values(td.pos, joints)
+        ]
+        if len(cands) > 1:
+            plain = [td for td in cands if not _COMMAND_HINT.search(td.channel.topic)]
+            if len(plain) == 1:
+                cands = plain
+        if len(cands) != 1:
+            js = [td for td in topics.values() if td.kind == "joint_state"]
+            what = "no JointState topic carries" if not cands else "several JointState topics carry"
+            raise BadLog(
+                f"{path}: {what} positions of every joint ({', '.join(joints)}); name one with "
+                f"--position-topic. Candidates: {_candidates_text(topics, js or None)}"
+            )
+        pos = cands[0]
+        notes.append(
+            f"positions from {pos.channel.topic} ({pos.msgtype}), picked as the only candidate"
+        )
+
+    if torque_topic is not None:
+        tq = topics.get(torque_topic)
+        if tq is None:
+            raise BadLog(f"{path}: no topic {torque_topic!r}; topics: {listing}")
+        if tq.kind is None:
+            raise BadLog(
+                f"{path}: --torque-topic {torque_topic} is a {tq.msgtype}; expected "
+                "std_msgs/Float64MultiArray, sensor_msgs/JointState or "
+                "control_msgs/JointTrajectoryControllerState"
+            )
+        _need_command(tq, joints, path)
+        if tq is pos:
+            notes.append(
+                f"commanded torque: the measured effort of the position topic {tq.channel.topic}, "
+                "as asked with --torque-topic (residuals then see the measured, not the "
+                "commanded, torque)"
+            )
+    else:
+        cands = [td for td in topics.values() if td is not pos and _is_command(td, joints)]
+        if len(cands) != 1:
+            what = "no topic" if not cands else "several topics"
+            others = [td for td in topics.values() if td.kind is not None]
+            raise BadLog(
+                f"{path}: {what} with a commanded torque for every joint; name one with "
+                f"--torque-topic (the measured effort of {pos.channel.topic} is not used as the "
+                f"command unless named). Candidates: {_candidates_text(topics, others or None)}"
+            )
+        tq = cands[0]
+        notes.append(
+            f"commanded torque from {tq.channel.topic} ({tq.msgtype}), picked as the only candidate"
+        )
+    return pos, tq, notes
+
+
+def _need_joints(td: TopicData, joints: tuple[str, ...], what: str, path: str) -> None:
+    if td.decoded == 0:
+        why = f" ({td.first_error})" if td.first_error else ""
+        raise BadLog(f"{path}: no readable message on {td.channel.topic}{why}")
+    missing = [j for j in joints if j not in td.index]
+    if missing:
+        raise BadLog(
+            f"{path}: {td.channel.topic} has no {what} for joint(s) {', '.join(missing)} "
+            f"(names: {', '.join(td.names[:12])})"
+        )
+
+
+def _is_command(td: TopicData, joints: tuple[str, ...]) -> bool:
+    if td.kind == "array":
+        return (
+            td.decoded > 0
+            and len(td.names) == len(joints)
+            and td.has_values(td.eff, tuple(td.names))
+        )
+    if td.kind == "controller_state":
+        return td.has_values(td.eff, joints)
+    if td.kind == "joint_state":
+        return bool(_COMMAND_HINT.search(td.channel.topic)) and td.has_values(td.eff, joints)
+    return False
+
+
+def _need_command(td: TopicData, joints: tuple[str, ...], path: str) -> None:
+    if td.decoded == 0:
+        why = f" ({td.first_error})" if td.first_error else ""
+        raise BadLog(f"{path}: no readable message on {td.channel.topic}{why}")
+    if td.kind == "array":
+        if len(td.names) != len(joints):
+            raise BadLog(
+                f"{path}: {td.channel.topic} carries {len(td.names)} values a message; the model "
+                f"has {len(joints)} joints (data[i] is joint i of --joints)"
+            )
+    else:
+        _need_joints(td, joints, "effort", path)
+
+
+def _command_columns(td: TopicData, joints: tuple[str, ...]) -> list[int]:
+    if td.kind == "array":
+        return list(range(len(joints)))
+    return [td.index[j] for j in joints]
+
+
+def _times(td: TopicData, time_source: str) -> tuple[np.ndarray, bool]:
+    """Chosen times (ns) and whether they are header stamps."""
+    t = td.times.array()
+    log_ns, stamp = t[:, 0], t[:, 1]
+    if time_source == "header" and len(stamp) and (stamp >= 0).all() and (stamp > 0).any():
+        return stamp, True
+    return log_ns, False
+
+
+def pair_commands(tp: np.ndarray, tc: np.ndarray, pairing: str) -> tuple[np.ndarray, int, bool]:
+    """Index into the (sorted) command times for every position time; -1 where none.
+
+    Returns the indices, the number of samples without a command, and whether the lenient
+    rule (nearest command in the pairing direction) was used.
+    """
+    n = len(tp)
+    if pairing == "next":
+        j = np.searchsorted(tc, tp, side="left")
+        ok = j < len(tc)
+        jj = np.minimum(j, len(tc) - 1)
+        nxt = np.concatenate([tp[1:], [np.iinfo(np.int64).max]])
+        strict = ok & (tc[jj] < nxt)
+    else:
+        j = np.searchsorted(tc, tp, side="right") - 1
+        ok = j >= 0
+        jj = np.maximum(j, 0)
+        prv = np.concatenate([[np.iinfo(np.int64).min], tp[:-1]])
+        strict = ok & (tc[jj] > prv)
+    lenient = False
+    if n and (~strict).sum() > 0.1 * n:
+        strict = ok
+        lenient = True
+    idx = np.where(strict, jj, -1)
+    return idx, int((~strict).sum()), lenient
+
+
+def build_samples(
+    pos: TopicData,
+    tq: TopicData,
+    joints: tuple[str, ...],
+    time_source: str,
+    torque_pairing: str,
+) -> RawSamples:
+    """Position samples with their paired command, in the model's joint order."""
+    if time_source not in ("header", "log"):
+        raise BadLog(f"time source must be header or log, not {time_source!r}")
+    if torque_pairing not in ("next", "previous"):
+        raise BadLog(f"torque pairing must be next or previous, not {torque_pairing!r}")
+    warnings: list[str] = []
+    cols = [pos.index[j] for j in joints]
+    q = pos.pos.array(cols)
+    v = pos.vel.array(cols)
+    if not np.isfinite(v).any():
+        v = None
+    tp_ns, p_header = _times(pos, time_source)
+    if time_source == "header" and not p_header:
+        warnings.append(f"{pos.channel.topic} has no header stamps: its log times are used")
+    if tq is pos:
+        u = pos.eff.array(cols)
+        pairing = "same message"
+        missing = 0
+    else:
+        tc_ns, c_header = _times(tq, time_source)
+        if p_header and c_header:
+            tp_pair, basis = tp_ns, "header stamps"
+        else:
+            tp_pair = pos.times.array()[:, 0]
+            tc_ns = tq.times.array()[:, 0]
+            basis = "log times"
+        order = np.argsort(tc_ns, kind="stable")
+        tc_sorted = tc_ns[order]
+        eff = tq.eff.array(_command_columns(tq, joints))[order]
+        idx, missing, lenient = pair_commands(tp_pair, tc_sorted, torque_pairing)
+        u = np.full((len(q), len(joints)), np.nan)
+        has = idx >= 0
+        u[has] = eff[idx[has]]
+        pairing = f"{torque_pairing} command by {basis}"
+        if lenient:
+            rule = (
+                "first command at or after"
+                if torque_pairing == "next"
+                else "last command at or before"
+            )
+            warnings.append(
+                f"{tq.channel.topic} is not published once per sample: each sample takes the "
+                f"{rule} it"
+            )
+            pairing += " (nearest, not one per interval)"
+        if missing:
+            warnings.append(
+                f"{missing} position samples have no command of their own on "
+                f"{tq.channel.topic}: treated as gaps"
+            )
+    t0 = int(tp_ns.min()) if len(tp_ns) else 0
+    t_rel = (tp_ns - t0).astype(float) * 1e-9
+    raw = RawSamples(time=t_rel, t0=t0 * 1e-9, position=q, torque=u, velocity=v, warnings=warnings)
+    raw.defects["missing_commands"] = missing
+    raw.signals = {
+        "position": {"topic": pos.channel.topic, "type": pos.msgtype},
+        "torque": {
+            "topic": tq.channel.topic,
+            "type": tq.msgtype,
+            "field": "effort"
+            if tq.kind == "joint_state"
+            else ("output.effort" if tq.kind == "controller_state" else "data"),
+        },
+        "time": "header stamps" if p_header else "log times",
+        "pairing": pairing,
+        "velocity": f"{pos.channel.topic} velocity" if v is not None else None,
+    }
+    return raw
+
+
+@dataclass
+class TopicLog:
+    """What a topic-based source gave: its topics and its damage."""
+
+    topics: dict[str, TopicData]
+    damage: Damage = field(default_factory=Damage)
+
+
+def damage_warning(topics: dict[str, TopicData], damage: Damage) -> str | None:
+    """A sentence on what a damaged file lost, or None."""
+    if not damage.damaged:
+        return None
+    got = sum(td.count for td in topics.values())
+    lost = damage.bytes_total - damage.bytes_read
+    text = (
+        f"file damaged ({damage.error}): read {got} messages from the first "
+        f"{damage.bytes_read} of {damage.bytes_total} bytes; the rest ({lost} bytes"
+    )
+    if damage.expected_messages is not None and damage.expected_messages > got:
+        text += f", {damage.expected_messages - got} messages by the file's index"
+    return text + ") is lost"

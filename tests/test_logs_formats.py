@@ -1,0 +1,427 @@
+"""Every log format, written here with rosbags/mcap writers, read back into the same JointLog.
+
+The run: 3 joints, 1 kHz, 600 samples, epoch stamps. JointState messages list the joints in a
+different (shuffled) order in every message and carry a measured effort that is *not* the
+command; a distractor JointState topic (gripper) and a command topic published 0.2 ms after
+each sample (log time) complete the bag.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs import read_log
+from tdofdi_cli.logs.messages import Decoder
+
+JOINTS = ("shoulder", "elbow", "wrist")
+N = 600
+T = 0.001
+T0_NS = 1_700_000_000_123_000_000
+LATENCY_NS = 200_000  # command published 0.2 ms after its sample
+
+
+def run_data(n: int = N):
+    k = np.arange(n)
+    t = k * T
+    q = np.stack([0.5 * np.sin(2 * t + i) + 0.1 * i for i in range(3)], axis=1)
+    v = np.stack([1.0 * np.cos(2 * t + i) for i in range(3)], axis=1)
+    tau = np.stack([10 * np.sin(3 * t + i) + 5 * i for i in range(3)], axis=1)
+    return t, q, v, tau
+
+
+def _messages(ros: int, n: int = N, skip=(), dup=(), swap=()):
+    """(log_ns, topic, msgtype, fields) in log-time order; fields as plain python."""
+    t, q, v, tau = run_data(n)
+    rng = np.random.default_rng(7)
+    out = []
+    for k in range(n):
+        if k in skip:
+            continue
+        stamp = T0_NS + k * 1_000_000
+        order = rng.permutation(3)
+        js = {
+            "stamp": stamp,
+            "name": [JOINTS[i] for i in order],
+            "position": q[k, order],
+            "velocity": v[k, order],
+            "effort": tau[k, order] + 3.0,  # measured effort: not the command
+        }
+        out.append((stamp + 50_000, "/joint_states", "sensor_msgs/msg/JointState", js))
+        if k % 10 == 0:
+            grip = {
+                "stamp": stamp,
+                "name": ["finger_left", "finger_right"],
+                "position": np.array([0.01, 0.01]),
+                "velocity": np.zeros(2),
+                "effort": np.zeros(2),
+            }
+            out.append(
+                (stamp + 60_000, "/gripper/joint_states", "sensor_msgs/msg/JointState", grip)
+            )
+        out.append(
+            (
+                stamp + LATENCY_NS,
+                "/effort_controller/commands",
+                "std_msgs/msg/Float64MultiArray",
+                {"data": tau[k].copy()},
+            )
+        )
+        if k in dup:
+            out.append((stamp + 70_000, "/joint_states", "sensor_msgs/msg/JointState", js))
+    out.sort(key=lambda m: m[0])
+    for a, b in swap:
+        out[a], out[b] = out[b], out[a]
+    return out
+
+
+def _typestore(ros: int):
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE if ros == 2 else Stores.ROS1_NOETIC)
+
+
+def _ros_msg(ts, msgtype: str, f: dict, ros: int):
+    if msgtype.endswith("JointState"):
+        Header = ts.types["std_msgs/msg/Header"]
+        Time = ts.types["builtin_interfaces/msg/Time"]
+        sec, nsec = divmod(f["stamp"], 1_000_000_000)
+        if ros == 1:
+            hdr = Header(seq=0, stamp=Time(sec=sec, nanosec=nsec), frame_id="base")
+        else:
+            hdr = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id="base")
+        return ts.types[msgtype](
+            header=hdr,
+            name=list(f["name"]),
+            position=np.asarray(f["position"], float),
+            velocity=np.asarray(f["velocity"], float),
+            effort=np.asarray(f["effort"], float),
+        )
+    Layout = ts.types["std_msgs/msg/MultiArrayLayout"]
+    Dim = ts.types["std_msgs/msg/MultiArrayDimension"]
+    layout = Layout(dim=[Dim(label="joints", size=3, stride=3)], data_offset=0)
+    return ts.types[msgtype](layout=layout, data=np.asarray(f["data"], float))
+
+
+def write_mcap(path, encoding: str = "cdr", messages=None) -> None:
+    from mcap.writer import Writer
+
+    ros = 1 if encoding == "ros1" else 2
+    ts = _typestore(ros)
+    msgs = messages if messages is not None else _messages(ros)
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2" if ros == 2 else "ros1", library="tests")
+        chans = {}
+        for _, topic, msgtype, _f in msgs:
+            if topic in chans:
+                continue
+            if encoding == "json":
+                sid = w.register_schema(name=msgtype, encoding="jsonschema", data=b"{}")
+            else:
+                name = msgtype if ros == 2 else msgtype.replace("/msg/", "/")
+                text = ts.generate_msgdef(msgtype, ros_version=ros)[0]
+                sid = w.register_schema(
+                    name=name, encoding="ros2msg" if ros == 2 else "ros1msg", data=text.encode()
+                )
+            chans[topic] = w.register_channel(topic=topic, message_encoding=encoding, schema_id=sid)
+        for seq, (log_ns, topic, msgtype, f) in enumerate(msgs):
+            if encoding == "json":
+                d = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in f.items()}
+                if "stamp" in d:
+                    s = d.pop("stamp")
+                    d["header"] = {"stamp": {"sec": s // 10**9, "nanosec": s % 10**9}}
+                data = json.dumps(d).encode()
+            elif encoding == "ros1":
+                data = ts.serialize_ros1(_ros_msg(ts, msgtype, f, 1), msgtype)
+            else:
+                data = ts.serialize_cdr(_ros_msg(ts, msgtype, f, 2), msgtype)
+            w.add_message(
+                chans[topic], log_time=log_ns, publish_time=log_ns, data=bytes(data), sequence=seq
+            )
+        w.finish()
+
+
+def write_bag1(path, messages=None) -> None:
+    from rosbags.rosbag1 import Writer
+
+    ts = _typestore(1)
+    msgs = messages if messages is not None else _messages(1)
+    with Writer(path) as w:
+        conns = {}
+        for log_ns, topic, msgtype, f in msgs:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+            w.write(conns[topic], log_ns, ts.serialize_ros1(_ros_msg(ts, msgtype, f, 1), msgtype))
+
+
+def write_rosbag2(path, storage: str = "sqlite3", messages=None) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    ts = _typestore(2)
+    msgs = messages if messages is not None else _messages(2)
+    plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
+    with Writer(path, version=8, storage_plugin=plugin) as w:
+        conns = {}
+        for log_ns, topic, msgtype, f in msgs:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+            w.write(conns[topic], log_ns, ts.serialize_cdr(_ros_msg(ts, msgtype, f, 2), msgtype))
+
+
+def write_csv(path, n: int = N) -> None:
+    t, q, v, tau = run_data(n)
+    cols = {"time": t + T0_NS * 1e-9}
+    for i, j in enumerate(JOINTS):
+        cols[f"pos.{j}"] = q[:, i]
+    for i, j in enumerate(JOINTS):
+        cols[f"tau.{j}"] = tau[:, i]
+        cols[f"vel.{j}"] = v[:, i]
+    import pandas as pd
+
+    pd.DataFrame(cols).to_csv(path, index=False, float_format="%.17g")
+
+
+def write_rtde(path, n: int = N) -> None:
+    t, q, v, tau = run_data(n)
+    names = ["timestamp"] + [f"target_q_{i}" for i in range(3)]
+    names += [f"actual_q_{i}" for i in range(3)] + [f"actual_qd_{i}" for i in range(3)]
+    names += [f"target_moment_{i}" for i in range(3)]
+    rows = [" ".join(names)]
+    for k in range(n):
+        vals = [t[k] + 100.0, *q[k], *q[k], *v[k], *tau[k]]
+        rows.append(" ".join(f"{x:.17g}" for x in vals))
+    path.write_text("\n".join(rows) + "\n")
+
+
+def make(fmt: str, tmp_path):
+    """Write the run in ``fmt``; returns the path to read."""
+    if fmt == "csv":
+        p = tmp_path / "run.csv"
+        write_csv(p)
+    elif fmt == "rtde":
+        p = tmp_path / "run.txt"
+        write_rtde(p)
+    elif fmt.startswith("mcap-"):
+        p = tmp_path / f"run-{fmt}.mcap"
+        write_mcap(p, fmt.split("-")[1])
+    elif fmt == "bag":
+        p = tmp_path / "run.bag"
+        write_bag1(p)
+    elif fmt in ("rosbag2-sqlite3", "rosbag2-mcap"):
+        p = tmp_path / fmt
+        write_rosbag2(p, fmt.split("-")[1])
+    elif fmt == "db3":
+        d = tmp_path / "r2"
+        write_rosbag2(d, "sqlite3")
+        p = tmp_path / "bare.data"  # no telling extension: recognised by content
+        shutil.copy(next(d.glob("*.db3")), p)
+    else:
+        raise AssertionError(fmt)
+    return p
+
+
+TOPIC_FORMATS = [
+    "mcap-cdr",
+    "mcap-ros1",
+    "mcap-json",
+    "bag",
+    "rosbag2-sqlite3",
+    "rosbag2-mcap",
+    "db3",
+]
+
+
+@pytest.fixture(scope="module")
+def reference():
+    t, q, v, tau = run_data()
+    return q, tau
+
+
+@pytest.mark.parametrize("fmt", ["csv", "rtde", *TOPIC_FORMATS])
+def test_every_format_gives_the_same_samples(fmt, tmp_path, reference):
+    q, tau = reference
+    joints = JOINTS if fmt != "rtde" else JOINTS
+    log = read_log(str(make(fmt, tmp_path)), joints, want_velocity=True)
+    assert log.samples == N
+    np.testing.assert_array_equal(log.grid, np.arange(N))
+    np.testing.assert_allclose(log.sample_time, T, rtol=1e-7)  # CSV epoch stamps: 0.2 µs
+    np.testing.assert_array_equal(log.position, q)
+    np.testing.assert_array_equal(log.torque, tau)  # the command, not the measured effort
+    assert log.velocity is not None
+    assert log.defects["repeated_positions"] == 0 and log.defects["skips"] == 0
+    if fmt in TOPIC_FORMATS:
+        assert log.signals["position"]["topic"] == "/joint_states"
+        assert log.signals["torque"]["topic"] == "/effort_controller/commands"
+        assert any("picked" in w for w in log.warnings)
+
+
+def test_format_from_content_not_extension(tmp_path):
+    p = make("mcap-cdr", tmp_path)
+    disguised = tmp_path / "log.csv"
+    shutil.copy(p, disguised)
+    assert read_log(str(disguised), JOINTS).format == "mcap"
+
+
+def test_previous_pairing_takes_the_command_before(tmp_path, reference):
+    q, tau = reference
+    log = read_log(
+        str(make("mcap-cdr", tmp_path)), JOINTS, torque_pairing="previous", time_source="log"
+    )
+    # Sample k (log time +0.05 ms) takes the command of sample k-1 (+0.2 ms the period before).
+    assert np.isnan(log.torque).sum() == 0
+    np.testing.assert_array_equal(log.torque, tau[: N - 1])
+    assert log.samples == N - 1  # sample 0 has no earlier command: a gap at the start
+
+
+def test_time_source_log_uses_receive_times(tmp_path):
+    p = str(make("mcap-cdr", tmp_path))
+    a = read_log(p, JOINTS, time_source="header")
+    b = read_log(p, JOINTS, time_source="log")
+    assert a.signals["time"] == "header stamps" and b.signals["time"] == "log times"
+    assert abs((b.start_time - a.start_time) - 50e-6) < 1e-6
+
+
+def test_measured_effort_only_when_named(tmp_path):
+    t, q, v, tau = run_data()
+    msgs = [m for m in _messages(2) if m[1] != "/effort_controller/commands"]
+    p = tmp_path / "no-command.mcap"
+    write_mcap(p, messages=msgs)
+    with pytest.raises(BadLog, match="measured effort of /joint_states is not used"):
+        read_log(str(p), JOINTS)
+    log = read_log(str(p), JOINTS, torque_topic="/joint_states")
+    np.testing.assert_allclose(log.torque, tau + 3.0)
+    assert any("measured effort" in w for w in log.warnings)
+
+
+def test_ambiguous_positions_list_candidates(tmp_path):
+    msgs = _messages(2)
+    extra = [
+        (ln + 10, "/robot2/joint_states", mt, f) for ln, tp, mt, f in msgs if tp == "/joint_states"
+    ]
+    p = tmp_path / "two.mcap"
+    write_mcap(p, messages=sorted(msgs + extra, key=lambda m: m[0]))
+    with pytest.raises(BadLog) as err:
+        read_log(str(p), JOINTS)
+    text = str(err.value)
+    assert "/robot2/joint_states" in text and "600 messages" in text and "Hz" in text
+    log = read_log(str(p), JOINTS, position_topic="/robot2/joint_states")
+    assert log.signals["position"]["topic"] == "/robot2/joint_states"
+
+
+def test_named_topics_decode_only_those(tmp_path):
+    p = str(make("bag", tmp_path))
+    log = read_log(
+        p, JOINTS, position_topic="/joint_states", torque_topic="/effort_controller/commands"
+    )
+    assert log.samples == N and not any("picked" in w for w in log.warnings)
+    with pytest.raises(BadLog, match="no topic '/nope'"):
+        read_log(p, JOINTS, position_topic="/nope")
+
+
+def test_desired_joint_state_and_controller_state_commands(tmp_path):
+    t, q, v, tau = run_data()
+    base = [m for m in _messages(2) if m[1] != "/effort_controller/commands"]
+    desired = [
+        (ln + 100_000, "/desired_joint_states", mt, {**f, "effort": f["effort"] - 3.0})
+        for ln, tp, mt, f in base
+        if tp == "/joint_states"
+    ]
+    p = tmp_path / "desired.mcap"
+    write_mcap(p, messages=sorted(base + desired, key=lambda m: m[0]))
+    log = read_log(str(p), JOINTS)
+    assert log.signals["torque"]["topic"] == "/desired_joint_states"
+    np.testing.assert_allclose(log.torque, tau, atol=1e-12)
+
+    # control_msgs/JointTrajectoryControllerState, output.effort, CDR in a rosbag2 folder.
+    from rosbags.rosbag2 import Writer
+
+    from tdofdi_cli.logs.messages import CONTROLLER_STATE, typestore
+
+    ts = typestore("cdr")
+    St = ts.types[CONTROLLER_STATE]
+    P = ts.types["trajectory_msgs/msg/JointTrajectoryPoint"]
+    D = ts.types["builtin_interfaces/msg/Duration"]
+    H, Ti = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    z = np.zeros(0)
+
+    def pt(eff):
+        return P(
+            positions=z,
+            velocities=z,
+            accelerations=z,
+            effort=eff,
+            time_from_start=D(sec=0, nanosec=0),
+        )
+
+    d = tmp_path / "ctrl"
+    with Writer(d, version=8) as w:
+        cj = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        cc = w.add_connection("/arm_controller/controller_state", CONTROLLER_STATE, typestore=ts)
+        for ln, tp, mt, f in base:
+            if tp != "/joint_states":
+                continue
+            w.write(cj, ln, ts.serialize_cdr(_ros_msg(ts, mt, f, 2), mt))
+            k = round((f["stamp"] - T0_NS) / 1e6)
+            sec, nsec = divmod(f["stamp"], 10**9)
+            msg = St(
+                header=H(stamp=Ti(sec=sec, nanosec=nsec), frame_id=""),
+                joint_names=["wrist", "shoulder", "elbow"],
+                reference=pt(z),
+                feedback=pt(z),
+                error=pt(z),
+                output=pt(tau[k, [2, 0, 1]]),
+                desired=pt(z),
+                actual=pt(z),
+            )
+            w.write(cc, ln + LATENCY_NS, ts.serialize_cdr(msg, CONTROLLER_STATE))
+    log = read_log(str(d), JOINTS)
+    assert log.signals["torque"]["field"] == "output.effort"
+    assert log.signals["pairing"].startswith("next command by header stamps")
+    np.testing.assert_array_equal(log.torque, tau)
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_fast_path_equals_rosbags_deserialiser(encoding):
+    ros = 2 if encoding == "cdr" else 1
+    ts = _typestore(ros)
+    for _, _, msgtype, f in _messages(ros, n=30):
+        data = (ts.serialize_cdr if ros == 2 else ts.serialize_ros1)(
+            _ros_msg(ts, msgtype, f, ros), msgtype
+        )
+        dec = Decoder(msgtype, encoding)
+        fast, slow = dec.decode(data), dec.decode_slow(data)
+        assert dec.slow_count == 1  # the fast path took the first
+        assert fast.stamp == slow.stamp and fast.names == slow.names
+        for a, b in (
+            (fast.position, slow.position),
+            (fast.velocity, slow.velocity),
+            (fast.effort, slow.effort),
+        ):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_csv_column_mapping(tmp_path, reference):
+    q, tau = reference
+    t = np.arange(N) * T
+    lines = ["stamp_ns;q1;q2;q3;u1;u2;u3"]
+    for k in range(N):
+        lines.append(
+            ";".join([str(int(T0_NS + k * 1e6))] + [repr(float(x)) for x in (*q[k], *tau[k])])
+        )
+    p = tmp_path / "mapped.txt"
+    p.write_text("\n".join(lines) + "\n")
+    log = read_log(str(p), JOINTS, columns="time=stamp_ns,time_unit=ns,pos=q{n},tau=u{n}")
+    assert log.format == "csv-mapped" and log.samples == N
+    np.testing.assert_array_equal(log.position, q)
+    np.testing.assert_allclose(log.time, t, atol=1e-9)
+    from tdofdi_cli.errors import BadOptions
+
+    with pytest.raises(BadOptions):
+        read_log(str(p), JOINTS, columns="pos=q1")
+    with pytest.raises(BadLog, match="no column 'pos.shoulder'"):
+        read_log(str(p), JOINTS)
