@@ -1,0 +1,299 @@
+"""``tdofdi simulate``: a closed-loop run of a simulated robot, with injected faults, as a log."""
+
+from __future__ import annotations
+
+import sys
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+import click
+
+from tdofdi_cli.cli.common import note, output_file, show_progress, warn
+from tdofdi_cli.cli.options import model_options, pop_settings
+
+_FORMATS = ["csv", "mcap", "bag", "rosbag2-sqlite3", "rosbag2-mcap"]
+
+
+def _floats(count: int | None = None):
+    def parse(ctx: click.Context, param: click.Parameter, value: str | None):
+        if value is None:
+            return None
+        try:
+            vals = tuple(float(x) for x in value.split(","))
+        except ValueError:
+            raise click.BadParameter(
+                f"{value!r} is not a comma-separated list of numbers"
+            ) from None
+        if count is not None and len(vals) != count:
+            raise click.BadParameter(f"give {count} comma-separated numbers, not {len(vals)}")
+        return vals
+
+    return parse
+
+
+def _faults(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]):
+    from tdofdi_cli.simulate import FaultSpecError, parse_fault
+
+    try:
+        return tuple(parse_fault(spec) for spec in value)
+    except FaultSpecError as err:
+        raise click.BadParameter(str(err)) from None
+
+
+def _nonneg(ctx: click.Context, param: click.Parameter, value: float | None):
+    if value is not None and value < 0:
+        raise click.BadParameter(f"{value:g} is negative")
+    return value
+
+
+def _positive(ctx: click.Context, param: click.Parameter, value: float | None):
+    if value is not None and value <= 0:
+        raise click.BadParameter(f"{value:g} is not positive")
+    return value
+
+
+@click.command("simulate")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    metavar="OUT",
+    help="Log to write; the format follows the name: *.csv, *.mcap (ROS 2), *.bag "
+    "(ROS 1), or a ROS 2 bag folder with --format.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(_FORMATS),
+    default=None,
+    help="Output format (default: from the name of OUT).",
+)
+@click.option(
+    "--fault",
+    "faults",
+    multiple=True,
+    callback=_faults,
+    metavar="SPEC",
+    help="Inject a fault, KIND:JOINT:MODE[=VALUE]@START[-END] (repeatable); JOINT a "
+    "name or 1-based index, times in s after the first sample. sensor: bias=RAD, "
+    "drift=RAD/S, freeze; actuator: null, scale=FACTOR, offset=NM.",
+)
+@click.option(
+    "--truth",
+    default=None,
+    metavar="FILE.json",
+    help="Write the injected faults (joint, type, onset_offset, ...) as JSON.",
+)
+@click.option("--force", is_flag=True, help="Overwrite existing output files.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the noise.")
+@model_options
+@click.option(
+    "--q0",
+    callback=_floats(),
+    default=None,
+    metavar="Q[,Q...]",
+    help="Start configuration, rad, one per joint. Default: the paper's "
+    "[pi/2, -2pi/3, pi/6, -pi/2, pi/2, 0] for 6 joints.",
+)
+@click.option(
+    "--dq",
+    callback=_floats(),
+    default=None,
+    metavar="D[,D...]",
+    help="Motion, rad, one per joint. Default: the paper's [pi/4, pi/4, -pi/4, 0, -pi/2, pi/2].",
+)
+@click.option(
+    "--duration",
+    type=float,
+    callback=_positive,
+    default=None,
+    help="Motion time of the quintic trajectory, s. Default: 5 (the paper).",
+)
+@click.option(
+    "--hold",
+    type=float,
+    callback=_nonneg,
+    default=None,
+    help="Time at rest at the goal after the motion, s. Default: 0.",
+)
+@click.option(
+    "--sample-time",
+    type=float,
+    callback=_positive,
+    default=None,
+    metavar="T",
+    help="Controller and log period, s. Default: 0.001.",
+)
+@click.option(
+    "--natural-frequency",
+    type=float,
+    callback=_positive,
+    default=None,
+    help="Closed-loop natural frequency w_n of the computed-torque PD, rad/s "
+    "(Kp = w_n^2, Kd = 2 zeta w_n). Default: 25.",
+)
+@click.option(
+    "--damping-ratio",
+    type=float,
+    callback=_positive,
+    default=None,
+    help="Damping ratio zeta of the PD. Default: 1 (critical).",
+)
+@click.option(
+    "--payload-mass",
+    type=float,
+    callback=_nonneg,
+    default=None,
+    help="Payload on the last link that the nominal model lacks, kg. Default: 1.",
+)
+@click.option(
+    "--payload-com",
+    callback=_floats(3),
+    default=None,
+    metavar="X,Y,Z",
+    help="Payload centre of mass in the last frame (the flange), m. Default: 0,0,0.1.",
+)
+@click.option(
+    "--friction/--no-friction",
+    default=None,
+    help="Joint friction of the true robot: viscous plus smoothed Coulomb, from the "
+    "URDF's <dynamics damping friction> (default: on).",
+)
+@click.option(
+    "--armature-error",
+    type=float,
+    default=None,
+    help="Relative error of the true reflected rotor inertia (0.1: 10% more). Default: 0.",
+)
+@click.option(
+    "--encoder-resolution",
+    type=float,
+    callback=_nonneg,
+    default=None,
+    help="Quantisation of the position readings at the joint, rad (0: none). Default: 1e-6.",
+)
+@click.option(
+    "--position-noise",
+    type=float,
+    callback=_nonneg,
+    default=None,
+    help="Standard deviation of white position noise, rad. Default: 0.",
+)
+@click.option(
+    "--torque-noise",
+    type=float,
+    callback=_nonneg,
+    default=None,
+    help="Standard deviation of white noise on the delivered torque, N m. Default: 0.05.",
+)
+@click.option(
+    "--log-velocity",
+    is_flag=True,
+    default=None,
+    help="Also log velocities (a drive's estimate: true velocity plus noise).",
+)
+@click.option(
+    "--velocity-noise",
+    type=float,
+    callback=_nonneg,
+    default=None,
+    help="Standard deviation of the logged velocities' noise, rad/s. Default: 0.001.",
+)
+@click.option(
+    "--ideal",
+    is_flag=True,
+    help="True robot = nominal model: no payload, friction, noise or quantisation "
+    "(options given explicitly still apply).",
+)
+@click.option(
+    "--start-time",
+    type=float,
+    callback=_nonneg,
+    default=None,
+    help="Log time of the first sample, s since the epoch. Default: 0 for CSV, "
+    "1.7e9 (2023-11-14) for MCAP and bags.",
+)
+def command(
+    output: str,
+    fmt: str | None,
+    faults: tuple,
+    truth: str | None,
+    force: bool,
+    seed: int,
+    ideal: bool,
+    start_time: float | None,
+    **kwargs: Any,
+) -> None:
+    """Simulate a robot arm under computed-torque control and write the log to OUT.
+
+    The true robot differs from the nominal model (a payload, joint friction), its encoders
+    quantise the positions, its actuators add torque noise; injected faults corrupt position
+    readings (sensor) or delivered torques (actuator). The log holds the measured positions and
+    the commanded torques, like a real controller's recording. Runs are deterministic for a
+    given --seed.
+
+    \b
+    Example (the paper's sensor fault):
+      tdofdi simulate -o drift.mcap --fault sensor:5:drift=0.1@2.0 --truth drift.json
+    """
+    from tdofdi_cli.simulate import SimConfig, simulate
+    from tdofdi_cli.writers import DEFAULT_BAG_START, format_for, write_log
+
+    settings = pop_settings(kwargs)
+    fmt = format_for(output, fmt)
+    _refuse_existing(output, force)
+    if truth is not None:
+        _refuse_existing(truth, force)
+    given = {k: v for k, v in kwargs.items() if v is not None}
+    if settings.sample_time is not None:
+        given["sample_time"] = settings.sample_time
+    if start_time is None:
+        start_time = 0.0 if fmt == "csv" else DEFAULT_BAG_START
+    base = SimConfig.ideal if ideal else SimConfig
+    config = base(
+        robot=settings.robot,
+        urdf=settings.urdf,
+        joints=settings.joints,
+        faults=faults,
+        seed=seed,
+        start_time=start_time,
+        **given,
+    )
+    model = settings.load_model()
+    with ExitStack() as stack:
+        result = simulate(config, model=model, progress=_progress(stack))
+    for w in result.warnings:
+        warn(w)
+    write_log(result, output, fmt, overwrite=force)
+    if truth is not None:
+        with output_file(truth, force=force) as fh:
+            fh.write(result.truth_json())
+    note(
+        f"wrote {output} ({fmt}, {result.samples} samples at {result.sample_time:g} s, "
+        f"{len(result.faults)} fault{'s' if len(result.faults) != 1 else ''})"
+    )
+
+
+def _refuse_existing(path: str, force: bool) -> None:
+    from tdofdi_cli.errors import BadOptions
+
+    if not force and (Path(path).exists() or Path(path).is_symlink()):
+        raise BadOptions(f"{path} exists; use --force to overwrite it")
+
+
+def _progress(stack: ExitStack):
+    """A progress callback drawing a bar on stderr, on a terminal only (never under -q)."""
+    if not show_progress():
+        return None
+    state: dict[str, Any] = {"bar": None, "done": 0}
+
+    def update(done: int, total: int) -> None:
+        if state["bar"] is None:
+            state["bar"] = stack.enter_context(
+                click.progressbar(length=total, label="simulating", file=sys.stderr)
+            )
+        state["bar"].update(done - state["done"])
+        state["done"] = done
+
+    return update
