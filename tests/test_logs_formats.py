@@ -114,7 +114,7 @@ def write_mcap(path, encoding: str = "cdr", messages=None) -> None:
     ts = _typestore(ros)
     msgs = messages if messages is not None else _messages(ros)
     with open(path, "wb") as fh:
-        w = Writer(fh)
+        w = Writer(fh, chunk_size=4096)  # small chunks: truncation loses little
         w.start(profile="ros2" if ros == 2 else "ros1", library="tests")
         chans = {}
         for _, topic, msgtype, _f in msgs:

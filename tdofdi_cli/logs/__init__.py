@@ -82,7 +82,7 @@ def _damage_dict(tlog) -> dict[str, Any]:
         "damaged": d.damaged,
         "error": d.error,
         "bytes_total": d.bytes_total,
-        "bytes_read": d.bytes_read if d.damaged else d.bytes_total,
+        "bytes_read": (d.bytes_read or None) if d.damaged else d.bytes_total,
         "messages_read": got,
         "messages_lost": lost,
     }

@@ -69,7 +69,12 @@ def _fields(header: bytes) -> dict[str, bytes]:
     return out
 
 
-def _records(buf, start: int, end: int) -> Iterator[tuple[dict[str, bytes], bytes, int]]:
+def _records(
+    buf, start: int, end: int, partial: bool = False
+) -> Iterator[tuple[dict[str, bytes], bytes, int]]:
+    """Records of a ROS 1 bag between ``start`` and ``end``. With ``partial``, a record cut
+    off at ``end`` is yielded with the data that is there (an uncompressed chunk at the end
+    of a truncated bag still holds whole messages) and then ValueError is raised."""
     o = start
     while o < end:
         if o + 4 > end:
@@ -81,6 +86,8 @@ def _records(buf, start: int, end: int) -> Iterator[tuple[dict[str, bytes], byte
         (dl,) = struct.unpack_from("<I", buf, o + 4 + hl)
         d0 = o + 8 + hl
         if d0 + dl > end:
+            if partial:
+                yield _fields(header), buf[d0:end], -1
             raise ValueError("record data cut off")
         yield _fields(header), buf[d0 : d0 + dl], d0 + dl
         o = d0 + dl
@@ -107,10 +114,20 @@ def _bag1_walk(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
     seen: set[int] = set()
     damage.error = "no index (the recording was cut off or the file is damaged)"
     try:
-        for fields, data, end in _records(buf, len(_ROS1_MAGIC), len(buf)):
+        for fields, data, end in _records(buf, len(_ROS1_MAGIC), len(buf), partial=True):
             op = fields.get("op", b"\x00")[:1]
             if op == b"\x05":  # chunk
                 comp = fields.get("compression", b"none")
+                if end < 0:  # cut off: only an uncompressed chunk can be read in part
+                    if comp == b"none":
+                        inner = bytes(data)
+                        try:
+                            for f2, d2, _ in _records(inner, 0, len(inner)):
+                                yield from _bag1_item(f2, d2, seen)
+                        except ValueError:
+                            pass
+                        damage.bytes_read = len(buf)
+                    continue
                 if comp == b"none":
                     inner = bytes(data)
                 elif comp == b"bz2":
@@ -122,7 +139,7 @@ def _bag1_walk(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
                 for f2, d2, _ in _records(inner, 0, len(inner)):
                     yield from _bag1_item(f2, d2, seen)
                 damage.bytes_read = end
-            else:
+            elif end >= 0:
                 yield from _bag1_item(fields, data, seen)
                 damage.bytes_read = end
     except Exception as err:

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.timebase import median_step
 from tdofdi_cli.logs.types import JointLog
 
 # A logger that reads the same robot state twice repeats it once or a few times in a row.
@@ -117,14 +118,6 @@ def _fit_period(t: np.ndarray, g: np.ndarray) -> float:
     return float(gc @ (t - t.mean()) / denom)
 
 
-def _median_step(t: np.ndarray) -> float:
-    steps = np.diff(t)
-    steps = steps[steps > 0]
-    if steps.size == 0:
-        raise BadLog("cannot estimate the sample time: the timestamps never increase")
-    return float(np.median(steps))
-
-
 def _velocity_steps(
     q: np.ndarray, v: np.ndarray, T: float, moving_step: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -203,13 +196,14 @@ def condition(
     dup_stamp[1:] = np.diff(t) == 0
     resolution = _position_resolution(q)
     moving_step = _MOVING_RESOLUTIONS * resolution
-    T_guess = float(sample_time) if sample_time is not None else _median_step(t)
+    T_guess = float(sample_time) if sample_time is not None else median_step(t)
     dup_pos = _repeat_mask(q, v, T_guess, moving_step) & ~dup_stamp
-    defects["repeated_stamps"] = int(dup_stamp.sum())
+    defects["repeated_stamps"] = int(defects.get("repeated_stamps", 0)) + int(dup_stamp.sum())
     defects["repeated_positions"] = int(dup_pos.sum())
-    if dup_stamp.any():
+    if defects["repeated_stamps"]:
         warnings.append(
-            f"{int(dup_stamp.sum())} samples repeat the timestamp of the sample before: dropped"
+            f"{defects['repeated_stamps']} samples repeat the timestamp of the sample before: "
+            "dropped"
         )
     if dup_pos.any():
         warnings.append(
@@ -229,7 +223,7 @@ def condition(
         raise BadLog(f"{path}: {len(t)} usable samples; the observer needs at least {_MIN_SAMPLES}")
 
     # 4. Sample time: median step, then the fit below.
-    T = float(sample_time) if sample_time is not None else _median_step(t)
+    T = float(sample_time) if sample_time is not None else median_step(t)
     steps_t = np.diff(t) / T
     frac = np.abs(steps_t - np.rint(steps_t))
     clean = bool(np.percentile(frac, _CLEAN_QUANTILE) < CLEAN_CLOCK)

@@ -33,8 +33,9 @@ def mcap_stream(fh, damage: Damage) -> Iterator[tuple[str, Any]]:
     reader = StreamReader(fh, skip_magic=False, emit_chunks=False)
     try:
         for rec in reader.records:
+            # Position after the last whole record (a chunk is read whole before its messages).
+            damage.bytes_read = fh.tell()
             if isinstance(rec, Message):
-                damage.bytes_read = fh.tell()
                 yield "message", (rec.channel_id, rec.log_time, rec.data)
             elif isinstance(rec, McapChannel):
                 schema = schemas.get(rec.schema_id)

@@ -433,10 +433,20 @@ def build_samples(
     if not np.isfinite(v).any():
         v = None
     tp_ns, p_header = _times(pos, time_source)
+    log_ns = pos.times.array()[:, 0]
+    # A message repeating the stamp of the one before is the same sample published twice:
+    # dropped before pairing, so that it does not take the command of the sample it repeats.
+    rep = np.zeros(len(tp_ns), dtype=bool)
+    rep[1:] = tp_ns[1:] == tp_ns[:-1]
+    n_rep = int(rep.sum())
+    if n_rep:
+        keep = ~rep
+        q, tp_ns, log_ns = q[keep], tp_ns[keep], log_ns[keep]
+        v = v[keep] if v is not None else None
     if time_source == "header" and not p_header:
         warnings.append(f"{pos.channel.topic} has no header stamps: its log times are used")
     if tq is pos:
-        u = pos.eff.array(cols)
+        u = pos.eff.array(cols)[~rep]
         pairing = "same message"
         missing = 0
     else:
@@ -444,7 +454,7 @@ def build_samples(
         if p_header and c_header:
             tp_pair, basis = tp_ns, "header stamps"
         else:
-            tp_pair = pos.times.array()[:, 0]
+            tp_pair = log_ns
             tc_ns = tq.times.array()[:, 0]
             basis = "log times"
         order = np.argsort(tc_ns, kind="stable")
@@ -475,6 +485,7 @@ def build_samples(
     t_rel = (tp_ns - t0).astype(float) * 1e-9
     raw = RawSamples(time=t_rel, t0=t0 * 1e-9, position=q, torque=u, velocity=v, warnings=warnings)
     raw.defects["missing_commands"] = missing
+    raw.defects["repeated_stamps"] = n_rep
     raw.signals = {
         "position": {"topic": pos.channel.topic, "type": pos.msgtype},
         "torque": {
@@ -504,11 +515,11 @@ def damage_warning(topics: dict[str, TopicData], damage: Damage) -> str | None:
     if not damage.damaged:
         return None
     got = sum(td.count for td in topics.values())
-    lost = damage.bytes_total - damage.bytes_read
-    text = (
-        f"file damaged ({damage.error}): read {got} messages from the first "
-        f"{damage.bytes_read} of {damage.bytes_total} bytes; the rest ({lost} bytes"
-    )
+    text = f"file damaged ({damage.error}): read {got} messages"
+    lost = []
+    if damage.bytes_read:
+        text += f" from the first {damage.bytes_read} of {damage.bytes_total} bytes"
+        lost.append(f"{damage.bytes_total - damage.bytes_read} bytes")
     if damage.expected_messages is not None and damage.expected_messages > got:
-        text += f", {damage.expected_messages - got} messages by the file's index"
-    return text + ") is lost"
+        lost.append(f"{damage.expected_messages - got} messages by the file's index")
+    return text + (f"; the rest ({', '.join(lost)}) is lost" if lost else "; the rest is lost")

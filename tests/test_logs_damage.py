@@ -1,0 +1,102 @@
+"""Truncated, damaged and foreign files: read what can be read, exit 2 only when nothing is."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from tdofdi_cli.cli.main import cli
+from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs import read_log
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_logs_formats import JOINTS, N, make  # noqa: E402
+
+ARGS = ["--joints", ",".join(JOINTS)]
+
+
+def _cut(src: Path, dst: Path, frac: float) -> Path:
+    data = src.read_bytes()
+    dst.write_bytes(data[: int(len(data) * frac)])
+    return dst
+
+
+@pytest.mark.parametrize("fmt", ["mcap-cdr", "bag"])
+def test_truncated_file_reads_what_is_there(fmt, tmp_path):
+    p = make(fmt, tmp_path)
+    cut = _cut(p, tmp_path / ("cut" + p.suffix), 0.6)
+    log = read_log(str(cut), JOINTS)
+    assert 0.3 * N < log.samples < N
+    assert log.defects["damage"]["damaged"]
+    assert any(w.startswith("file damaged") and "lost" in w for w in log.warnings)
+    res = CliRunner().invoke(
+        cli, ["inspect", str(cut), *ARGS, "--format", "json"], catch_exceptions=False
+    )
+    assert res.exit_code == 0
+    rep = json.loads(res.stdout)
+    assert rep["damage"]["damaged"] and rep["usable"]
+
+
+def test_damaged_bytes_in_the_middle(tmp_path):
+    for fmt in ("mcap-cdr", "bag"):
+        p = make(fmt, tmp_path)
+        b = bytearray(p.read_bytes())
+        i = len(b) // 2
+        b[i : i + 3000] = np.random.default_rng(1).integers(0, 256, 3000, dtype=np.uint8).tobytes()
+        bad = tmp_path / f"bad-{fmt}{p.suffix}"
+        bad.write_bytes(bytes(b))
+        log = read_log(str(bad), JOINTS)
+        assert log.defects["damage"]["damaged"] and 0 < log.samples < N
+
+
+def test_truncated_rosbag2_sqlite(tmp_path):
+    d = make("rosbag2-sqlite3", tmp_path)
+    db = next(d.glob("*.db3"))
+    _cut(db, db, 0.5)
+    try:
+        log = read_log(str(d), JOINTS)
+    except BadLog as err:  # sqlite may refuse a cut file entirely: then one clean message
+        assert "damaged" in str(err) or "malformed" in str(err) or "nothing usable" in str(err)
+    else:
+        assert log.defects["damage"]["damaged"] or log.samples <= N
+
+
+@pytest.mark.parametrize("what", ["random", "cut-header", "empty", "zip", "folder"])
+def test_nothing_usable_exits_2_without_traceback(what, tmp_path):
+    if what == "random":
+        p = tmp_path / "noise.mcap"
+        p.write_bytes(os.urandom(20000))
+    elif what == "cut-header":
+        p = _cut(make("mcap-cdr", tmp_path), tmp_path / "head.mcap", 0.01)
+    elif what == "empty":
+        p = tmp_path / "empty.bag"
+        p.write_bytes(b"")
+    elif what == "zip":
+        p = tmp_path / "log.csv"
+        p.write_bytes(b"PK\x03\x04" + os.urandom(500))
+    else:
+        p = tmp_path / "dir"
+        p.mkdir()
+    for cmd in (["inspect", *ARGS], ["residuals"]):  # residuals: the built-in model
+        res = CliRunner().invoke(cli, [*cmd, str(p)], catch_exceptions=False)
+        assert res.exit_code == 2, (cmd, res.output)
+        assert "Traceback" not in res.output
+        assert res.stderr.startswith("tdofdi: error:")
+        if what in ("random", "zip", "folder"):
+            assert "expected a CSV text log, an MCAP file" in res.stderr
+
+
+def test_cut_off_bag_header_only(tmp_path):
+    p = make("bag", tmp_path)
+    cut = tmp_path / "tiny.bag"
+    cut.write_bytes(p.read_bytes()[:40])
+    with pytest.raises(BadLog, match="nothing usable"):
+        read_log(str(cut), JOINTS)
+    shutil.rmtree(tmp_path / "r2", ignore_errors=True)

@@ -1,0 +1,86 @@
+"""The real Franka Panda log (../shared/real): jitter, repeats and skips found; residuals healthy.
+
+Figures (measured on this log): 20,544 rows; 1,235 repeated samples dropped; 1,564 skips
+(1,669 samples) and 4 gaps placed from the logged velocities; max |r_tau| of joints 1-4 about
+40-80 N m (the 6-digit position quantisation floor) against 14,000-36,000 N m with a naive
+constant-T reading.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tdofdi_cli.logs import JointLog, read_log
+
+REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "real"
+if not (REAL / "panda_excitation.csv").is_file():
+    REAL = Path("/work/shared/real")
+LOG = REAL / "panda_excitation.csv"
+URDF = REAL / "panda.urdf"
+JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+
+pytestmark = pytest.mark.skipif(not LOG.is_file(), reason="the real Panda log is not here")
+
+
+@pytest.fixture(scope="module")
+def handled():
+    return read_log(str(LOG), JOINTS)
+
+
+@pytest.fixture(scope="module")
+def model():
+    from tdofdi_cli.model import NominalModel
+
+    return NominalModel.load(urdf=str(URDF), joints=JOINTS)
+
+
+def _torque_residuals(log, model) -> np.ndarray:
+    from tdofdi_cli.observer import ObserverConfig, compute_residuals
+
+    r = compute_residuals(log, model, ObserverConfig()).torque
+    return np.abs(r[np.isfinite(r).all(axis=1)])
+
+
+def test_defects_found(handled):
+    d = handled.defects
+    assert d["rows"] == 20544
+    assert not d["jitter"]["clean_clock"] and d["jitter"]["step_max_ms"] > 8
+    assert 1000 < d["repeated_positions"] < 1300
+    assert d["placement"] == "velocities"
+    assert 1400 < d["skips"] < 1700
+    assert abs(handled.sample_time - 1e-3) < 1e-6
+    text = " ".join(handled.warnings)
+    assert "jitter" in text and "repeat" in text and "skipped" in text
+
+
+def test_residuals_stay_healthy(handled, model):
+    a = _torque_residuals(handled, model)
+    assert len(a) > 0.7 * handled.samples
+    # The healthy level: the 99.9th percentile; no spike may stand far above it.
+    p999 = np.percentile(a, 99.9, axis=0)
+    assert (a.max(axis=0) <= 3 * p999 + 1.0).all()
+    assert a[:, :4].max() < 150  # N m; the naive reading reaches tens of thousands
+
+
+def test_naive_reading_is_not_healthy(handled, model):
+    """The same rows on a constant-T grid, nothing dropped: spikes of thousands of N m."""
+    import pandas as pd
+
+    f = pd.read_csv(LOG)
+    n = len(f)
+    naive = JointLog(
+        path=str(LOG),
+        format="csv",
+        joints=JOINTS,
+        time=np.arange(n) * 1e-3,
+        start_time=0.0,
+        position=f[[f"pos.{j}" for j in JOINTS]].to_numpy(),
+        torque=f[[f"tau.{j}" for j in JOINTS]].to_numpy(),
+        sample_time=1e-3,
+        grid=np.arange(n),
+    )
+    a = _torque_residuals(naive, model)
+    assert a[:, :4].max() > 5000
