@@ -365,3 +365,43 @@ def test_sensor_fault_reaches_the_controller(nominal):
     faulty = simulate(cfg.replace(faults=("sensor:5:bias=0.001@0.5",)), model=nominal)
     np.testing.assert_array_equal(faulty.torque_command[:500], healthy.torque_command[:500])
     assert np.abs(faulty.torque_command[500, 4] - healthy.torque_command[500, 4]) > 0.05
+
+
+_TWO_LINK = """<?xml version="1.0"?>
+<robot name="two">
+  <link name="base"/>
+  <joint name="a" type="continuous"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <dynamics damping="0.5" friction="0.3"/></joint>
+  <link name="l1"><inertial><origin xyz="0.2 0 0"/><mass value="2"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial></link>
+  <joint name="b" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.4 0 0" rpy="1.5708 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="50" velocity="3"/></joint>
+  <link name="l2"><inertial><origin xyz="0.15 0 0"/><mass value="1"/>
+    <inertia ixx="0.005" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+</robot>
+"""
+
+
+def test_urdf_with_a_continuous_joint(tmp_path):
+    """Continuous joints are integrated as angles (beyond pi here); other robots work by URDF."""
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(_TWO_LINK)
+    cfg = SimConfig(
+        urdf=str(urdf),
+        joints=("b", "a"),
+        q0=(0.1, 3.0),
+        dq=(0.5, 1.0),
+        duration=1.0,
+        hold=0.2,
+        payload_mass=0.2,
+        torque_noise=0.0,
+        faults=("sensor:a:bias=0.01@0.5",),
+    )
+    result = simulate(cfg)
+    assert result.joints == ("b", "a")
+    assert np.abs(result.q_true - result.q_desired).max() < 0.02
+    assert result.q_true[-1, 1] > np.pi  # past the (cos, sin) wrap-around
+    dev = result.q_measured - _quantised(result.q_true)
+    np.testing.assert_allclose(dev[500:, 1], 0.01, atol=1e-12)
+    assert np.all(dev[:, 0] == 0)

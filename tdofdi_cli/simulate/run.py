@@ -234,7 +234,8 @@ def default_trajectory(model: NominalModel) -> tuple[np.ndarray, np.ndarray]:
         return np.array(PAPER_Q0), np.array(PAPER_DQ)
     lo, hi = joint_limits(model)
     finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo) & (hi - lo < 1e6)
-    q0 = np.where(finite, 0.5 * (lo + hi), 0.0)
+    lo, hi = np.where(finite, lo, 0.0), np.where(finite, hi, 0.0)
+    q0 = 0.5 * (lo + hi)
     step = np.where(finite, np.minimum(np.pi / 4, 0.25 * (hi - lo)), np.pi / 4)
     sign = np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
     return q0, sign * step
