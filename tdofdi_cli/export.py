@@ -1,13 +1,40 @@
-"""Residual export: the residual CSV of INTERFACE.md."""
+"""Residual export: the residual CSV of INTERFACE.md, and MCAP for Foxglove and PlotJuggler.
+
+The MCAP file (:func:`write_residuals_mcap`) has JSON-encoded messages on three channels, each
+with a JSON schema, and a summary section (statistics, channel and chunk indexes), so that
+Foxglove and PlotJuggler open it directly. Log time = publish time = the sample's log time in
+nanoseconds (the log's own time base: ``start_time`` + seconds after the first sample).
+
+- ``/tdofdi/residuals`` (schema ``tdofdi.Residuals``): one message per sample that has a
+  residual (warm-up and gap samples have none and are skipped), fields
+  ``{"time": s, "r_pos": {joint: rad}, "r_tau": {joint: N m}}`` (and ``"f_tau"``, the
+  filtered torque residual detection also watches, N m, when the thresholds cover it; null
+  while its window fills), plus ``"over": {"r_pos": {...}, ...}`` (each component over its
+  bound, > 1 is a crossing) when thresholds are known: one plot of ``over`` shows every joint
+  against the same line at 1.
+- ``/tdofdi/thresholds`` (``tdofdi.Thresholds``): ``{"lower": {...}, "upper": {...}}`` in the
+  same layout, at the first and the last sample (a viewer draws the flat line between them).
+- ``/tdofdi/events`` (``tdofdi.Event``): one message per detected fault and alarm, at its
+  onset, with the report's fields and ``"kind": "fault" | "alarm"``.
+
+The detection report itself is stored too, as the ``report`` entry of the MCAP metadata
+record ``tdofdi``.
+"""
 
 from __future__ import annotations
 
 import io
-from typing import IO
+import json
+from typing import IO, Any
 
 import numpy as np
 
+from tdofdi_cli import __version__
 from tdofdi_cli.observer import Residuals
+
+RESIDUALS_TOPIC = "/tdofdi/residuals"
+THRESHOLDS_TOPIC = "/tdofdi/thresholds"
+EVENTS_TOPIC = "/tdofdi/events"
 
 
 def residuals_csv_text(res: Residuals) -> str:
@@ -30,3 +57,200 @@ def write_residuals_csv(res: Residuals, out: IO[str]) -> None:
 def residual_rows(res: Residuals) -> np.ndarray:
     """Indices of samples that have a residual."""
     return np.flatnonzero(res.valid)
+
+
+def export_format(path: str) -> str:
+    """``mcap`` for a ``.mcap`` path, ``csv`` otherwise."""
+    return "mcap" if path.lower().endswith(".mcap") else "csv"
+
+
+# -- MCAP ----------------------------------------------------------------------------------
+# Prefix of a monitored component -> (what it is, unit).
+GROUPS = {
+    "r_pos": ("position residual", "rad"),
+    "r_tau": ("torque residual", "N m"),
+    "f_tau": ("filtered torque residual", "N m"),
+}
+
+
+def monitored(res: Residuals, thresholds: Any | None = None) -> tuple[list[str], np.ndarray]:
+    """Names and values (N, g n) of what the thresholds bound: the residuals, plus the
+    filtered torque channel of :mod:`tdofdi_cli.detect` when the thresholds cover one."""
+    n = len(res.joints)
+    if thresholds is not None and len(thresholds.components) > 2 * n:
+        from tdofdi_cli.detect import statistic_names, statistics
+
+        return statistic_names(res), statistics(res)
+    return res.names, res.values
+
+
+def groups(names: list[str]) -> list[str]:
+    """The component prefixes in ``names`` (r_pos, r_tau, ...), in order."""
+    return list(dict.fromkeys(c.split(".", 1)[0] for c in names))
+
+
+def _per_joint(joints: tuple[str, ...], unit: str, what: str) -> dict[str, Any]:
+    return {
+        "type": "object",
+        "description": f"{what}, {unit}, per joint",
+        "properties": {j: {"type": "number", "description": f"{j}, {unit}"} for j in joints},
+    }
+
+
+def _components(
+    joints: tuple[str, ...], prefixes: list[str], what: str, unitless: bool = False
+) -> dict:
+    return {
+        "type": "object",
+        "properties": {
+            g: _per_joint(joints, "1" if unitless else GROUPS.get(g, (g, ""))[1], f"{what} {g}")
+            for g in prefixes
+        },
+    }
+
+
+def residual_schemas(joints: tuple[str, ...], prefixes: list[str]) -> dict[str, dict[str, Any]]:
+    """The JSON schema of each channel's messages, by topic."""
+    residuals = _components(joints, prefixes, "value of")
+    residuals["title"] = "tdofdi.Residuals"
+    residuals["description"] = "The decoupled residual vector (31) at one sample"
+    residuals["properties"] = {
+        "time": {"type": "number", "description": "log time of the sample, s"},
+        **residuals["properties"],
+        "over": _components(joints, prefixes, "over its bound (>1: crossing):", unitless=True),
+    }
+    bound = {
+        "type": "object",
+        "title": "tdofdi.Thresholds",
+        "description": "Calibrated lower and upper bounds of every residual component",
+        "properties": {
+            "lower": _components(joints, prefixes, "lower bound of"),
+            "upper": _components(joints, prefixes, "upper bound of"),
+        },
+    }
+    event = {
+        "type": "object",
+        "title": "tdofdi.Event",
+        "description": "A detected fault (primary) or alarm (a consequence on another joint)",
+        "properties": {
+            "kind": {"type": "string", "enum": ["fault", "alarm"]},
+            "joint": {"type": "string"},
+            "type": {"type": "string", "enum": ["sensor", "actuator"]},
+            "onset_time": {"type": "number", "description": "log time, s"},
+            "onset_offset": {"type": "number", "description": "s after the first sample"},
+            "size": {"type": "number", "description": "estimated fault size, in unit"},
+            "unit": {"type": "string"},
+            "components": {"type": "array", "items": {"type": "string"}},
+            "caused_by": {"type": "string"},
+        },
+    }
+    return {RESIDUALS_TOPIC: residuals, THRESHOLDS_TOPIC: bound, EVENTS_TOPIC: event}
+
+
+def _split(
+    values: np.ndarray, joints: tuple[str, ...], prefixes: list[str]
+) -> dict[str, dict[str, float]]:
+    """{prefix: {joint: value}}; a NaN (no value yet, e.g. while the filter's window fills)
+    is left out, which viewers show as a gap."""
+    n = len(joints)
+    return {
+        g: {
+            j: float(values[gi * n + i])
+            for i, j in enumerate(joints)
+            if np.isfinite(values[gi * n + i])
+        }
+        for gi, g in enumerate(prefixes)
+    }
+
+
+def _ns(seconds: float) -> int:
+    return max(0, int(round(seconds * 1e9)))
+
+
+def write_residuals_mcap(
+    res: Residuals,
+    out: IO[bytes],
+    thresholds: Any | None = None,
+    report: dict[str, Any] | None = None,
+) -> dict[str, int]:
+    """Write the residuals (and thresholds and events, when given) as MCAP to ``out``.
+
+    ``thresholds`` is a :class:`~tdofdi_cli.thresholds.Thresholds`, ``report`` a detection
+    report (its faults and alarms become ``/tdofdi/events``). Times before the log time 0
+    (negative start times) are clipped to 0, which MCAP cannot represent. Returns the number
+    of messages per topic.
+    """
+    from mcap.writer import Writer
+
+    joints = tuple(res.joints)
+    names, values = monitored(res, thresholds)
+    prefixes = groups(names)
+    writer = Writer(out)
+    writer.start(profile="", library=f"tdofdi {__version__}")
+    schemas = residual_schemas(joints, prefixes)
+    topics = [RESIDUALS_TOPIC]
+    if thresholds is not None:
+        topics.append(THRESHOLDS_TOPIC)
+    if report is not None:
+        topics.append(EVENTS_TOPIC)
+    channel: dict[str, int] = {}
+    for topic in topics:
+        schema = schemas[topic]
+        sid = writer.register_schema(
+            name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode()
+        )
+        channel[topic] = writer.register_channel(
+            topic=topic, message_encoding="json", schema_id=sid
+        )
+    counts = dict.fromkeys(topics, 0)
+
+    def put(topic: str, t: float, message: dict[str, Any]) -> None:
+        ns = _ns(t)
+        writer.add_message(
+            channel[topic],
+            log_time=ns,
+            publish_time=ns,
+            data=json.dumps(message, allow_nan=False).encode(),
+            sequence=counts[topic],
+        )
+        counts[topic] += 1
+
+    times = res.start_time + res.time
+    rows = residual_rows(res)
+    over = None if thresholds is None else thresholds.normalised(values)
+    events = []
+    if report is not None:
+        events = [("fault", f) for f in report.get("faults", [])]
+        events += [("alarm", a) for a in report.get("alarms", [])]
+        events.sort(key=lambda e: e[1]["onset_time"])
+    ev = 0
+    # Messages in log-time order: events interleaved with the residual samples.
+    for k in rows:
+        t = float(times[k])
+        while ev < len(events) and events[ev][1]["onset_time"] <= t:
+            kind, e = events[ev]
+            put(EVENTS_TOPIC, e["onset_time"], {"kind": kind, **e})
+            ev += 1
+        if thresholds is not None and (k == rows[0] or k == rows[-1]):
+            put(
+                THRESHOLDS_TOPIC,
+                t,
+                {
+                    "lower": _split(thresholds.lower, joints, prefixes),
+                    "upper": _split(thresholds.upper, joints, prefixes),
+                },
+            )
+        msg: dict[str, Any] = {"time": t, **_split(values[k], joints, prefixes)}
+        if over is not None:
+            msg["over"] = _split(over[k], joints, prefixes)
+        put(RESIDUALS_TOPIC, t, msg)
+    for kind, e in events[ev:]:
+        put(EVENTS_TOPIC, e["onset_time"], {"kind": kind, **e})
+    meta = {"joints": ",".join(joints), "sample_time": repr(float(res.sample_time))}
+    if report is not None:
+        meta["report"] = json.dumps(report, allow_nan=False)
+        meta["log"] = str(report.get("log", ""))
+        meta["status"] = str(report.get("status", ""))
+    writer.add_metadata("tdofdi", meta)
+    writer.finish()
+    return counts

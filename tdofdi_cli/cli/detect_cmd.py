@@ -6,8 +6,45 @@ import sys
 
 import click
 
-from tdofdi_cli.cli.common import progress
+from tdofdi_cli.cli.common import output_file, progress
 from tdofdi_cli.cli.options import all_observer_options, pop_settings
+
+# The report formats of detect and demo (tdofdi_cli.report renders them).
+format_option = click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["table", "json", "jsonl", "csv"]),
+    default=None,
+    help="Report format: table (for people; one row per joint), json (one array), jsonl (one "
+    "object per log and line), csv (one row per fault). Default: table on a terminal, jsonl "
+    "otherwise.",
+)
+
+
+def per_log_path(template: str | None, paths: list[str], option: str) -> dict[str, str]:
+    """The file each log's ``option`` output goes to: ``{stem}`` in ``template`` becomes the
+    log's file name without its extension (``stdin`` for -). Without ``{stem}``, one log only."""
+    from pathlib import Path
+
+    from tdofdi_cli.errors import BadOptions
+
+    if template is None:
+        return {}
+    if "{stem}" not in template:
+        if len(paths) > 1:
+            raise BadOptions(
+                f"{option} {template} with {len(paths)} logs: put {{stem}} in the file name "
+                f"(e.g. {option} '{{stem}}{Path(template).suffix}') to write one file per log"
+            )
+        return {paths[0]: template}
+    out: dict[str, str] = {}
+    for p in paths:
+        stem = "stdin" if p == "-" else Path(p).name.split(".")[0]
+        target = template.replace("{stem}", stem)
+        if target in out.values():
+            raise BadOptions(f"{option}: two logs named {stem} would both write {target}")
+        out[p] = target
+    return out
 
 
 @click.command("detect")
@@ -19,21 +56,32 @@ from tdofdi_cli.cli.options import all_observer_options, pop_settings
     metavar="FILE",
     help="Thresholds from tdofdi calibrate (default: the settings file's, else thresholds.json).",
 )
+@format_option
 @click.option(
-    "--format",
-    "fmt",
-    type=click.Choice(["table", "json", "jsonl", "csv"]),
+    "--residuals-out",
     default=None,
-    help="Report format. Default: table on a terminal, jsonl otherwise.",
+    metavar="FILE",
+    help="Also write the residuals: MCAP (.mcap; residuals, thresholds and detected events as "
+    "JSON channels for Foxglove or PlotJuggler) or CSV (any other name). With several logs, "
+    "put {stem} in FILE; it becomes each log's name.",
+)
+@click.option(
+    "--plot",
+    "plot_path",
+    default=None,
+    metavar="FILE.png",
+    help="Also write a PNG of each joint's residuals, bounds and fault onsets. With several "
+    "logs, put {stem} in FILE.png.",
 )
 @all_observer_options
-def command(logs, thresholds_path, fmt, **kwargs) -> None:
+def command(logs, thresholds_path, fmt, residuals_out, plot_path, **kwargs) -> None:
     """Detect and isolate faults in LOGS.
 
     For each log: whether a sensor or an actuator fault happened, on which joint, when, and
     how large; consequential alarms on other joints; the status of every joint; what was
     found wrong with the log. An unreadable log is reported with status "error" and does not
-    stop the others.
+    stop the others. The report goes to stdout; --residuals-out and --plot files are
+    overwritten.
 
     Exit status: 0 every log healthy, 1 a fault in at least one log, 2 an error (bad usage, an
     unreadable log, thresholds that do not match).
@@ -43,19 +91,52 @@ def command(logs, thresholds_path, fmt, **kwargs) -> None:
     from tdofdi_cli.report import render
     from tdofdi_cli.thresholds import load_thresholds
 
+    paths = list(logs)
+    if "-" in paths and len(paths) > 1:
+        from tdofdi_cli.errors import BadOptions
+
+        raise BadOptions("stdin (-) can only be the only log")
+    residual_files = per_log_path(residuals_out, paths, "--residuals-out")
+    plot_files = per_log_path(plot_path, paths, "--plot")
     settings = pop_settings(kwargs)
     th = load_thresholds(thresholds_path or settings.thresholds or "thresholds.json")
     model = settings.load_model()
     fmt = fmt or ("table" if sys.stdout.isatty() else "jsonl")
     reports = []
-    with progress(list(logs), "detecting") as items:
+    with progress(paths, "detecting") as items:
         for path in items:
-            report, _, _ = detect_log(path, settings, model, th)
+            report, _, res = detect_log(path, settings, model, th)
             reports.append(report)
+            if res is None:
+                continue
+            if path in residual_files:
+                write_residuals(residual_files[path], res, th, report)
+            if path in plot_files:
+                write_plot(plot_files[path], res, th, report)
     click.echo(render(reports, fmt), nl=False)
     if any(r["status"] == "error" for r in reports):
         for r in reports:
             if r["status"] == "error":
-                click.echo(f"tdofdi: error: {r['log']}: {r['error']}", err=True)
+                where = "" if r["error"].startswith(r["log"]) else f"{r['log']}: "
+                click.echo(f"tdofdi: error: {where}{r['error']}", err=True)
         sys.exit(ExitStatus.ERROR)
     sys.exit(ExitStatus.FAULT if any(r["status"] == "fault" for r in reports) else ExitStatus.OK)
+
+
+def write_residuals(path: str, res, th, report) -> None:
+    """CSV or MCAP (by the extension) of one log's residuals."""
+    from tdofdi_cli.export import export_format, write_residuals_csv, write_residuals_mcap
+
+    if export_format(path) == "mcap":
+        with output_file(path, binary=True) as out:
+            write_residuals_mcap(res, out, th, report)
+    else:
+        with output_file(path) as out:
+            write_residuals_csv(res, out)
+
+
+def write_plot(path: str, res, th, report) -> None:
+    from tdofdi_cli.plot import save_residual_plot
+
+    with output_file(path, binary=True) as out:
+        save_residual_plot(out, res, th, report)

@@ -1,0 +1,64 @@
+"""``tdofdi plot``: a PNG of a log's residuals, bounds and detected fault onsets."""
+
+from __future__ import annotations
+
+import click
+
+from tdofdi_cli.cli.common import note, output_file, warn
+from tdofdi_cli.cli.options import all_observer_options, pop_settings
+
+
+@click.command("plot")
+@click.argument("log", type=str)
+@click.option(
+    "--thresholds",
+    "thresholds_path",
+    default=None,
+    metavar="FILE",
+    help="Thresholds from tdofdi calibrate: draw the bounds, detect, and mark the onsets "
+    "(default: the settings file's thresholds when that file exists; else residuals only).",
+)
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    metavar="FILE.png",
+    help="PNG file to write (overwritten).",
+)
+@all_observer_options
+def command(log: str, thresholds_path: str | None, output: str, **kwargs) -> None:
+    """Plot the residuals of LOG, one row per joint, in the style of the paper's Figs. 4-6.
+
+    Left: the position residual (µrad or mrad); right: the torque residual (N m); time in
+    seconds since the log's first sample. With thresholds, the calibrated bounds are dashed
+    lines, samples beyond them red, the onset of each detected fault and alarm a vertical
+    line, and the title carries the verdict.
+    """
+    from pathlib import Path
+
+    from tdofdi_cli.detect import detect
+    from tdofdi_cli.pipeline import log_residuals, open_log
+    from tdofdi_cli.plot import save_residual_plot
+    from tdofdi_cli.thresholds import check_match, load_thresholds
+
+    settings = pop_settings(kwargs)
+    model = settings.load_model()
+    th_path = thresholds_path
+    if th_path is None and settings.thresholds is not None:
+        if Path(settings.thresholds).is_file():
+            th_path = settings.thresholds
+        else:
+            note(f"no thresholds ({settings.thresholds} does not exist): residuals only")
+    th = load_thresholds(th_path) if th_path is not None else None
+    jlog = open_log(log, settings, model)
+    for w in jlog.warnings:
+        warn(f"{log}: {w}")
+    config = settings.observer_config()
+    if th is not None:
+        check_match(th, model, config, jlog.sample_time)
+    res = log_residuals(jlog, settings, model)
+    report = detect(jlog, res, th, model, config) if th is not None else None
+    title = "stdin" if log == "-" else log
+    with output_file(output, binary=True) as out:
+        save_residual_plot(out, res, th, report, title=title)
+    note(f"figure written to {output}")
