@@ -241,6 +241,72 @@ def default_trajectory(model: NominalModel) -> tuple[np.ndarray, np.ndarray]:
     return q0, sign * step
 
 
+def _true_plant(config: SimConfig, model: NominalModel, to_model: np.ndarray) -> Plant:
+    """The true robot of ``config`` around the nominal ``model`` (parameters in model order)."""
+    n = model.n
+    try:
+        truth_model = true_model(
+            model.model,
+            payload_mass=config.payload_mass,
+            payload_com=config.payload_com,
+            payload_inertia=config.payload_inertia,
+            payload_radius=config.payload_radius,
+            payload_frame=config.payload_frame,
+            link_inertia_scale=(
+                config.link_inertia_scale
+                if np.ndim(config.link_inertia_scale) == 0
+                else _vector(config.link_inertia_scale, n, "link inertia scale")[to_model]
+            ),
+            armature_error=(
+                config.armature_error
+                if np.ndim(config.armature_error) == 0
+                else _vector(config.armature_error, n, "armature error")[to_model]
+            ),
+        )
+    except ValueError as err:
+        raise BadOptions(str(err)) from err
+    if config.friction:
+        viscous = (
+            np.asarray(model.model.damping, dtype=float)
+            if config.viscous_friction is None
+            else _vector(config.viscous_friction, n, "viscous friction")[to_model]
+        )
+        coulomb = (
+            np.asarray(model.model.friction, dtype=float)
+            if config.coulomb_friction is None
+            else _vector(config.coulomb_friction, n, "Coulomb friction")[to_model]
+        )
+    else:
+        viscous = coulomb = None
+    if config.friction_velocity <= 0:
+        raise BadOptions("friction velocity must be positive")
+    return Plant(truth_model, viscous, coulomb, config.friction_velocity)
+
+
+class Encoder:
+    """Quantisation of a position reading to ``resolution`` rad (0: none)."""
+
+    def __init__(self, resolution: float):
+        res = float(resolution)
+        if not (res >= 0 and math.isfinite(res)):
+            raise BadOptions(f"encoder resolution must be >= 0 rad, not {resolution!r}")
+        self.resolution = res
+        counts = 1.0 / res if res > 0 else 0.0
+        # Divide by an integer count per rad where there is one, so that readings are the
+        # doubles nearest to count / counts_per_rad (short, exact decimal text in a CSV log).
+        self._per_rad = (
+            float(round(counts)) if abs(counts - round(counts)) < 1e-9 * counts else None
+        )
+
+    def read(self, q: np.ndarray) -> np.ndarray:
+        """The reading of q (rad): the nearest multiple of the resolution."""
+        if self.resolution == 0:
+            return q
+        if self._per_rad is not None:
+            return np.round(q * self._per_rad) / self._per_rad
+        return np.round(q / self.resolution) * self.resolution
+
+
 def simulate(
     config: SimConfig,
     model: NominalModel | None = None,
@@ -284,43 +350,7 @@ def simulate(
     to_model = np.argsort(perm)  # x_model = x_log[to_model]
     kp, kd = pd_gains(wn[to_model], zeta[to_model])
 
-    try:
-        truth_model = true_model(
-            model.model,
-            payload_mass=config.payload_mass,
-            payload_com=config.payload_com,
-            payload_inertia=config.payload_inertia,
-            payload_radius=config.payload_radius,
-            payload_frame=config.payload_frame,
-            link_inertia_scale=(
-                config.link_inertia_scale
-                if np.ndim(config.link_inertia_scale) == 0
-                else _vector(config.link_inertia_scale, n, "link inertia scale")[to_model]
-            ),
-            armature_error=(
-                config.armature_error
-                if np.ndim(config.armature_error) == 0
-                else _vector(config.armature_error, n, "armature error")[to_model]
-            ),
-        )
-    except ValueError as err:
-        raise BadOptions(str(err)) from err
-    if config.friction:
-        viscous = (
-            np.asarray(model.model.damping, dtype=float)
-            if config.viscous_friction is None
-            else _vector(config.viscous_friction, n, "viscous friction")[to_model]
-        )
-        coulomb = (
-            np.asarray(model.model.friction, dtype=float)
-            if config.coulomb_friction is None
-            else _vector(config.coulomb_friction, n, "Coulomb friction")[to_model]
-        )
-    else:
-        viscous = coulomb = None
-    if config.friction_velocity <= 0:
-        raise BadOptions("friction velocity must be positive")
-    plant = Plant(truth_model, viscous, coulomb, config.friction_velocity)
+    plant = _true_plant(config, model, to_model)
     controller = ComputedTorqueController(model.model, kp, kd, plant.configuration)
     q_start = q0[to_model]
     substeps = config.substeps or plant.substeps_for(T, q_start)
@@ -343,14 +373,7 @@ def simulate(
         if config.log_velocity and config.velocity_noise > 0
         else None
     )
-    res = float(config.encoder_resolution)
-    if res < 0:
-        raise BadOptions("encoder resolution must be >= 0")
-    counts = 1.0 / res if res > 0 else 0.0
-    # Divide by an integer count per rad where there is one, so that readings are the doubles
-    # nearest to count / counts_per_rad (short, exact decimal text in a CSV log).
-    exact_counts = res > 0 and abs(counts - round(counts)) < 1e-9 * counts
-    counts_int = float(round(counts)) if exact_counts else counts
+    encoder = Encoder(config.encoder_resolution)
 
     qd, vd, ad = qd_log[:, to_model], vd_log[:, to_model], ad_log[:, to_model]
     Q = np.empty((N, n))
@@ -365,12 +388,7 @@ def simulate(
     for k in range(N):
         Q[k], V[k] = q, v
         reading = q + pos_noise[k] if pos_noise is not None else q.copy()
-        if res > 0:
-            reading = (
-                np.round(reading * counts_int) / counts_int
-                if exact_counts
-                else np.round(reading / res) * res
-            )
+        reading = encoder.read(reading)
         if sensor_on[k]:
             reading = injector.reading(k, float(time[k]), reading, previous)
         vm = zero_v if previous is None else (reading - previous) / T
