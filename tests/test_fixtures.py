@@ -89,5 +89,5 @@ def test_fault_fixtures_truth():
     ]
     null = json.loads((FIXTURES / "actuator_null_j5.truth.json").read_text())["faults"]
     assert [(f["joint"], f["type"], f["onset_offset"]) for f in null] == [
-        ("joint5", "actuator", 0.8)
+        ("joint5", "actuator", 0.5)
     ]
