@@ -193,3 +193,12 @@ def test_topic_log_with_defects(tmp_path):
     assert d["repeated_stamps"] == 1
     assert d["skips"] == 2 and d["skipped_samples"] == 3
     assert d["missing_commands"] == 0  # the duplicate is dropped before pairing
+
+
+def test_coarse_encoder_on_a_clean_clock_is_not_a_repeat():
+    """A slow arm through a 1 µrad encoder reads the same value twice: real samples."""
+    t, q, v, u = clean()
+    q = np.round(q * 0.0002 / 1e-6) * 1e-6  # 5000x smaller motion, quantised to 1 µrad
+    assert ((np.diff(q, axis=0) == 0).all(axis=1)).any()
+    log = log_of(t, q, None, u)
+    assert log.defects["repeated_positions"] == 0 and log.samples == N

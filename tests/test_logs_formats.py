@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -425,3 +426,29 @@ def test_csv_column_mapping(tmp_path, reference):
         read_log(str(p), JOINTS, columns="pos=q1")
     with pytest.raises(BadLog, match="no column 'pos.shoulder'"):
         read_log(str(p), JOINTS)
+
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
+
+
+@pytest.mark.skipif(not (FIXTURES / "healthy_a.csv").is_file(), reason="no fixtures yet")
+def test_checked_in_run_in_every_format_gives_identical_residuals():
+    """fixtures/healthy_a*: one simulated run in five formats (see fixtures/README.md)."""
+    from tdofdi_cli.model import NominalModel
+    from tdofdi_cli.observer import ObserverConfig, compute_residuals
+
+    model = NominalModel.load()
+    names = [
+        "healthy_a.csv",
+        "healthy_a.mcap",
+        "healthy_a.bag",
+        "healthy_a_sqlite3",
+        "healthy_a_mcap",
+    ]
+    logs = [read_log(str(FIXTURES / n), model.joints) for n in names]
+    res = [compute_residuals(log, model, ObserverConfig()).values for log in logs]
+    for n, log, r in zip(names[1:], logs[1:], res[1:]):
+        np.testing.assert_array_equal(log.position, logs[0].position, err_msg=n)
+        np.testing.assert_array_equal(log.torque, logs[0].torque, err_msg=n)
+        np.testing.assert_array_equal(log.grid, logs[0].grid, err_msg=n)
+        np.testing.assert_allclose(r, res[0], rtol=1e-9, atol=1e-9, err_msg=n)

@@ -82,8 +82,25 @@ def _position_resolution(q: np.ndarray) -> float:
     return float(np.median(m)) if m.size else 0.0
 
 
-def _repeat_mask(q: np.ndarray, v: np.ndarray | None, T: float, moving_step: float) -> np.ndarray:
-    """Rows that repeat the row before: short runs of identical positions while moving."""
+def _clean_clock(t: np.ndarray, T: float) -> bool:
+    """Whether the timestamp steps are whole numbers of periods (see CLEAN_CLOCK)."""
+    steps = np.diff(t) / T
+    steps = steps[steps > 0]
+    if steps.size == 0:
+        return True
+    frac = np.abs(steps - np.rint(steps))
+    return bool(np.percentile(frac, _CLEAN_QUANTILE) < CLEAN_CLOCK)
+
+
+def _repeat_mask(
+    q: np.ndarray, v: np.ndarray | None, T: float, moving_step: float, clean: bool
+) -> np.ndarray:
+    """Rows that repeat the row before: short runs of identical positions while moving.
+
+    Moving: the logged velocity moves a joint by more than ``moving_step`` in a period; without
+    velocities, the positions change before and after the run and the clock is jittery (with
+    a clean clock, identical readings with their own stamps are real samples of a slow joint
+    seen through a coarse encoder)."""
     n = len(q)
     same = np.zeros(n, dtype=bool)
     if n < 2:
@@ -101,6 +118,8 @@ def _repeat_mask(q: np.ndarray, v: np.ndarray | None, T: float, moving_step: flo
         if v is not None and np.isfinite(v[a - 1 : b]).all():
             # Logged velocity says the state should have changed within one period.
             moving = bool(np.max(np.abs(v[a - 1 : b])) * T > moving_step)
+        elif clean:
+            moving = False
         else:
             before = a - 1 >= 1 and np.any(q[a - 1] != q[a - 2])
             after = b < n and np.any(q[b] != q[b - 1])
@@ -197,7 +216,8 @@ def condition(
     resolution = _position_resolution(q)
     moving_step = _MOVING_RESOLUTIONS * resolution
     T_guess = float(sample_time) if sample_time is not None else median_step(t)
-    dup_pos = _repeat_mask(q, v, T_guess, moving_step) & ~dup_stamp
+    clean_guess = _clean_clock(t, T_guess)
+    dup_pos = _repeat_mask(q, v, T_guess, moving_step, clean_guess) & ~dup_stamp
     defects["repeated_stamps"] = int(defects.get("repeated_stamps", 0)) + int(dup_stamp.sum())
     defects["repeated_positions"] = int(dup_pos.sum())
     if defects["repeated_stamps"]:
@@ -225,8 +245,7 @@ def condition(
     # 4. Sample time: median step, then the fit below.
     T = float(sample_time) if sample_time is not None else median_step(t)
     steps_t = np.diff(t) / T
-    frac = np.abs(steps_t - np.rint(steps_t))
-    clean = bool(np.percentile(frac, _CLEAN_QUANTILE) < CLEAN_CLOCK)
+    clean = _clean_clock(t, T)
 
     # 5. Grid placement.
     placement = "timestamps"
