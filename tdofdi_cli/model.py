@@ -34,6 +34,8 @@ Inertia = Literal["diagonal", "full"]
 # Samples per rneaInParallel call: bounds the memory of the batch path (about 40 MB a chunk
 # for a 7-joint arm) while keeping the per-call overhead negligible.
 _CHUNK = 32768
+# Samples per chunk of the composite-rigid-body pass: its nine (9, B) work arrays stay in cache.
+_CRB_CHUNK = 4096
 
 
 @dataclass(frozen=True)
@@ -217,16 +219,39 @@ class NominalModel:
         return pin.ModelPool(self.model, self.threads)
 
     @cached_property
+    def _free_model(self) -> pinocchio.Model:
+        """The model without gravity: rnea(q, 0, x) on it is M̂(q) x, aba(q, 0, u) is M̂⁻¹ u."""
+        free = self.model.copy()
+        free.gravity.linear[:] = 0.0
+        return free
+
+    @cached_property
+    def _free_pool(self) -> pinocchio.ModelPool:
+        import pinocchio as pin
+
+        return pin.ModelPool(self._free_model, self.threads)
+
+    @cached_property
+    def _composite(self) -> _CompositeDiagonal | None:
+        return _CompositeDiagonal.build(self.model)
+
+    @cached_property
     def threads(self) -> int:
         return max(1, min(len(os.sched_getaffinity(0)), 8))
 
-    def _rnea(self, qc: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    def _rnea(
+        self, qc: np.ndarray, v: np.ndarray, a: np.ndarray, pool: pinocchio.ModelPool | None = None
+    ) -> np.ndarray:
         """rnea over columns: qc (nq, B), v and a (nv, B), Fortran order; -> (nv, B)."""
         import pinocchio as pin
 
         out = np.empty((self.n, qc.shape[1]), order="F")
-        pin.rneaInParallel(self.threads, self._pool, qc, v, a, out)
+        pin.rneaInParallel(self.threads, pool or self._pool, qc, v, a, out)
         return out
+
+    def _columns(self, x: np.ndarray) -> np.ndarray:
+        """(B, n) in log order -> (n, B) in model order, Fortran order (Pinocchio's batch)."""
+        return np.asfortranarray(self._to_model(x).T)
 
     def batch_terms(
         self,
@@ -237,39 +262,128 @@ class NominalModel:
     ) -> BatchTerms:
         """M̂ and n̂ at every sample of q (N, n) [and v (N, n)], in log order.
 
-        One ``rneaInParallel`` pass gives n̂ (zero acceleration) and n more give M̂'s columns
+        Full M̂: one ``rneaInParallel`` pass gives g and n more give M̂'s columns
         (M̂ e_i = rnea(q, 0, e_i) - g(q)); armature is included by Pinocchio's rnea.
+        Diagonal M̂ (the paper's): diag(M̂) and g(q) by a vectorised composite-rigid-body pass
+        (:class:`_CompositeDiagonal`, checked against ``pin.crba``), n̂ = C v + g by one
+        ``rneaInParallel`` pass when ``dynamics`` is full; models with other joint types fall
+        back to the n + 1 rnea passes.
         """
         q = np.asarray(q, dtype=float)
         N, n = q.shape
         diag = inertia == "diagonal"
+        crb = self._composite if diag else None
+        if crb is None:
+            return self._batch_terms_rnea(q, v, dynamics, inertia)
+        Mout = np.empty((N, n))
+        bias = np.zeros((N, n))
+        grav = dynamics == "gravity"
+        qm = self._to_model(q)
+
+        def chunk(s: int) -> None:
+            e = min(N, s + _CRB_CHUNK)
+            d, g = crb(qm[s:e])
+            Mout[s:e] = self._to_log(d)
+            if grav:
+                bias[s:e] = self._to_log(g)
+
+        starts = range(0, N, _CRB_CHUNK)
+        if self.threads > 1 and N > _CRB_CHUNK:
+            # numpy releases the GIL in its loops and gemms: chunks run side by side.
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(self.threads) as ex:
+                list(ex.map(chunk, starts))
+        else:
+            for s in starts:
+                chunk(s)
+        if dynamics == "full":
+            assert v is not None
+            zero = np.zeros((n, min(N, _CHUNK)), order="F")
+            for s in range(0, N, _CHUNK):
+                e = min(N, s + _CHUNK)
+                qc = np.asfortranarray(self.configuration(q[s:e]))
+                bias[s:e] = self._to_log(self._rnea(qc, self._columns(v[s:e]), zero[:, : e - s]).T)
+        return BatchTerms(inertia=Mout, bias=bias)
+
+    def _batch_terms_rnea(
+        self,
+        q: np.ndarray,
+        v: np.ndarray | None,
+        dynamics: Dynamics,
+        inertia: Inertia,
+    ) -> BatchTerms:
+        """:meth:`batch_terms` by rnea passes only (full M̂, or joints the composite pass does
+        not handle)."""
+        N, n = q.shape
+        diag = inertia == "diagonal"
         Mout = np.empty((N, n) if diag else (N, n, n))
         bias = np.zeros((N, n))
-        eye = np.eye(n)
+        B0 = min(N, _CHUNK)
+        zero = np.zeros((n, B0), order="F")
+        unit = np.zeros((n, B0), order="F")
         for s in range(0, N, _CHUNK):
             e = min(N, s + _CHUNK)
             B = e - s
             qc = np.asfortranarray(self.configuration(q[s:e]))
-            zero = np.zeros((n, B), order="F")
-            g = self._rnea(qc, zero, zero)  # model order
+            z = zero[:, :B]
+            g = self._rnea(qc, z, z)  # model order
             if dynamics == "gravity":
                 bias[s:e] = self._to_log(g.T)
             elif dynamics == "full":
                 assert v is not None
-                vm = np.asfortranarray(self._to_model(v[s:e]).T)
-                bias[s:e] = self._to_log(self._rnea(qc, vm, zero).T)
-            # All n unit accelerations in one call: columns grouped by joint.
-            qrep = np.asfortranarray(np.tile(qc, (1, n)))
-            acc = np.asfortranarray(np.repeat(eye, B, axis=1))
-            cols = self._rnea(qrep, np.zeros((n, n * B), order="F"), acc)
-            cols = cols.reshape(n, n, B) - g[:, None, :]  # [row, col j, sample]
-            Mm = np.transpose(cols, (2, 0, 1))  # (B, n, n) model order
-            Mlog = Mm[:, self._perm][:, :, self._perm]
+                bias[s:e] = self._to_log(self._rnea(qc, self._columns(v[s:e]), z).T)
+            Mm = np.empty((B, n, n)) if not diag else None
+            dm = np.empty((B, n)) if diag else None
+            for i in range(n):  # M̂ e_i = rnea(q, 0, e_i) - g
+                a = unit[:, :B]
+                a[:] = 0.0
+                a[i] = 1.0
+                col = self._rnea(qc, z, a)
+                col -= g
+                if diag:
+                    dm[:, i] = col[i]
+                else:
+                    Mm[:, :, i] = col.T
             if diag:
-                Mout[s:e] = np.diagonal(Mlog, axis1=1, axis2=2)
+                Mout[s:e] = self._to_log(dm)
             else:
-                Mout[s:e] = Mlog
+                Mout[s:e] = Mm[:, self._perm][:, :, self._perm]
         return BatchTerms(inertia=Mout, bias=bias)
+
+    def batch_acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray, dynamics: Dynamics):
+        """M̂(q)⁻¹ (u - n̂(q, v)) at every sample, full M̂, (N, n) log order, rad/s².
+
+        Pinocchio's ``abaInParallel``: aba(q, v, u) for full n̂, aba(q, 0, u) for gravity only,
+        and the same on the gravity-free model for none.
+        """
+        import pinocchio as pin
+
+        q = np.asarray(q, dtype=float)
+        N, n = q.shape
+        pool = self._free_pool if dynamics == "none" else self._pool
+        out = np.empty((N, n))
+        for s in range(0, N, _CHUNK):
+            e = min(N, s + _CHUNK)
+            qc = np.asfortranarray(self.configuration(q[s:e]))
+            vc = self._columns(v[s:e]) if dynamics == "full" else np.zeros((n, e - s), order="F")
+            acc = np.empty((n, e - s), order="F")
+            pin.abaInParallel(self.threads, pool, qc, vc, self._columns(u[s:e]), acc)
+            out[s:e] = self._to_log(acc.T)
+        return out
+
+    def batch_inertia_product(self, q: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """M̂(q) x at every sample, full M̂ (armature included), (N, n) log order: one rnea
+        pass on the gravity-free model with zero velocity."""
+        q = np.asarray(q, dtype=float)
+        N, n = q.shape
+        out = np.empty((N, n))
+        for s in range(0, N, _CHUNK):
+            e = min(N, s + _CHUNK)
+            qc = np.asfortranarray(self.configuration(q[s:e]))
+            zero = np.zeros((n, e - s), order="F")
+            out[s:e] = self._to_log(self._rnea(qc, zero, self._columns(x[s:e]), self._free_pool).T)
+        return out
 
     # -- description ---------------------------------------------------------------------------
     def describe(self) -> dict:
@@ -280,3 +394,198 @@ class NominalModel:
             "hash": self.digest,
             "joints": list(self.joints),
         }
+
+
+# -- batched diagonal of M̂ and g(q) by composite rigid bodies --------------------------------
+# Component order of the 9-vector of a subtree in the canonical frame of its joint (z = the
+# joint axis): u = (Jxx + Jyy)/2, Jzz, hz, w = (Jxx - Jyy)/2, Jxy, Jxz, Jyz, hx, hy, where J is
+# the rotational inertia about the joint origin and h the first moment of mass (kg m).
+# A rotation Rz(q) about the axis leaves u, Jzz, hz alone and turns (w, Jxy) by 2q and
+# (Jxz, Jyz) and (hx, hy) by q: that is all the per-sample work besides two small gemms.
+_SYM = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+
+
+def _to_rot_coords() -> np.ndarray:
+    """S with y = S x, x = (Jxx, Jyy, Jzz, Jxy, Jxz, Jyz, hx, hy, hz)."""
+    S = np.zeros((9, 9))
+    S[0, [0, 1]] = 0.5
+    S[1, 2] = 1.0
+    S[2, 8] = 1.0
+    S[3, 0], S[3, 1] = 0.5, -0.5
+    S[4, 3] = S[5, 4] = S[6, 5] = S[7, 6] = S[8, 7] = 1.0
+    return S
+
+
+def _rigid_map(Q: np.ndarray, t: np.ndarray, mass: float) -> tuple[np.ndarray, np.ndarray]:
+    """The affine map x -> A x + b taking a subtree's (J, h) to a frame rotated by Q and
+    shifted by t (point r -> Q r + t): J' = Q J Qᵀ + m(|t|² I - t tᵀ) + 2 (t·h') I
+    - (t h'ᵀ + h' tᵀ), h' = Q h + m t."""
+    A = np.zeros((9, 9))
+    for k, (a, b) in enumerate(_SYM):
+        E = np.zeros((3, 3))
+        E[a, b] = E[b, a] = 1.0
+        QE = Q @ E @ Q.T
+        A[:6, k] = [QE[i, j] for i, j in _SYM]
+    for k in range(3):
+        hp = Q[:, k]  # h' per unit h_k
+        D = 2 * (t @ hp) * np.eye(3) - (np.outer(t, hp) + np.outer(hp, t))
+        A[:6, 6 + k] = [D[i, j] for i, j in _SYM]
+        A[6:, 6 + k] = hp
+    D = mass * ((t @ t) * np.eye(3) - np.outer(t, t))
+    b = np.concatenate([[D[i, j] for i, j in _SYM], mass * t])
+    return A, b
+
+
+def _basis(axis: np.ndarray) -> np.ndarray:
+    """A rotation P with P e_z = axis."""
+    a = axis / np.linalg.norm(axis)
+    helper = np.eye(3)[int(np.argmin(np.abs(a)))]
+    x = np.cross(helper, a)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(a, x), a])
+
+
+class _CompositeDiagonal:
+    """diag(M̂(q)) and g(q) at every sample by a vectorised composite-rigid-body pass.
+
+    Pinocchio has no batched CRBA in its Python bindings, and getting diag(M̂) from
+    ``rneaInParallel`` costs n passes (M̂ e_i = rnea(q, 0, e_i) - g). Here, for revolute
+    joints: M̂_ii = a_iᵀ J_i a_i + armature_i, with J_i the rotational inertia of the subtree
+    of joint i about the joint's origin (the composite rigid body of CRBA, Featherstone 2008,
+    sec. 6.2); and g_i = -a_i · (h_i × γ_i), h_i the subtree's first moment of mass about the
+    joint origin and γ_i gravity, both in joint i's frame (g = ∂V/∂q, V = -Σ m_l γ·c_l).
+    One backward pass over the tree gives every J_i and h_i, one forward pass every γ_i.
+
+    :meth:`build` returns None for a model it does not handle (a joint other than revolute
+    or continuous); the caller then uses rnea passes. It also checks itself against
+    ``pin.crba`` and ``computeGeneralizedGravity`` on a few configurations.
+    """
+
+    def __init__(self, model: pinocchio.Model):
+        S = _to_rot_coords()
+        Sinv = np.linalg.inv(S)
+        n = model.nv
+        self.n = n
+        self.parents = [int(p) for p in model.parents]
+        self.v_index = [int(model.joints[i].idx_v) for i in range(1, model.njoints)]
+        self.armature = np.asarray(model.armature, dtype=float).copy()
+        P = [np.eye(3)] + [None] * n  # canonical basis of each joint frame (universe: I)
+        data = model.createData()
+        import pinocchio as pin
+
+        pin.forwardKinematics(model, data, pin.neutral(model))
+        for i in range(1, n + 1):
+            Sj = np.asarray(data.joints[i].S).reshape(6)
+            P[i] = _basis(Sj[3:])
+        # mass of each subtree
+        mass = np.array([float(model.inertias[i].mass) for i in range(n + 1)])
+        sub = mass.copy()
+        for i in range(n, 0, -1):
+            sub[self.parents[i]] += sub[i]
+        self.body = np.zeros((n + 1, 9))
+        self.up_A = [np.eye(9)] * (n + 1)
+        self.up_b = [np.zeros(9)] * (n + 1)
+        self.down = [np.eye(3)] * (n + 1)  # γ_i^c = Rz(-q_i) down_i γ_parent^c
+        for i in range(1, n + 1):
+            Y = model.inertias[i]
+            c = np.asarray(Y.lever, dtype=float)
+            Jb = np.asarray(Y.inertia, dtype=float) + Y.mass * (
+                (c @ c) * np.eye(3) - np.outer(c, c)
+            )
+            Jc = P[i].T @ Jb @ P[i]
+            hc = P[i].T @ (Y.mass * c)
+            self.body[i] = S @ np.concatenate([[Jc[a, b] for a, b in _SYM], hc])
+            lam = self.parents[i]
+            pl = model.jointPlacements[i]
+            Q = P[lam].T @ np.asarray(pl.rotation) @ P[i]
+            t = P[lam].T @ np.asarray(pl.translation)
+            A, b = _rigid_map(Q, t, float(sub[i]))
+            self.up_A[i] = np.ascontiguousarray(S @ A @ Sinv)
+            self.up_b[i] = S @ b
+            self.down[i] = Q.T
+        self.gravity0 = np.asarray(model.gravity.linear, dtype=float).copy()
+
+    @classmethod
+    def build(cls, model: pinocchio.Model) -> _CompositeDiagonal | None:
+        import pinocchio as pin
+
+        for j in model.joints[1:]:
+            # revolute about a principal or any fixed axis, bounded or continuous
+            if not (j.shortname().startswith(("JointModelR", "JointModelRevolute")) and j.nv == 1):
+                return None
+        self = cls(model)
+        rng = np.random.default_rng(12345)
+        data = model.createData()
+        qs = rng.uniform(-np.pi, np.pi, (4, self.n))
+        diag, g = self(qs)
+        for k in range(len(qs)):
+            qc = _configuration(model, qs[k])
+            M = pin.crba(model, data, qc)
+            gp = pin.computeGeneralizedGravity(model, data, qc)
+            scale = 1.0 + np.abs(np.diag(M)).max()
+            if not (
+                np.allclose(diag[k], np.diag(M), rtol=1e-9, atol=1e-9 * scale)
+                and np.allclose(g[k], gp, rtol=1e-9, atol=1e-9 * (1 + np.abs(gp).max()))
+            ):
+                return None
+        return self
+
+    def __call__(self, qm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """qm (B, n) joint angles in model order -> diag(M̂) and g, (B, n) each."""
+        n = self.n
+        B = qm.shape[0]
+        qT = np.ascontiguousarray(qm.T)  # rows contiguous
+        c, s = np.cos(qT), np.sin(qT)
+        c2 = c * c - s * s
+        s2 = 2.0 * c * s
+        vi = self.v_index
+        # forward: gravity in each joint's canonical frame
+        gam = [None] * (n + 1)
+        gam[0] = np.broadcast_to(self.gravity0[:, None], (3, B))
+        for i in range(1, n + 1):
+            k = vi[i - 1]
+            gp = self.down[i] @ gam[self.parents[i]]
+            x = c[k] * gp[0] + s[k] * gp[1]  # Rz(-q)
+            y = c[k] * gp[1] - s[k] * gp[0]
+            gp[0], gp[1] = x, y
+            gam[i] = gp
+        # backward: composite (J, h) of each subtree, in rot coordinates
+        Y = [None] * (n + 1)
+        diag = np.empty((B, n))
+        g = np.empty((B, n))
+        for i in range(n, 0, -1):
+            k = vi[i - 1]
+            yi = Y[i]
+            if yi is None:
+                yi = np.broadcast_to(self.body[i][:, None], (9, B))
+            diag[:, k] = yi[1] + self.armature[k]
+            g[:, k] = gam[i][0] * yi[8] - gam[i][1] * yi[7]
+            lam = self.parents[i]
+            if lam == 0:
+                continue
+            r = np.empty((9, B))
+            r[0:3] = yi[0:3]
+            ck, sk, c2k, s2k = c[k], s[k], c2[k], s2[k]
+            r[3] = c2k * yi[3] - s2k * yi[4]
+            r[4] = s2k * yi[3] + c2k * yi[4]
+            for a in (5, 7):
+                r[a] = ck * yi[a] - sk * yi[a + 1]
+                r[a + 1] = sk * yi[a] + ck * yi[a + 1]
+            up = self.up_A[i] @ r
+            up += self.up_b[i][:, None]
+            if Y[lam] is None:
+                up += self.body[lam][:, None]
+                Y[lam] = up
+            else:
+                Y[lam] += up
+        return diag, g
+
+
+def _configuration(model, q):
+    cols = []
+    for j, qi in zip(model.joints[1:], q):
+        if j.nq == 2:
+            cols += [np.cos(qi), np.sin(qi)]
+        else:
+            cols.append(qi)
+    return np.asarray(cols)

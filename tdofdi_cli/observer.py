@@ -178,28 +178,35 @@ def batch_segment(
     z0 = 1 if config.velocity == "difference" else 0  # first sample with a state z
     vv = np.where(np.isfinite(v), v, 0.0)
     # Terms at z(j) for j = z0 .. L-2 (the states predictions start from).
-    terms = model.batch_terms(q[z0 : L - 1], vv[z0 : L - 1], config.dynamics, config.inertia)
-    M, nb = terms.inertia, terms.bias
-    force = u[z0 : L - 1] - nb
+    qz, vz, uz = q[z0 : L - 1], vv[z0 : L - 1], u[z0 : L - 1]
     if config.inertia == "diagonal":
-        acc = force / M
+        terms = model.batch_terms(qz, vz, config.dynamics, config.inertia)
+        M = terms.inertia
+        acc = uz - terms.bias
+        acc /= M
     else:
-        acc = np.linalg.solve(M, force[..., None])[..., 0]
+        # Full M̂: M̂⁻¹ (u - n̂) is Pinocchio's aba, and M̂ x one rnea pass without gravity;
+        # M̂ itself is never formed.
+        acc = model.batch_acceleration(qz, vz, uz, config.dynamics)
     # η̂(k) for k = z0+1 .. L-1, eq. (21)
-    eta_q = q[z0 + 1 :] - q[z0:-1] - T * v[z0:-1]
-    eta_v = v[z0 + 1 :] - v[z0:-1] - T * acc
+    eta_q = q[z0 + 1 :] - q[z0:-1]
+    eta_q -= T * v[z0:-1]
+    eta_v = v[z0 + 1 :] - v[z0:-1]
+    eta_v -= T * acc
+    rows = slice(1, None) if config.delay_compensation else slice(None)
     if config.delay_compensation:
-        dq = eta_q[1:] - eta_q[:-1]
+        # B_d*(z(k-1)) for k = z0+2 .. applied to Δη̂(k)
+        np.subtract(eta_q[1:], eta_q[:-1], out=out[first:, :n])
         dv = eta_v[1:] - eta_v[:-1]
-        Mk = M[1:]  # B_d*(z(k-1)) for k = z0+2 ..
     else:
-        dq, dv, Mk = eta_q, eta_v, M
+        out[first:, :n] = eta_q
+        dv = eta_v
+    rt = out[first:, n:]
     if config.inertia == "diagonal":
-        rt = Mk * dv / T
+        np.multiply(M[rows], dv, out=rt)
     else:
-        rt = np.einsum("kij,kj->ki", Mk, dv) / T
-    out[first:, :n] = dq
-    out[first:, n:] = rt
+        rt[:] = model.batch_inertia_product(qz[rows], dv)
+    rt /= T
     return out
 
 

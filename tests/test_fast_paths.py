@@ -1,0 +1,123 @@
+"""Fast paths of the batch observer against the general ones on the same inputs.
+
+- the composite-rigid-body diag(M̂) and g(q) (``model._CompositeDiagonal``) against
+  ``pin.crba`` / ``computeGeneralizedGravity`` and against the rnea-pass evaluation;
+- full M̂ through Pinocchio's aba and a gravity-free rnea against forming M̂ and solving.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tdofdi_cli.model import NominalModel
+from tdofdi_cli.observer import ObserverConfig, batch_segment, measured_velocity
+
+from .conftest import REAL
+
+PANDA = REAL / "panda.urdf"
+PANDA_ARM = [f"panda_joint{i}" for i in range(1, 8)]
+
+MODELS = {
+    "puma": lambda: NominalModel.load(),
+    "puma-reduced-reordered": lambda: NominalModel.load(joints=["joint5", "joint2", "joint3"]),
+    "panda-arm": lambda: NominalModel.load(urdf=PANDA, joints=PANDA_ARM),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(MODELS))
+def model(request):
+    if "panda" in request.param and not PANDA.exists():
+        pytest.skip("shared/real/panda.urdf not available")
+    return MODELS[request.param]()
+
+
+def test_composite_pass_is_used_and_matches_crba(model):
+    assert model._composite is not None
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-np.pi, np.pi, (50, model.n))
+    terms = model.batch_terms(q, None, "gravity", "diagonal")
+    for k in range(len(q)):
+        np.testing.assert_allclose(
+            terms.inertia[k], np.diag(model.inertia(q[k])), rtol=1e-12, atol=1e-12
+        )
+        np.testing.assert_allclose(terms.bias[k], model.gravity(q[k]), rtol=1e-11, atol=1e-11)
+
+
+@pytest.mark.parametrize("dynamics", ["gravity", "full", "none"])
+def test_composite_pass_equals_rnea_passes(model, dynamics):
+    rng = np.random.default_rng(4)
+    N = 10_000  # several chunks, a partial last one
+    q = rng.uniform(-np.pi, np.pi, (N, model.n))
+    v = rng.uniform(-2, 2, (N, model.n))
+    fast = model.batch_terms(q, v, dynamics, "diagonal")
+    slow = model._batch_terms_rnea(q, v, dynamics, "diagonal")
+    np.testing.assert_allclose(fast.inertia, slow.inertia, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fast.bias, slow.bias, rtol=1e-11, atol=1e-11)
+
+
+def test_prismatic_joints_fall_back_to_rnea_passes():
+    if not PANDA.exists():
+        pytest.skip("shared/real/panda.urdf not available")
+    model = NominalModel.load(urdf=PANDA)  # arm plus two prismatic finger joints
+    assert model._composite is None
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-1, 1, (20, model.n)) * 0.02
+    terms = model.batch_terms(q, None, "gravity", "diagonal")
+    for k in range(len(q)):
+        np.testing.assert_allclose(terms.inertia[k], np.diag(model.inertia(q[k])), atol=1e-12)
+        np.testing.assert_allclose(terms.bias[k], model.gravity(q[k]), atol=1e-11)
+
+
+@pytest.mark.parametrize("dynamics", ["gravity", "full", "none"])
+def test_aba_and_gravity_free_rnea_match_formed_inertia(model, dynamics):
+    rng = np.random.default_rng(6)
+    N = 40
+    q = rng.uniform(-np.pi, np.pi, (N, model.n))
+    v = rng.uniform(-2, 2, (N, model.n))
+    u = rng.uniform(-30, 30, (N, model.n))
+    x = rng.uniform(-1, 1, (N, model.n))
+    terms = model.batch_terms(q, v, dynamics, "full")
+    acc = model.batch_acceleration(q, v, u, dynamics)
+    prod = model.batch_inertia_product(q, x)
+    for k in range(N):
+        M = terms.inertia[k]
+        np.testing.assert_allclose(
+            acc[k], np.linalg.solve(M, u[k] - terms.bias[k]), rtol=1e-9, atol=1e-9
+        )
+        np.testing.assert_allclose(prod[k], M @ x[k], rtol=1e-11, atol=1e-11)
+
+
+def _formed_segment(q, v, u, T, model, config):
+    """batch_segment's formulas with M̂ formed and solved: the general path."""
+    L, n = q.shape
+    out = np.full((L, 2 * n), np.nan)
+    z0 = 1 if config.velocity == "difference" else 0
+    vv = np.where(np.isfinite(v), v, 0.0)
+    terms = model.batch_terms(q[z0 : L - 1], vv[z0 : L - 1], config.dynamics, "full")
+    M = terms.inertia
+    acc = np.linalg.solve(M, (u[z0 : L - 1] - terms.bias)[..., None])[..., 0]
+    eta_q = q[z0 + 1 :] - q[z0:-1] - T * v[z0:-1]
+    eta_v = v[z0 + 1 :] - v[z0:-1] - T * acc
+    if config.delay_compensation:
+        dq, dv, Mk = eta_q[1:] - eta_q[:-1], eta_v[1:] - eta_v[:-1], M[1:]
+    else:
+        dq, dv, Mk = eta_q, eta_v, M
+    out[config.warmup :, :n] = dq
+    out[config.warmup :, n:] = np.einsum("kij,kj->ki", Mk, dv) / T
+    return out
+
+
+@pytest.mark.parametrize("dynamics", ["gravity", "full", "none"])
+@pytest.mark.parametrize("delay", [True, False])
+def test_full_inertia_segment_equals_formed_inertia(mismatch_log, dynamics, delay):
+    model = NominalModel.load()
+    config = ObserverConfig(dynamics=dynamics, inertia="full", delay_compensation=delay, k1=(0.5,))
+    q, u, T = mismatch_log.position, mismatch_log.torque, mismatch_log.sample_time
+    v = measured_velocity(q, T)
+    fast = batch_segment(q, v, u, T, model, config)
+    slow = _formed_segment(q, v, u, T, model, config)
+    assert np.array_equal(np.isnan(fast), np.isnan(slow))
+    ok = np.isfinite(slow)
+    # torque residuals are M̂/T times differences of ~1 rad/s velocities: 1e-9 N m is round-off
+    np.testing.assert_allclose(fast[ok], slow[ok], rtol=0, atol=1e-9)
