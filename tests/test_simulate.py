@@ -405,3 +405,20 @@ def test_urdf_with_a_continuous_joint(tmp_path):
     dev = result.q_measured - _quantised(result.q_true)
     np.testing.assert_allclose(dev[500:, 1], 0.01, atol=1e-12)
     assert np.all(dev[:, 0] == 0)
+
+
+def test_mismatch_is_what_the_delayed_estimate_removes(paper_run, nominal):
+    """The true robot's model errors (payload, friction) show as a lasting torque residual of the
+    paper's baseline observer and are removed by the time-delayed estimate (eq. 21), the
+    paper's claim, so the simulated mismatch is of the kind the method is built for."""
+    from tdofdi_cli.observer import ObserverConfig, compute_residuals
+
+    log = paper_run[0].to_joint_log()
+    tau = slice(6, 12)
+    with_delay = compute_residuals(log, nominal, ObserverConfig()).values[10:, tau]
+    baseline = compute_residuals(log, nominal, ObserverConfig(delay_compensation=False)).values[
+        10:, tau
+    ]
+    # joints 1-2: tens of N m of friction and payload gravity in the baseline residual's mean
+    assert np.all(np.abs(baseline.mean(0))[:2] > 10.0)
+    assert np.all(np.abs(with_delay.mean(0)) < 0.05)
