@@ -28,6 +28,18 @@ keeps only the diagonal), in N m; for a sensor fault the position error rebuilt 
 δq = T² ΣΣ Δe / M̂_jj, in rad at the end of the analysis window, with its rate in rad/s.
 ``tests/test_detect_acceptance.py`` checks the rule on closed-loop simulated logs across
 joints, fault kinds, onsets and sample times.
+
+The filtered torque channel. With backward-difference velocities the torque residual carries
+encoder quantisation amplified by M̂/T² (up to 4 Δ M̂/T²: 20 N m on the PUMA's shoulder at
+1 kHz with 1 µrad encoders), while an actuator step δu shows in it as two samples of δu/2.
+So beside the paper's per-sample residual r, detection watches
+f_tau(k) = mean(e[k-m+1..k]) - mean(e[k-2m+1..k-m]), the step of e between two adjacent
+windows of m samples (``FILTER_SECONDS``; a triangular filter of r_tau, since e is its
+running sum). A step δu gives f_tau = δu, while quantisation averages down to at most
+4 Δ M̂/(m T²). Its thresholds are calibrated like the others'. An event first seen on f_tau
+has its onset placed at the change point of e (the split of the last 2m samples that best
+separates two levels), which is when the step happened rather than when the average caught
+up with it.
 """
 
 from __future__ import annotations
@@ -49,6 +61,66 @@ PRE = 12
 PERSISTENCE = 0.5
 # Crossings closer than this (s) to the previous one belong to the same event.
 QUIET = 0.05
+# Window of the filtered torque channel (s); at least two samples.
+FILTER_SECONDS = 0.01
+
+
+def filter_length(sample_time: float) -> int:
+    """m, the samples per window of the filtered torque channel."""
+    return max(2, int(round(FILTER_SECONDS / sample_time)))
+
+
+def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of the runs of consecutive samples that have a residual."""
+    v = np.concatenate([[False], valid, [False]])
+    d = np.diff(v.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def prediction_error(res: Residuals) -> np.ndarray:
+    """e(k) - e(start of its run), N m: the running sum of r_tau (NaN where no residual)."""
+    out = np.full(res.torque.shape, np.nan)
+    for a, b in valid_runs(res.valid):
+        out[a:b] = np.cumsum(res.torque[a:b], axis=0)
+    return out
+
+
+def filtered_torque(res: Residuals, m: int | None = None) -> np.ndarray:
+    """f_tau (N, n), N m: step of e between the last two windows of m samples (NaN until a
+    run has 2m samples)."""
+    m = m or filter_length(res.sample_time)
+    e = prediction_error(res)
+    out = np.full(e.shape, np.nan)
+    for a, b in valid_runs(res.valid):
+        if b - a < 2 * m:
+            continue
+        S = np.vstack([np.zeros((1, e.shape[1])), np.cumsum(e[a:b], axis=0)])
+        k = np.arange(2 * m, b - a + 1)  # S index of the window end (exclusive)
+        out[a + k - 1] = (S[k] - 2 * S[k - m] + S[k - 2 * m]) / m
+    return out
+
+
+def statistics(res: Residuals) -> np.ndarray:
+    """What detection compares with thresholds: [r_pos, r_tau, f_tau], (N, 3n)."""
+    return np.hstack([res.values, filtered_torque(res)])
+
+
+def statistic_names(res: Residuals) -> list[str]:
+    return res.names + [f"f_tau.{j}" for j in res.joints]
+
+
+def change_point(e: np.ndarray, k_end: int, m: int) -> int:
+    """The sample where e (1-D) most likely changed level within (k_end - 2m, k_end]:
+    the split maximising the two-sample t-like statistic of the levels on either side."""
+    a = max(0, k_end - 2 * m + 1)
+    seg = e[a : k_end + 1]
+    best, where = -1.0, k_end
+    for s in range(1, len(seg)):
+        left, right = seg[:s], seg[s:]
+        score = abs(right.mean() - left.mean()) * np.sqrt(len(left) * len(right) / len(seg))
+        if score > best:
+            best, where = score, a + s
+    return where
 
 
 def find_events(over: np.ndarray, quiet: int = 50) -> list[tuple[int, int]]:
@@ -92,15 +164,19 @@ def isolate(
     model: NominalModel,
     config: ObserverConfig,
     k0: int,
+    stats: np.ndarray | None = None,
 ) -> Signature:
-    """Classify the event whose first crossing is at sample k0 (see the module docstring)."""
+    """Classify the event whose onset is sample k0 (see the module docstring).
+
+    ``stats``: the statistics the thresholds cover (default: the residuals themselves)."""
     n = len(res.joints)
     T = res.sample_time
     a, s, b = _window(res, k0)
     r_tau = res.torque
-    nu = th.normalised(res.values[s:b])
+    back = np.zeros((0, n))
+    nu = th.normalised((res.values if stats is None else stats)[s:b])
     peak = np.nanmax(np.abs(np.nan_to_num(nu, nan=0.0)), axis=0)
-    peak_joint = np.maximum(peak[:n], peak[n:])
+    peak_joint = np.max(peak.reshape(-1, n), axis=0)
     j = int(np.argmax(peak_joint))
 
     # e(k) - e(s-1) for k in [s, b): running sum of r_tau; baseline from the samples before.
@@ -112,9 +188,12 @@ def isolate(
         base = np.zeros(n)
     E = run - base  # torque prediction error relative to its pre-onset level, N m
     late = E[min(len(E) - 1, k0 + 3 - s) :]
-    P = late.mean(axis=0)
-    Q = np.abs(E).max(axis=0)
-    persistence = float(abs(P[j]) / Q[j]) if Q[j] > 0 else 0.0
+    P = np.median(late, axis=0)
+    # The transient beyond the persistent level, less what noise alone reaches before onset.
+    noise = 3 * np.std(np.vstack([back, np.zeros((1, n))]), axis=0) if s - a > 3 else 0.0
+    impulse = np.maximum(np.abs(E - P).max(axis=0) - noise, 0.0)
+    denom = abs(P[j]) + impulse[j]
+    persistence = float(abs(P[j]) / denom) if denom > 0 else 0.0
 
     Mfull = model.inertia(log.position[k0])
     Mdiag = np.diag(Mfull)
@@ -135,7 +214,8 @@ def isolate(
         )
     # Actuator: decouple the persistent torque step through the full inertia.
     dtau = P if config.inertia == "full" else Mfull @ (P / Mdiag)
-    scale = th.upper[n:]
+    # The step's scale: the filtered channel's bound when there is one (it sees steps).
+    scale = th.upper[2 * n : 3 * n] if len(th.upper) >= 3 * n else th.upper[n : 2 * n]
     ja = int(np.argmax(np.abs(dtau) / scale))
     return Signature(
         joint=ja,
@@ -147,10 +227,10 @@ def isolate(
     )
 
 
-def _crossed(nu_rows: np.ndarray, names: list[str], joint: int, n: int) -> list[str]:
-    over = np.nan_to_num(np.abs(nu_rows), nan=0.0) > 1.0
-    cols = [joint, n + joint]
-    return [names[c] for c in cols if over[:, c].any()]
+def _crossed(over_rows: np.ndarray, names: list[str], joint: int, n: int) -> list[str]:
+    """Names of the joint's components (r_pos, r_tau, f_tau) that crossed in these rows."""
+    cols = [joint + g * n for g in range(over_rows.shape[1] // n)]
+    return [names[c] for c in cols if over_rows[:, c].any()]
 
 
 def detect(
@@ -162,15 +242,18 @@ def detect(
 ) -> dict[str, Any]:
     """The detection report of one log (INTERFACE.md, "Detection report")."""
     n = len(res.joints)
-    names = res.names
-    nu = th.normalised(res.values)
-    absnu = np.nan_to_num(np.abs(nu), nan=0.0)
+    stats = statistics(res) if len(th.components) == 3 * n else res.values
+    names = statistic_names(res) if len(th.components) == 3 * n else res.names
+    groups = stats.shape[1] // n
+    absnu = np.nan_to_num(np.abs(th.normalised(stats)), nan=0.0)
     over = absnu > 1.0
-    quiet = max(WINDOW + 2, int(round(QUIET / res.sample_time)))
+    m = filter_length(res.sample_time)
+    quiet = max(WINDOW + 2, 2 * m, int(round(QUIET / res.sample_time)))
     events = find_events(over.any(axis=1), quiet=quiet)
     faults: list[dict[str, Any]] = []
     alarms: list[dict[str, Any]] = []
     seen: set[tuple[int, str]] = set()
+    e = prediction_error(res) if groups == 3 else None
 
     def when(k: int) -> dict[str, float]:
         return {
@@ -179,16 +262,25 @@ def detect(
         }
 
     for first, last in events:
-        sig = isolate(log, res, th, model, config, first)
+        onset = first
+        if e is not None and not over[first, : 2 * n].any():
+            # First seen on the filtered channel: place the onset at e's change point.
+            j = int(np.argmax(absnu[first, 2 * n :]))
+            onset = change_point(e[:, j], first, m)
+            while onset > 0 and not res.valid[onset - 1]:
+                onset += 1  # never before the run's first residual
+        sig = isolate(log, res, th, model, config, onset, stats)
         rows = slice(first, last + 1)
         primary = {
             "joint": res.joints[sig.joint],
             "type": sig.type,
-            **when(first),
+            **when(onset),
             "size": sig.size,
             "unit": sig.unit,
-            "components": _crossed(nu[rows], names, sig.joint, n),
+            "components": _crossed(over[rows], names, sig.joint, n),
         }
+        if onset != first:
+            primary["detection_offset"] = float(res.time[first])
         if sig.rate is not None:
             primary["rate"] = sig.rate
         if sig.mode is not None:
@@ -203,21 +295,21 @@ def detect(
         for i in range(n):
             if i == sig.joint:
                 continue
-            cols = over[rows][:, [i, n + i]]
-            if not cols.any():
+            cols = [i + g * n for g in range(groups)]
+            hit = over[rows][:, cols]
+            if not hit.any():
                 continue
-            k_i = first + int(np.flatnonzero(cols.any(axis=1))[0])
-            c = int(np.argmax(absnu[rows][:, [i, n + i]].max(axis=0)))
-            col = i if c == 0 else n + i
-            seg = res.values[rows, col]
+            k_i = first + int(np.flatnonzero(hit.any(axis=1))[0])
+            c = cols[int(np.argmax(absnu[rows][:, cols].max(axis=0)))]
+            seg = stats[rows, c]
             alarms.append(
                 {
                     "joint": res.joints[i],
                     "type": sig.type,
                     **when(k_i),
                     "size": float(seg[np.nanargmax(np.abs(seg))]),
-                    "unit": "rad" if c == 0 else "N m",
-                    "components": _crossed(nu[rows], names, i, n),
+                    "unit": "rad" if c < n else "N m",
+                    "components": _crossed(over[rows], names, i, n),
                     "caused_by": res.joints[sig.joint],
                 }
             )
@@ -225,12 +317,12 @@ def detect(
     alarms.sort(key=lambda f: f["onset_offset"])
     faulty = {f["joint"] for f in faults}
     alarmed = {a["joint"] for a in alarms}
-    peak = absnu.max(axis=0) if len(absnu) else np.zeros(2 * n)
+    peak = absnu.max(axis=0) if len(absnu) else np.zeros(groups * n)
     joints = [
         {
             "joint": jn,
             "status": "fault" if jn in faulty else "alarm" if jn in alarmed else "ok",
-            "peak_over_threshold": float(max(peak[i], peak[n + i])),
+            "peak_over_threshold": float(max(peak[i + g * n] for g in range(groups))),
         }
         for i, jn in enumerate(res.joints)
     ]

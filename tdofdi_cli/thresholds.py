@@ -137,9 +137,16 @@ def load_thresholds(path: str) -> Thresholds:
     return Thresholds.from_dict(data, source=path)
 
 
-def configuration(model: NominalModel, config: ObserverConfig, sample_time: float) -> dict:
+def configuration(
+    model: NominalModel, config: ObserverConfig, sample_time: float, filter_samples: int
+) -> dict:
     """What must match between calibration and detection."""
-    return {"model": model.describe(), "sample_time": sample_time, "observer": config.describe()}
+    return {
+        "model": model.describe(),
+        "sample_time": sample_time,
+        "observer": config.describe(),
+        "detector": {"filter_samples": filter_samples},
+    }
 
 
 def check_match(
@@ -163,6 +170,11 @@ def check_match(
         if key in obs and _norm(obs[key]) != _norm(value):
             diffs.append(f"{key} {_show(value)} (thresholds) vs {_show(obs[key])}")
     if sample_time is not None:
+        from tdofdi_cli.detect import filter_length
+
+        m0 = want.get("detector", {}).get("filter_samples")
+        if m0 is not None and m0 != filter_length(sample_time):
+            diffs.append(f"filter window {m0} samples (thresholds) vs {filter_length(sample_time)}")
         T0 = float(want["sample_time"])
         if abs(sample_time - T0) > SAMPLE_TIME_TOLERANCE * T0:
             diffs.append(
@@ -201,12 +213,15 @@ def encoder_resolution(logs: list[JointLog]) -> np.ndarray:
 
 
 def quantisation_floor(
-    resolution: np.ndarray, inertia_max: np.ndarray, T: float, velocity: str
+    resolution: np.ndarray, inertia_max: np.ndarray, T: float, velocity: str, m: int
 ) -> np.ndarray:
-    """The smallest honest bound per component, from encoder resolution (see module doc)."""
+    """The smallest honest bound per component [r_pos, r_tau, f_tau], from the encoder
+    resolution (see the module doc; f_tau averages the quantisation over m samples)."""
     if velocity == "difference":
-        return np.concatenate([4 * resolution, 4 * resolution * inertia_max / T**2])
-    return np.concatenate([2 * resolution, np.zeros_like(resolution)])
+        tau = 4 * resolution * inertia_max / T**2
+        return np.concatenate([4 * resolution, tau, tau / m])
+    zero = np.zeros_like(resolution)
+    return np.concatenate([2 * resolution, zero, zero])
 
 
 def bounds(
@@ -248,7 +263,7 @@ def calibrate(
     resolution: np.ndarray | None = None,
 ) -> Thresholds:
     """Thresholds from fault-free runs, with leave-one-out false-alarm counts."""
-    from tdofdi_cli.detect import find_events
+    from tdofdi_cli.detect import filter_length, find_events, statistic_names, statistics
 
     if not runs:
         raise BadOptions("calibrate needs at least one fault-free log")
@@ -267,23 +282,29 @@ def calibrate(
         if run.log.joints != runs[0].log.joints:
             raise BadOptions(f"logs disagree on joints: {runs[0].path} vs {run.path}")
     T = float(np.mean([r.log.sample_time for r in runs]))
-    res_per_log = [r.residuals.values[r.residuals.valid] for r in runs]
+    m = filter_length(T0)
+    res_per_log = []
+    full_stats = []
+    for r in runs:
+        st = statistics(r.residuals)
+        full_stats.append(st)
+        res_per_log.append(st[np.isfinite(st).all(axis=1)])
     empty = [r.path for r, v in zip(runs, res_per_log) if len(v) == 0]
     if empty:
         raise BadOptions(f"no residual samples in {', '.join(empty)} (too short?)")
     if resolution is None:
         resolution = encoder_resolution([r.log for r in runs])
     inertia_max = np.max([r.inertia_max for r in runs], axis=0)
-    floor = quantisation_floor(resolution, inertia_max, T, config.velocity)
+    floor = quantisation_floor(resolution, inertia_max, T, config.velocity, m)
     stacked = np.vstack(res_per_log)
     lower, upper = bounds(stacked, method, margin, quantile, floor)
 
-    names = runs[0].residuals.names
+    names = statistic_names(runs[0].residuals)
     th = Thresholds(
         components=names,
         lower=lower,
         upper=upper,
-        config=configuration(model, config, T),
+        config=configuration(model, config, T, m),
         method=method,
         margin=margin,
         quantile=(quantile if quantile is not None else DEFAULT_QUANTILE)
@@ -314,7 +335,7 @@ def calibrate(
             others = np.vstack([v for j, v in enumerate(res_per_log) if j != i])
             lo_i, hi_i = bounds(others, method, margin, quantile, floor)
             held = Thresholds(names, lo_i, hi_i, th.config)
-            nu = held.normalised(run.residuals.values)
+            nu = held.normalised(full_stats[i])
             over = np.nan_to_num(nu, nan=0.0) > 1.0
             events = find_events(over.any(axis=1))
             worst = float(np.nanmax(nu)) if np.isfinite(nu).any() else 0.0
