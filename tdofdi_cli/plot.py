@@ -58,17 +58,11 @@ def _envelope(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def verdict(report: dict[str, Any] | None) -> str:
     """One line: HEALTHY, or the first fault (type, joint, onset, size)."""
+    from tdofdi_cli.report import headline
+
     if report is None:
         return "residuals only (no thresholds)"
-    if report["status"] != "fault":
-        return report["status"].upper()
-    f = report["faults"][0]
-    size = f"{f['size'] * 1e3:+.3g} mrad" if f["unit"] == "rad" else f"{f['size']:+.3g} N m"
-    more = len(report["faults"]) - 1
-    tail = f" (+{more} more)" if more else ""
-    return (
-        f"FAULT: {f['type']} fault on {f['joint']} at {f['onset_offset']:.3f} s, size {size}{tail}"
-    )
+    return headline({**report, "log": ""}).split(": ", 1)[1].replace(" — ", ": ", 1)
 
 
 def residual_figure(

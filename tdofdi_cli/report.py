@@ -54,53 +54,74 @@ def render_csv(reports: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def _fmt_size(size: float, unit: str) -> str:
+def format_size(size: float, unit: str) -> str:
+    """A fault size for people: positions in mrad (µrad below 10 µrad), torques in N m."""
     if unit == "rad":
+        if abs(size) < 1e-5:
+            return f"{size * 1e6:+.3g} µrad"
         return f"{size * 1e3:+.3g} mrad"
     return f"{size:+.3g} {unit}"
 
 
+def headline(r: dict[str, Any]) -> str:
+    """``LOG: STATUS`` and, for a fault, the first one in words."""
+    head = f"{r['log']}: {r['status'].upper()}"
+    if r["status"] == "fault":
+        f = r["faults"][0]
+        head += (
+            f" — {f['type']} fault on {f['joint']} at {f['onset_offset']:.3f} s, "
+            f"{format_size(f['size'], f['unit'])}"
+        )
+        if len(r["faults"]) > 1:
+            head += f" (+{len(r['faults']) - 1} more)"
+    return head
+
+
+def _cells(j: dict[str, Any], ev: dict[str, Any] | None) -> tuple[str, ...]:
+    peak = f"{j.get('peak_over_threshold', 0.0):.2f}"
+    if ev is None:
+        return (j["joint"], j["status"], "", "", "", peak)
+    typ = ev["type"] if j["status"] == "fault" else f"caused by {ev.get('caused_by', '?')}"
+    return (
+        j["joint"],
+        j["status"],
+        typ,
+        f"{ev['onset_offset']:.4f}",
+        format_size(ev["size"], ev["unit"]),
+        peak,
+    )
+
+
 def render_table(reports: list[dict[str, Any]]) -> str:
-    """Per log: a header line, one row per joint (status, type, onset, size, peak/threshold),
-    then the log's warnings."""
+    """Per log: a headline, one row per joint (status, fault type or the joint whose fault
+    caused the alarm, onset in s after the log's first sample, size, peak of the residual
+    over its bound), then the log's warnings; with several logs a count at the end."""
     out: list[str] = []
     for r in reports:
-        head = f"{r['log']}: {r['status'].upper()}"
+        out.append(headline(r))
         if r["status"] == "error":
-            out += [head, f"  error: {r.get('error', '')}", ""]
+            out += [f"  error: {r.get('error', '')}", ""]
             continue
-        head += f"  ({r['samples']} samples, T = {r['sample_time'] * 1e3:.4g} ms)"
-        out.append(head)
-        events = {f["joint"]: f for f in r["faults"]}
+        out.append(
+            f"  {r['samples']} samples, T = {r['sample_time'] * 1e3:.4g} ms, "
+            f"{r.get('duration', 0.0):.2f} s"
+        )
+        faults = {f["joint"]: f for f in r["faults"]}
         first_alarm: dict[str, dict] = {}
         for a in r["alarms"]:
             first_alarm.setdefault(a["joint"], a)
-        rows = [("joint", "status", "type", "onset [s]", "size", "peak/thr")]
+        rows = [("joint", "status", "type", "onset [s]", "size", "peak/bound")]
         for j in r["joints"]:
-            ev = events.get(j["joint"]) or first_alarm.get(j["joint"])
-            if ev is None:
-                rows.append(
-                    (j["joint"], j["status"], "", "", "", f"{j.get('peak_over_threshold', 0):.2f}")
-                )
-                continue
-            typ = (
-                ev["type"] if j["status"] == "fault" else f"({ev['type']} on {ev.get('caused_by')})"
-            )
-            rows.append(
-                (
-                    j["joint"],
-                    j["status"],
-                    typ,
-                    f"{ev['onset_offset']:.4f}",
-                    _fmt_size(ev["size"], ev["unit"]),
-                    f"{j.get('peak_over_threshold', 0):.2f}",
-                )
-            )
+            rows.append(_cells(j, faults.get(j["joint"]) or first_alarm.get(j["joint"])))
         widths = [max(len(row[c]) for row in rows) for c in range(len(rows[0]))]
         for row in rows:
             out.append("  " + "  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
         for w in r["warnings"]:
             out.append(f"  warning: {w}")
+        out.append("")
+    if len(reports) > 1:
+        counts = {s: sum(r["status"] == s for r in reports) for s in ("healthy", "fault", "error")}
+        out.append(f"{len(reports)} logs: " + ", ".join(f"{v} {k}" for k, v in counts.items()))
         out.append("")
     return "\n".join(out)
 

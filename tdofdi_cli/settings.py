@@ -106,6 +106,15 @@ _TYPES: dict[str, tuple[tuple[type, ...], str]] = {
     "calibration_logs": ((list, str), "a list of paths or globs"),
 }
 _PATH_KEYS = ("urdf", "thresholds")
+# Keys that take one of a few words (the choices of the matching command-line option).
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "dynamics": ("gravity", "full", "none"),
+    "inertia": ("diagonal", "full"),
+    "velocity": ("difference", "logged"),
+    "time_source": ("header", "log"),
+    "torque_pairing": ("next", "previous"),
+    "implementation": ("batch", "reference"),
+}
 
 
 def _coerce(key: str, value: Any) -> Any:
@@ -114,13 +123,23 @@ def _coerce(key: str, value: Any) -> Any:
         raise BadSettings(f"settings key {key!r} must be {what}, not {value!r}")
     if not isinstance(value, types):
         raise BadSettings(f"settings key {key!r} must be {what}, not {value!r}")
+    if key in _CHOICES and value not in _CHOICES[key]:
+        raise BadSettings(f"settings key {key!r} must be {what}, not {value!r}")
     if key in ("k1", "k2"):
         vals = value if isinstance(value, list) else [value]
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+        if not vals or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals
+        ):
             raise BadSettings(f"settings key {key!r} must be {what}, not {value!r}")
+        if not all(0.0 < v < 2.0 for v in vals):
+            raise BadSettings(f"settings key {key!r}: observer gains need 0 < k < 2, not {value!r}")
         return tuple(float(v) for v in vals)
     if key in ("joints", "calibration_logs"):
-        vals = [value] if isinstance(value, str) else value
+        vals = value
+        if isinstance(value, str):  # joints = "a,b" as on the command line; one glob
+            vals = (
+                [v.strip() for v in value.split(",") if v.strip()] if key == "joints" else [value]
+            )
         if not all(isinstance(v, str) for v in vals):
             raise BadSettings(f"settings key {key!r} must be {what}, not {value!r}")
         return tuple(vals)
@@ -144,6 +163,8 @@ def read_settings_file(path: str | Path) -> dict[str, Any]:
         raise BadSettings(f"cannot read settings file {path}: {err.strerror or err}") from err
     except tomllib.TOMLDecodeError as err:
         raise BadSettings(f"settings file {path} is not valid TOML: {err}") from err
+    if "robot" in raw and "urdf" in raw:
+        raise BadSettings(f"settings keys 'robot' and 'urdf' in {path}: give one of them")
     out: dict[str, Any] = {}
     base = path.parent
     for key, value in raw.items():
