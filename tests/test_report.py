@@ -6,6 +6,7 @@ import csv
 import io
 import json
 
+from tdofdi_cli.detect import error_report
 from tdofdi_cli.report import format_size, render
 
 FAULTY = {
@@ -54,18 +55,7 @@ FAULTY = {
     ],
     "warnings": ["12 samples missing at 3.2 s, interpolated"],
 }
-ERROR = {
-    "log": "b.csv",
-    "status": "error",
-    "sample_time": None,
-    "samples": 0,
-    "start_time": None,
-    "faults": [],
-    "alarms": [],
-    "joints": [],
-    "warnings": [],
-    "error": "b.csv: no such file",
-}
+ERROR = error_report("b.csv", "b.csv: no such file")
 
 
 def test_jsonl_and_json_hold_the_same_objects():
