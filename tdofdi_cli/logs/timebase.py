@@ -42,12 +42,18 @@ def fit_grid(t_rel: np.ndarray, sample_time: float | None = None) -> Timebase:
         k = np.rint(t_rel / sample_time).astype(np.int64)
         return Timebase(sample_time, k, t_rel - k * sample_time)
     T = median_step(t_rel)
-    for _ in range(2):
-        k = np.rint(t_rel / T).astype(np.int64)
+    # A first guess off by δ (relative) misrounds k beyond about 0.5/δ samples (δ = 2e-4 for
+    # epoch stamps), so the fit grows its span from a prefix that guess places right.
+    span = min(t_rel.size, 1024)
+    while True:
+        seg = t_rel[:span]
+        k = np.rint(seg / T).astype(np.int64)
         kc = k - k.mean()
         denom = float(kc @ kc)
-        if denom == 0:
+        if denom > 0:
+            T = float(kc @ (seg - seg.mean()) / denom)
+        if span == t_rel.size:
             break
-        T = float(kc @ (t_rel - t_rel.mean()) / denom)
+        span = min(t_rel.size, span * 4)
     k = np.rint(t_rel / T).astype(np.int64)
     return Timebase(T, k, t_rel - k * T)
