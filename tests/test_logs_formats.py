@@ -108,14 +108,15 @@ def _ros_msg(ts, msgtype: str, f: dict, ros: int):
     return ts.types[msgtype](layout=layout, data=np.asarray(f["data"], float))
 
 
-def write_mcap(path, encoding: str = "cdr", messages=None) -> None:
+def write_mcap(path, encoding: str = "cdr", messages=None, **writer_options) -> None:
     from mcap.writer import Writer
 
     ros = 1 if encoding == "ros1" else 2
     ts = _typestore(ros)
     msgs = messages if messages is not None else _messages(ros)
     with open(path, "wb") as fh:
-        w = Writer(fh, chunk_size=4096)  # small chunks: truncation loses little
+        # small chunks: truncation loses little
+        w = Writer(fh, **{"chunk_size": 4096, **writer_options})
         w.start(profile="ros2" if ros == 2 else "ros1", library="tests")
         chans = {}
         for _, topic, msgtype, _f in msgs:
@@ -452,3 +453,68 @@ def test_checked_in_run_in_every_format_gives_identical_residuals():
         np.testing.assert_array_equal(log.torque, logs[0].torque, err_msg=n)
         np.testing.assert_array_equal(log.grid, logs[0].grid, err_msg=n)
         np.testing.assert_allclose(r, res[0], rtol=1e-9, atol=1e-9, err_msg=n)
+
+
+def _fixed_order_messages():
+    """The run with the same name order in every message: the batch (fixed-layout) path."""
+    out = []
+    for ln, tp, mt, f in _messages(2):
+        if tp == "/joint_states":
+            order = np.argsort([JOINTS.index(nm) for nm in f["name"]])
+            order = order[[1, 2, 0]]  # one fixed order, not the model's
+            f = {
+                **f,
+                "name": [f["name"][i] for i in order],
+                **{k: f[k][order] for k in ("position", "velocity", "effort")},
+            }
+        out.append((ln, tp, mt, f))
+    return out
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"chunk_size": 1 << 20},
+        {"index_types": 0},
+        {"use_chunking": False},
+        {"compression": "lz4"},
+        {"compression": "none"},
+    ],
+)
+def test_mcap_batch_and_per_message_paths_agree(options, tmp_path, reference):
+    from mcap.writer import CompressionType, IndexType
+
+    q, tau = reference
+    opts = dict(options)
+    if "index_types" in opts:
+        opts["index_types"] = IndexType.NONE
+    if "compression" in opts:
+        opts["compression"] = {"lz4": CompressionType.LZ4, "none": CompressionType.NONE}[
+            opts["compression"]
+        ]
+    p = tmp_path / "fixed.mcap"
+    write_mcap(p, messages=_fixed_order_messages(), **opts)
+    log = read_log(str(p), JOINTS, want_velocity=True)
+    np.testing.assert_array_equal(log.position, q)
+    np.testing.assert_array_equal(log.torque, tau)
+    np.testing.assert_array_equal(log.grid, np.arange(N))
+    assert log.defects["damage"]["damaged"] is False
+
+
+def test_mcap_damaged_chunk_is_skipped_and_later_chunks_read(tmp_path):
+    p = tmp_path / "fixed.mcap"
+    write_mcap(p, messages=_fixed_order_messages())
+    data = bytearray(p.read_bytes())
+    i = len(data) // 3
+    j = data.index(b"zstd", i)  # inside the next chunk's header: damage its compressed data
+    data[j + 30 : j + 60] = bytes(30)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    log = read_log(str(bad), JOINTS)
+    dmg = log.defects["damage"]
+    assert dmg["damaged"] and "damaged chunks skipped" in dmg["error"]
+    assert dmg["messages_lost"] and dmg["messages_lost"] > 0
+    assert N * 0.8 < log.samples < N
+    assert log.grid[-1] == N - 1  # chunks after the damage were read
+    assert log.defects["gaps"] + log.defects["skips"] >= 1

@@ -188,25 +188,15 @@ def open_rosbag2(path: str, damage: Damage) -> Iterator[tuple[str, Any]]:
     if len(present) < len(files):
         damage.error = f"{len(files) - len(present)} of {len(files)} storage files missing"
     offset = 0
-    for f in present:
+    for offset, f in enumerate(present):
+        part = Damage()
         if storage == "mcap" or f.suffix == ".mcap":
-            part = Damage()
-            for what, item in open_mcap(str(f), part):
-                if what == "channel":
-                    cid, ch = item
-                    yield what, ((offset, cid), ch)
-                else:
-                    yield what, ((offset, item[0]), item[1], item[2])
-            _merge(damage, part, f.name)
+            items = open_mcap(str(f), part)
         else:
-            part = Damage()
-            for what, item in open_db3(str(f), part, count_expected=False):
-                if what == "channel":
-                    yield what, ((offset, item[0]), item[1])
-                else:
-                    yield what, ((offset, item[0]), item[1], item[2])
-            _merge(damage, part, f.name)
-        offset += 1
+            items = open_db3(str(f), part, count_expected=False)
+        for what, item in items:  # channel ids made unique across the bag's files
+            yield what, ((offset, item[0]), *item[1:])
+        _merge(damage, part, f.name)
 
 
 def _merge(total: Damage, part: Damage, name: str) -> None:

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.errors import BadLog
-from tdofdi_cli.logs.timebase import median_step
+from tdofdi_cli.logs.timebase import fit_grid, median_step
 from tdofdi_cli.logs.types import JointLog
 
 # A logger that reads the same robot state twice repeats it once or a few times in a row.
@@ -251,8 +251,7 @@ def condition(
     placement = "timestamps"
     if clean:
         if sample_time is None:
-            g0 = np.rint(t / T)
-            T = _fit_period(t, g0)
+            T = fit_grid(t - t[0]).sample_time  # grows its span: long epoch-stamped logs
         g = np.rint(t / T).astype(np.int64)
         steps = np.diff(g)
     else:

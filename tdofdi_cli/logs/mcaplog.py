@@ -1,5 +1,12 @@
-"""MCAP files, streamed record by record (mcap's StreamReader), so that a truncated or damaged
-file still yields every message before the damage.
+"""MCAP files, read record by record straight from a memory map.
+
+Why not mcap's ``StreamReader``: it builds a Python object per record (about 3 µs each, more
+than decoding a JointState), and stops at the first damaged chunk. Here a chunk is
+decompressed (zstd, lz4 or none) and, where the file has message indexes (the MCAP default),
+its messages are located with numpy from the index and handed on per channel as one batch
+(``("batch", ...)`` items, see :func:`~tdofdi_cli.logs.topics.scan`); chunks without an index
+are walked record by record. A chunk that cannot be decompressed is skipped and counted; a
+record cut off ends the reading (a truncated file), and what came before is kept.
 
 Channels with ``cdr`` (ROS 2), ``ros1`` and ``json`` message encodings are read; the schema
 (``ros2msg``/``ros1msg`` definition, or a JSON schema) gives the type name and, for types
@@ -8,13 +15,24 @@ outside rosbags' typestores, the definition.
 
 from __future__ import annotations
 
+import mmap
 import os
+import struct
+import zlib
 from collections.abc import Iterator
 from typing import Any
 
+import numpy as np
+
 from tdofdi_cli.logs.topics import Channel, Damage
 
+MAGIC = b"\x89MCAP0\r\n"
 _ENCODINGS = {"cdr": "cdr", "ros1": "ros1", "json": "json"}
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+_OP_CHUNK, _OP_MESSAGE_INDEX, _OP_STATISTICS, _OP_DATA_END = 0x06, 0x07, 0x0B, 0x0F
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_MSG_HEAD = 9 + _MSG.size  # opcode + length + the fields above: where a message's data starts
 
 
 def _short(err: BaseException) -> str:
@@ -22,44 +40,176 @@ def _short(err: BaseException) -> str:
     return f"{type(err).__name__}: {text}" if text else type(err).__name__
 
 
-def mcap_stream(fh, damage: Damage) -> Iterator[tuple[str, Any]]:
-    """Yield ("channel", (id, Channel)) and ("message", (id, log_ns, data)) from an open file."""
-    from mcap.records import Channel as McapChannel
-    from mcap.records import DataEnd, Footer, Message, Schema, Statistics
-    from mcap.stream_reader import StreamReader
+def _string(buf, o: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", buf, o)
+    return bytes(buf[o + 4 : o + 4 + n]).decode("utf-8", errors="replace"), o + 4 + n
 
-    schemas: dict[int, Any] = {}
-    ended = False
-    reader = StreamReader(fh, skip_magic=False, emit_chunks=False)
-    try:
-        for rec in reader.records:
-            # Position after the last whole record (a chunk is read whole before its messages).
-            damage.bytes_read = fh.tell()
-            if isinstance(rec, Message):
-                yield "message", (rec.channel_id, rec.log_time, rec.data)
-            elif isinstance(rec, McapChannel):
-                schema = schemas.get(rec.schema_id)
-                name = schema.name if schema is not None else rec.topic
-                msgdef = None
-                if schema is not None and schema.encoding in ("ros2msg", "ros1msg"):
-                    msgdef = schema.data.decode("utf-8", errors="replace")
-                enc = _ENCODINGS.get(rec.message_encoding, rec.message_encoding or "other")
-                yield "channel", (rec.id, Channel(rec.topic, name, enc, msgdef))
-            elif isinstance(rec, Schema):
-                schemas[rec.id] = rec
-            elif isinstance(rec, Statistics):
-                damage.expected_messages = rec.message_count
-            elif isinstance(rec, (DataEnd, Footer)):
-                ended = True
-                damage.bytes_read = fh.tell()
-    except Exception as err:  # the mcap library raises many kinds on damaged bytes
-        damage.error = _short(err)
+
+def _decompress(compression: str, data, size: int) -> bytes:
+    if compression == "":
+        return bytes(data)
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(bytes(data))
+    raise ValueError(f"unknown chunk compression {compression!r}")
+
+
+class _Reader:
+    def __init__(self, damage: Damage):
+        self.damage = damage
+        self.schemas: dict[int, tuple[str, str, bytes]] = {}
+        self.channels: set[int] = set()
+        self.bad_chunks = 0
+        self.first_chunk_error: str | None = None
+
+    def schema(self, buf, o: int) -> None:
+        (sid,) = struct.unpack_from("<H", buf, o)
+        name, o = _string(buf, o + 2)
+        enc, o = _string(buf, o)
+        (n,) = struct.unpack_from("<I", buf, o)
+        self.schemas[sid] = (name, enc, bytes(buf[o + 4 : o + 4 + n]))
+
+    def channel(self, buf, o: int) -> Iterator[tuple[str, Any]]:
+        cid, sid = struct.unpack_from("<HH", buf, o)
+        topic, o = _string(buf, o + 4)
+        enc, o = _string(buf, o)
+        if cid in self.channels:
+            return
+        self.channels.add(cid)
+        name, senc, sdata = self.schemas.get(sid, (topic, "", b""))
+        msgdef = sdata.decode("utf-8", errors="replace") if senc in ("ros2msg", "ros1msg") else None
+        yield "channel", (cid, Channel(topic, name, _ENCODINGS.get(enc, enc or "other"), msgdef))
+
+    def walk(self, buf, start: int, end: int, messages: bool) -> Iterator[tuple[str, Any]]:
+        """Records in ``buf[start:end]``: schemas and channels, and messages if asked."""
+        o = start
+        while o + 9 <= end:
+            op, n = _REC.unpack_from(buf, o)
+            nxt = o + 9 + n
+            if nxt > end:
+                raise ValueError("record cut off")
+            if op != _OP_MESSAGE or messages:
+                yield from self.record(op, buf, o, nxt)
+            o = nxt
+
+    def record(self, op: int, buf, o: int, nxt: int) -> Iterator[tuple[str, Any]]:
+        """A message, schema or channel record at ``o`` (others are passed over)."""
+        if op == _OP_MESSAGE:
+            cid, _, log_ns, _ = _MSG.unpack_from(buf, o + 9)
+            yield "message", (cid, log_ns, bytes(buf[o + _MSG_HEAD : nxt]))
+        elif op == _OP_SCHEMA:
+            self.schema(buf, o + 9)
+        elif op == _OP_CHANNEL:
+            yield from self.channel(buf, o + 9)
+
+    def chunk(self, buf, o: int, index: dict[int, np.ndarray]) -> Iterator[tuple[str, Any]]:
+        _, _, size, crc = struct.unpack_from("<QQQI", buf, o)
+        compression, o = _string(buf, o + 28)
+        (n,) = struct.unpack_from("<Q", buf, o)
+        try:
+            inner = _decompress(compression, buf[o + 8 : o + 8 + n], size)
+            if len(inner) != size:
+                raise ValueError(f"{len(inner)} bytes where the chunk says {size}")
+            if crc and zlib.crc32(inner) != crc:
+                raise ValueError("CRC mismatch")
+        except Exception as err:  # zstd/lz4 raise their own kinds on damaged bytes
+            self.bad_chunks += 1
+            if self.first_chunk_error is None:
+                self.first_chunk_error = _short(err)
+            return
+        known = all(cid in self.channels for cid in index)
+        if not index or not known:
+            # Channels and schemas live in the chunk: walk it (and take its messages too
+            # when there is no index to locate them).
+            yield from self.walk(inner, 0, len(inner), messages=not index)
+        if not index:
+            return
+        arr = np.frombuffer(inner, dtype=np.uint8)
+        for cid, offsets in index.items():
+            offs = offsets[(offsets >= 0) & (offsets + _MSG_HEAD <= len(inner))]
+            if len(offs) == 0:
+                continue
+            lens = _u64(arr, offs + 1) - (_MSG.size)
+            log_ns = _u64(arr, offs + 9 + 6).astype(np.int64)
+            data_at = offs + _MSG_HEAD
+            ok = (arr[offs] == _OP_MESSAGE) & (data_at + lens <= len(inner))
+            if not ok.all():
+                self.bad_chunks += 1
+                offs, lens, log_ns, data_at = offs[ok], lens[ok], log_ns[ok], data_at[ok]
+            yield "batch", (cid, log_ns, inner, data_at.astype(np.int64), lens.astype(np.int64))
+
+
+def _u64(arr: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Little-endian uint64 at byte offsets ``at`` of ``arr``."""
+    b = arr[at[:, None] + np.arange(8)]
+    return np.ascontiguousarray(b).view("<u8")[:, 0]
+
+
+def _message_index(buf, o: int) -> tuple[int, np.ndarray]:
+    (cid,) = struct.unpack_from("<H", buf, o)
+    (n,) = struct.unpack_from("<I", buf, o + 2)
+    pairs = np.frombuffer(buf, dtype="<u8", count=n // 8, offset=o + 6).reshape(-1, 2)
+    return cid, pairs[:, 1].astype(np.int64)
+
+
+def mcap_stream(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
+    """Yield ("channel", (id, Channel)), ("message", ...) and ("batch", ...) items."""
+    size = len(buf)
+    if bytes(buf[:8]) != MAGIC:
+        damage.error = "no MCAP magic at the start"
         return
-    if not ended:
+    r = _Reader(damage)
+    o = 8
+    ended = False
+    pending: int | None = None  # a chunk waiting for the message indexes that follow it
+    index: dict[int, np.ndarray] = {}
+    try:
+        while o + 9 <= size:
+            op, n = _REC.unpack_from(buf, o)
+            body, nxt = o + 9, o + 9 + n
+            if nxt > size:
+                if pending is not None:
+                    yield from r.chunk(buf, pending, index)
+                    pending = None
+                raise ValueError("record cut off (the file is truncated)")
+            if op == _OP_MESSAGE_INDEX and pending is not None:
+                cid, offs = _message_index(buf, body)
+                index[cid] = offs
+            else:
+                if pending is not None:
+                    yield from r.chunk(buf, pending, index)
+                    pending, index = None, {}
+                if op == _OP_CHUNK:
+                    pending = body
+                elif op in (_OP_MESSAGE, _OP_SCHEMA, _OP_CHANNEL):
+                    yield from r.record(op, buf, o, nxt)
+                elif op == _OP_STATISTICS:
+                    (damage.expected_messages,) = struct.unpack_from("<Q", buf, body)
+                elif op in (_OP_DATA_END, _OP_FOOTER):
+                    ended = True
+            o = nxt
+            damage.bytes_read = o
+        if pending is not None:
+            yield from r.chunk(buf, pending, index)
+    except (ValueError, struct.error, IndexError) as err:
+        damage.error = _short(err)
+    if r.bad_chunks:
+        text = f"{r.bad_chunks} damaged chunks skipped ({r.first_chunk_error or 'bad index'})"
+        damage.error = text if damage.error is None else f"{damage.error}; {text}"
+    elif damage.error is None and not ended:
         damage.error = "no end-of-data record: the file is truncated"
 
 
 def open_mcap(path: str, damage: Damage) -> Iterator[tuple[str, Any]]:
-    damage.bytes_total += os.path.getsize(path)
-    with open(path, "rb") as fh:
-        yield from mcap_stream(fh, damage)
+    size = os.path.getsize(path)
+    damage.bytes_total += size
+    if size == 0:
+        damage.error = "empty file"
+        return
+    with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+        yield from mcap_stream(buf, damage)

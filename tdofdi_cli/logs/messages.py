@@ -64,6 +64,17 @@ class Decoded:
     effort: np.ndarray
 
 
+@dataclass
+class Batch:
+    """Many messages of one layout: stamps (m,) ns or None, shared names, (m, k) values."""
+
+    stamps: np.ndarray | None
+    names: tuple[str, ...] | None
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
 class _Fallback(Exception):
     """The fast path cannot parse this message."""
 
@@ -71,11 +82,13 @@ class _Fallback(Exception):
 class _Parser:
     """Fixed-layout reader over one message buffer (CDR with alignment, or ROS 1 without)."""
 
-    __slots__ = ("buf", "o", "cdr", "names_cache")
+    __slots__ = ("buf", "o", "cdr", "names_cache", "spans", "stamp_at")
 
     def __init__(self, cdr: bool):
         self.cdr = cdr
         self.names_cache: tuple[bytes, tuple[str, ...]] | None = None
+        self.spans: list[tuple[int, int]] = []  # (offset, count) of each float64 array
+        self.stamp_at: int | None = None
 
     def align(self, n: int) -> None:
         if self.cdr:
@@ -119,8 +132,10 @@ class _Parser:
     def doubles(self) -> np.ndarray:
         count = self.u32()
         if count == 0:
+            self.spans.append((self.o, 0))
             return _EMPTY
         self.align(8)
+        self.spans.append((self.o, count))
         end = self.o + 8 * count
         if end > len(self.buf):
             raise _Fallback
@@ -130,6 +145,8 @@ class _Parser:
 
     def start(self, buf: bytes) -> None:
         self.buf = buf
+        self.spans = []
+        self.stamp_at = None
         if self.cdr:
             if len(buf) < 4 or buf[1] != 1:  # only CDR little-endian on the fast path
                 raise _Fallback
@@ -139,10 +156,12 @@ class _Parser:
 
     def stamp(self) -> int:
         if self.cdr:
+            self.stamp_at = self.o
             sec, nsec = _STAMP.unpack_from(self.buf, self.o)
             self.o += 8
         else:
             self.o += 4  # seq
+            self.stamp_at = self.o
             sec, nsec = struct.unpack_from("<II", self.buf, self.o)
             self.o += 8
         self.skip_string()  # frame_id
@@ -225,6 +244,51 @@ class Decoder:
             except (_Fallback, struct.error, IndexError, UnicodeDecodeError, ValueError):
                 pass
         return self.decode_slow(data)
+
+    def decode_batch(self, mat: np.ndarray) -> Batch | None:
+        """Decode many messages of one fixed layout at once; None if they do not share one.
+
+        ``mat`` is (m, L) uint8, one message a row. The first message is parsed by the fast
+        path; every other must have the same bytes outside the stamp and the float64 arrays
+        (so the same names, counts and frame id), and is then read at the same offsets.
+        """
+        if not self.fast or len(mat) == 0:
+            return None
+        before = self.slow_count
+        try:
+            first = self.decode(mat[0].tobytes())
+        except ValueError:
+            return None
+        p = self.parser
+        if self.slow_count != before or (self.kind == "joint_state" and p.stamp_at is None):
+            return None
+        L = mat.shape[1]
+        fixed = np.ones(L, dtype=bool)
+        if p.stamp_at is not None:
+            fixed[p.stamp_at : p.stamp_at + 8] = False
+        for off, cnt in p.spans:
+            fixed[off : off + 8 * cnt] = False
+        if not (mat[:, fixed] == mat[0, fixed]).all():
+            return None
+        m = len(mat)
+        stamps = None
+        if p.stamp_at is not None:
+            a = p.stamp_at
+            sec = np.ascontiguousarray(mat[:, a : a + 4]).view(
+                "<i4" if self.encoding == "cdr" else "<u4"
+            )
+            nsec = np.ascontiguousarray(mat[:, a + 4 : a + 8]).view("<u4")
+            stamps = sec[:, 0].astype(np.int64) * 1_000_000_000 + nsec[:, 0]
+        arrays = []
+        for off, cnt in p.spans:
+            if cnt == 0:
+                arrays.append(np.empty((m, 0)))
+            else:
+                block = np.ascontiguousarray(mat[:, off : off + 8 * cnt])
+                arrays.append(block.view("<f8").reshape(m, cnt))
+        if self.kind == "joint_state":
+            return Batch(stamps, first.names, arrays[0], arrays[1], arrays[2])
+        return Batch(None, None, np.empty((m, 0)), np.empty((m, 0)), arrays[-1])
 
     def decode_slow(self, data: bytes) -> Decoded:
         """Through rosbags' deserialisers (or json); the reference the fast path must match."""

@@ -71,33 +71,51 @@ class Damage:
 
 
 class _Blocks:
-    """Rows appended one at a time into fixed blocks; the width may grow (new names)."""
+    """Rows appended one at a time (into fixed blocks) or many at once; the width may grow
+    (new joint names), older rows then read NaN (``fill``) in the new columns."""
 
     def __init__(self, width: int, dtype=float, fill=np.nan):
         self.width = width
         self.dtype = dtype
         self.fill = fill
-        self.blocks: list[np.ndarray] = []
-        self.cur = np.full((_BLOCK, width), fill, dtype=dtype)
+        self.parts: list[np.ndarray] = []
+        self.cur: np.ndarray | None = None
+        self.r = 0
+
+    def _flush(self) -> None:
+        if self.cur is not None and self.r:
+            self.parts.append(self.cur[: self.r])
+        self.cur = None
         self.r = 0
 
     def next_row(self) -> np.ndarray:
-        if self.r == _BLOCK:
-            self.blocks.append(self.cur)
+        if self.cur is None or self.r == _BLOCK:
+            self._flush()
             self.cur = np.full((_BLOCK, self.width), self.fill, dtype=self.dtype)
-            self.r = 0
         row = self.cur[self.r]
         self.r += 1
         return row
 
+    def extend(self, values: np.ndarray, cols: np.ndarray) -> None:
+        """Append ``len(values)`` rows; ``values[:, i]`` goes to column ``cols[i]``."""
+        self._flush()
+        blk = np.full((len(values), self.width), self.fill, dtype=self.dtype)
+        if len(cols):
+            blk[:, cols] = values
+        self.parts.append(blk)
+
     def widen(self, width: int) -> None:
         if width > self.width:
-            pad = np.full((_BLOCK, width - self.width), self.fill, dtype=self.dtype)
-            self.cur = np.concatenate([self.cur, pad], axis=1)
+            if self.cur is not None:
+                pad = np.full((len(self.cur), width - self.width), self.fill, dtype=self.dtype)
+                self.cur = np.concatenate([self.cur, pad], axis=1)
             self.width = width
 
+    def all_parts(self) -> list[np.ndarray]:
+        return [*self.parts, *([self.cur[: self.r]] if self.cur is not None else [])]
+
     def array(self, cols: list[int] | None = None) -> np.ndarray:
-        parts = [*self.blocks, self.cur[: self.r]]
+        parts = self.all_parts()
         rows = sum(len(p) for p in parts)
         w = self.width if cols is None else len(cols)
         out = np.full((rows, w), self.fill, dtype=self.dtype)
@@ -157,14 +175,61 @@ class TopicData:
             self._maps[names] = m
         return m
 
+    def _seen(self, first: int, last: int, count: int) -> None:
+        self.count += count
+        if self.first_ns is None or first < self.first_ns:
+            self.first_ns = first
+        if self.last_ns is None or last > self.last_ns:
+            self.last_ns = last
+
     def add(self, log_ns: int, data: bytes) -> None:
-        self.count += 1
-        if self.first_ns is None or log_ns < self.first_ns:
-            self.first_ns = log_ns
-        if self.last_ns is None or log_ns > self.last_ns:
-            self.last_ns = log_ns
+        """One message."""
+        self._seen(log_ns, log_ns, 1)
+        if self.decode:
+            self._decode_one(log_ns, data)
+
+    def add_batch(self, log_ns: np.ndarray, buf, offs: np.ndarray, lens: np.ndarray) -> None:
+        """Messages ``buf[offs[i] : offs[i] + lens[i]]`` logged at ``log_ns[i]``.
+
+        Messages of one fixed layout (same length, names and counts) are decoded together
+        (:meth:`Decoder.decode_batch`); anything else one by one.
+        """
+        m = len(log_ns)
+        if m == 0:
+            return
+        self._seen(int(log_ns.min()), int(log_ns.max()), m)
         if not self.decode:
             return
+        arr = np.frombuffer(buf, dtype=np.uint8)
+        if self.decoder.fast and (lens == lens[0]).all():  # type: ignore[union-attr]
+            mat = arr[offs[:, None] + np.arange(int(lens[0]))]
+            b = self.decoder.decode_batch(mat)  # type: ignore[union-attr]
+            if b is not None:
+                self._store_batch(log_ns, b)
+                return
+        for i in range(m):
+            o, n = int(offs[i]), int(lens[i])
+            self._decode_one(int(log_ns[i]), arr[o : o + n].tobytes())
+
+    def _store_batch(self, log_ns: np.ndarray, b) -> None:
+        m = len(log_ns)
+        names = b.names if b.names is not None else tuple(str(i) for i in range(b.effort.shape[1]))
+        cols = self._map(names)
+        times = np.empty((m, 2), dtype=np.int64)
+        times[:, 0] = log_ns
+        times[:, 1] = -1 if b.stamps is None else b.stamps
+        self.times.extend(times, np.array([0, 1]))
+        none = np.empty(0, dtype=np.intp)
+        for blk, vals in ((self.pos, b.position), (self.vel, b.velocity), (self.eff, b.effort)):
+            if vals.shape[1] == len(cols):
+                blk.extend(vals, cols)
+            else:
+                if vals.shape[1]:
+                    self.mismatched += m
+                blk.extend(np.empty((m, 0)), none)
+        self.decoded += m
+
+    def _decode_one(self, log_ns: int, data: bytes) -> None:
         try:
             d = self.decoder.decode(data)  # type: ignore[union-attr]
         except ValueError as err:
@@ -203,8 +268,7 @@ class TopicData:
         if not self.covers(joints) or self.decoded == 0:
             return False
         cols = [self.index[j] for j in joints]
-        parts = [*blk.blocks, blk.cur[: blk.r]]
-        for p in parts:
+        for p in blk.all_parts():
             if p.shape[1] > max(cols) and np.isfinite(p[:, cols]).all(axis=1).any():
                 return True
         return False
@@ -224,8 +288,10 @@ def scan(
     channels_and_messages: Iterator[tuple[str, Any]],
     only_topics: set[str] | None = None,
 ) -> dict[str, TopicData]:
-    """Consume a source's stream: ``("channel", (cid, Channel))`` and ``("message", (cid,
-    log_ns, data))`` items. Decodes readable types, or only ``only_topics`` when given."""
+    """Consume a source's stream: ``("channel", (cid, Channel))``, ``("message", (cid,
+    log_ns, data))`` and ``("batch", (cid, log_ns[], buffer, offsets[], lengths[]))`` items.
+
+    Decodes the readable types, or only ``only_topics`` when given; counts every topic."""
     by_cid: dict[Any, TopicData] = {}
     by_topic: dict[str, TopicData] = {}
     for what, item in channels_and_messages:
@@ -237,6 +303,11 @@ def scan(
                 td = TopicData(ch, decode)
                 by_topic[ch.topic] = td
             by_cid[cid] = td
+        elif what == "batch":
+            cid, log_ns, buf, offs, lens = item
+            td = by_cid.get(cid)
+            if td is not None:
+                td.add_batch(log_ns, buf, offs, lens)
         else:
             cid, log_ns, data = item
             td = by_cid.get(cid)
