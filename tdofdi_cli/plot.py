@@ -158,7 +158,11 @@ def residual_figure(
         row = joints.index(f["joint"]) if f["joint"] in joints else None
         if row is None:
             continue
-        c = 0 if f["unit"] == "rad" else 1
+        # in the column of the first component that crossed
+        prefixes = groups(names)
+        first = (f.get("components") or ["r_pos" if f["unit"] == "rad" else "r_tau"])[0]
+        prefix = first.split(".", 1)[0]
+        c = prefixes.index(prefix) if prefix in prefixes else 0
         axes[row, c].annotate(
             f"{f['type']} fault onset\n{f['onset_offset']:.3f} s",
             xy=(f["onset_offset"], 1.0),
@@ -195,7 +199,8 @@ def _crossings(ax, t: np.ndarray, y: np.ndarray, width: float) -> None:
     axis limits, with the peak written next to the largest."""
     lo_v, hi_v = ax.get_ylim()
     inside = (y >= lo_v) & (y <= hi_v)
-    ax.scatter(t[inside], y[inside], s=14, color=_FAULT, zorder=4, label="beyond a bound")
+    size = 14 if inside.sum() < 50 else 5  # long crossings: a red line, not a sausage
+    ax.scatter(t[inside], y[inside], s=size, color=_FAULT, zorder=4, label="beyond a bound")
     for mask, edge, marker in ((y > hi_v, hi_v, "^"), (y < lo_v, lo_v, "v")):
         if mask.any():
             ax.scatter(
