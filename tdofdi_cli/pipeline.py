@@ -26,6 +26,7 @@ def open_log(path: str, settings: Settings, model: NominalModel) -> JointLog:
         torque_topic=settings.torque_topic,
         time_source=settings.time_source,
         torque_pairing=settings.torque_pairing,
+        columns=settings.columns,
     )
 
 

@@ -53,6 +53,7 @@ class Settings:
     torque_topic: str | None = None
     time_source: str = "header"
     torque_pairing: str = "next"
+    columns: str | None = None  # CSV column mapping (tdofdi_cli.logs.csvlog)
     implementation: str = "batch"
     thresholds: str | None = None
     calibration_logs: tuple[str, ...] = field(default_factory=tuple)
@@ -101,6 +102,7 @@ _TYPES: dict[str, tuple[tuple[type, ...], str]] = {
     "torque_topic": ((str,), "a string"),
     "time_source": ((str,), "one of header, log"),
     "torque_pairing": ((str,), "one of next, previous"),
+    "columns": ((str,), "a CSV column mapping such as 'time=stamp,pos=q{n},tau=u{n}'"),
     "implementation": ((str,), "one of batch, reference"),
     "thresholds": ((str,), "a path"),
     "calibration_logs": ((list, str), "a list of paths or globs"),

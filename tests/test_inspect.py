@@ -91,3 +91,23 @@ def test_real_log_inspect():
     rep = inspect_json(str(real))
     assert rep["placement"] == "velocities"
     assert rep["defects"]["repeated_positions"] > 1000 and rep["defects"]["skips"] > 1000
+
+
+def test_columns_option_maps_another_csv_layout(tmp_path):
+    import numpy as np
+
+    k = np.arange(200)
+    lines = ["t_ms,q_a,q_b,u_a,u_b"] + [
+        f"{x},{np.sin(x / 100)},{np.cos(x / 100)},{x / 10},{-x / 10}" for x in k
+    ]
+    p = tmp_path / "other.csv"
+    p.write_text("\n".join(lines) + "\n")
+    rep = inspect_json(
+        str(p), "--joints", "a,b", "--columns", "time=t_ms,time_unit=ms,pos=q_{joint},tau=u_{joint}"
+    )
+    assert rep["usable"] and rep["format"] == "csv-mapped"
+    assert abs(rep["sample_time"] - 1e-3) < 1e-12 and rep["samples"]["kept"] == 200
+    res = CliRunner().invoke(
+        cli, ["inspect", str(p), "--joints", "a,b", "--columns", "pos=x"], catch_exceptions=False
+    )
+    assert res.exit_code == 2 and "--columns" in res.stderr

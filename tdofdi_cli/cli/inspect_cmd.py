@@ -57,7 +57,6 @@ def command(log: str, fmt: str, **kwargs) -> None:
     """
     from tdofdi_cli.logs import inspect_log
 
-    columns = kwargs.pop("columns", None)
     settings = pop_settings(kwargs)
     joints = settings.joints
     if joints is None and (settings.robot or settings.urdf or settings.config_path):
@@ -70,7 +69,7 @@ def command(log: str, fmt: str, **kwargs) -> None:
         torque_topic=settings.torque_topic,
         time_source=settings.time_source,
         torque_pairing=settings.torque_pairing,
-        columns=columns or getattr(settings, "columns", None),
+        columns=settings.columns,
     )
     if fmt == "json":
         click.echo(json.dumps(report, indent=2, default=_plain))

@@ -148,6 +148,15 @@ log_options_list = [
         help="Pair each position sample with the first command published at or after it "
         "(next, default: the command computed from that sample) or the last one before it.",
     ),
+    click.option(
+        "--columns",
+        default=None,
+        metavar="ROLE=NAME,...",
+        help="Column mapping of a CSV log in another layout: ROLE is time, pos, tau, vel or "
+        "time_unit (s, ms, us, ns); pos/tau/vel name patterns use {joint} (model name), {i} "
+        "(0-based) or {n} (1-based), e.g. time=stamp,time_unit=ns,pos=q{n},tau=u{n}. "
+        "Default: the INTERFACE layout, or a UR RTDE recording when recognised.",
+    ),
 ]
 
 
@@ -186,6 +195,7 @@ SETTING_KEYS = (
     "torque_topic",
     "time_source",
     "torque_pairing",
+    "columns",
 )
 
 
