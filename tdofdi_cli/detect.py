@@ -70,33 +70,55 @@ def filter_length(sample_time: float) -> int:
     return max(2, int(round(FILTER_SECONDS / sample_time)))
 
 
-def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) of the runs of consecutive samples that have a residual."""
-    v = np.concatenate([[False], valid, [False]])
-    d = np.diff(v.astype(np.int8))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+def torque_prediction_error(
+    log: JointLog, res: Residuals, model: NominalModel, config: ObserverConfig
+) -> np.ndarray:
+    """e(k) = T⁻¹ M̂(q(k-1)) η̂_d,v(k), N m (N, n), NaN where undefined.
+
+    It is the torque part of the residual without delay compensation (eq. 31 with η̂_d = 0),
+    and r_tau(k) = e(k) - (M̂(k-1)/M̂(k-2)) e(k-1) with it. Unlike r it needs only two
+    previous samples, so it is defined right after a gap.
+    """
+    from dataclasses import replace
+
+    from tdofdi_cli.observer import compute_residuals
+
+    if not config.delay_compensation:
+        return res.torque
+    plain = replace(config, delay_compensation=False)
+    return compute_residuals(log, model, plain, method="batch").torque
 
 
 def prediction_error(res: Residuals) -> np.ndarray:
-    """e(k) - e(start of its run), N m: the running sum of r_tau (NaN where no residual)."""
+    """The residuals' torque prediction error: ``res.prediction`` when the pipeline set it,
+    else rebuilt as the running sum of r_tau within each run (up to a constant per run)."""
+    given = getattr(res, "prediction", None)
+    if given is not None:
+        return given
     out = np.full(res.torque.shape, np.nan)
-    for a, b in valid_runs(res.valid):
+    valid = np.concatenate([[False], res.valid, [False]]).astype(np.int8)
+    d = np.diff(valid)
+    for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
         out[a:b] = np.cumsum(res.torque[a:b], axis=0)
     return out
 
 
 def filtered_torque(res: Residuals, m: int | None = None) -> np.ndarray:
-    """f_tau (N, n), N m: step of e between the last two windows of m samples (NaN until a
-    run has 2m samples)."""
+    """f_tau (N, n), N m: mean of e over its last m defined samples minus the mean over the m
+    before, where those 2m samples span at most 3m periods (so short gaps, such as skipped
+    samples, do not blind the channel); NaN elsewhere."""
     m = m or filter_length(res.sample_time)
     e = prediction_error(res)
     out = np.full(e.shape, np.nan)
-    for a, b in valid_runs(res.valid):
-        if b - a < 2 * m:
-            continue
-        S = np.vstack([np.zeros((1, e.shape[1])), np.cumsum(e[a:b], axis=0)])
-        k = np.arange(2 * m, b - a + 1)  # S index of the window end (exclusive)
-        out[a + k - 1] = (S[k] - 2 * S[k - m] + S[k - 2 * m]) / m
+    idx = np.flatnonzero(np.isfinite(e).all(axis=1))
+    if idx.size < 2 * m:
+        return out
+    S = np.vstack([np.zeros((1, e.shape[1])), np.cumsum(e[idx], axis=0)])
+    p = np.arange(2 * m, idx.size + 1)  # S index just past the window's end
+    f = (S[p] - 2 * S[p - m] + S[p - 2 * m]) / m
+    span = res.grid[idx[p - 1]] - res.grid[idx[p - 2 * m]]
+    ok = span <= 3 * m
+    out[idx[p - 1][ok]] = f[ok]
     return out
 
 
@@ -145,16 +167,17 @@ class Signature:
     mode: str | None = None  # "freeze" when the reading stopped
 
 
-def _window(res: Residuals, k0: int) -> tuple[int, int, int]:
-    """[a, k0-1 .. b) limits of the analysis, clipped to the segment of k0."""
-    valid = res.valid
-    a = k0
-    while a - 1 >= 0 and valid[a - 1] and k0 - (a - 1) <= PRE + 1:
-        a -= 1
-    b = k0
-    while b < len(valid) and valid[b] and b - k0 <= WINDOW:
-        b += 1
-    return a, max(a, k0 - 1), b
+def _near(e_ok: np.ndarray, grid: np.ndarray, k0: int) -> tuple[np.ndarray, np.ndarray]:
+    """Samples with a defined e before the onset (the baseline: up to PRE of them within
+    3 PRE periods) and from one sample before it to WINDOW periods after (the signature)."""
+    g0 = grid[k0]
+    lo = np.searchsorted(grid, g0 - 3 * PRE)
+    hi = np.searchsorted(grid, g0 + WINDOW, side="right")
+    cand = np.arange(lo, hi)
+    cand = cand[e_ok[cand]]
+    pre = cand[grid[cand] < g0 - 1][-PRE:]
+    post = cand[grid[cand] >= g0 - 1]
+    return pre, post
 
 
 def isolate(
@@ -171,44 +194,50 @@ def isolate(
     ``stats``: the statistics the thresholds cover (default: the residuals themselves)."""
     n = len(res.joints)
     T = res.sample_time
-    a, s, b = _window(res, k0)
-    r_tau = res.torque
-    back = np.zeros((0, n))
-    nu = th.normalised((res.values if stats is None else stats)[s:b])
-    peak = np.nanmax(np.abs(np.nan_to_num(nu, nan=0.0)), axis=0)
-    peak_joint = np.max(peak.reshape(-1, n), axis=0)
+    e = prediction_error(res)
+    e_ok = np.isfinite(e).all(axis=1)
+    pre, post = _near(e_ok, res.grid, k0)
+    if post.size == 0:
+        post = np.array([k0])
+    values = res.values if stats is None else stats
+    lo, hi = max(0, int(post[0]) - 1), int(post[-1]) + 1
+    nu = np.nan_to_num(np.abs(th.normalised(values[lo:hi])), nan=0.0)
+    peak_joint = np.max(nu.max(axis=0).reshape(-1, n), axis=0)
     j = int(np.argmax(peak_joint))
 
-    # e(k) - e(s-1) for k in [s, b): running sum of r_tau; baseline from the samples before.
-    run = np.cumsum(r_tau[s:b], axis=0)
-    if s > a:
-        back = -np.cumsum(r_tau[a + 1 : s][::-1], axis=0)[::-1]  # e(k) - e(s-1), k in [a, s-1)
-        base = np.vstack([back, np.zeros((1, n))]).mean(axis=0)
-    else:
-        base = np.zeros(n)
-    E = run - base  # torque prediction error relative to its pre-onset level, N m
-    late = E[min(len(E) - 1, k0 + 3 - s) :]
-    P = np.median(late, axis=0)
+    base = e[pre].mean(axis=0) if pre.size else np.zeros(n)
+    noise = 3 * e[pre].std(axis=0) if pre.size > 3 else np.zeros(n)
+    E = np.nan_to_num(e[post] - base)  # torque prediction error change, N m
+    late = E[res.grid[post] >= res.grid[k0] + 3]
+    P = np.median(late, axis=0) if len(late) else E[-1]
     # The transient beyond the persistent level, less what noise alone reaches before onset.
-    noise = 3 * np.std(np.vstack([back, np.zeros((1, n))]), axis=0) if s - a > 3 else 0.0
     impulse = np.maximum(np.abs(E - P).max(axis=0) - noise, 0.0)
     denom = abs(P[j]) + impulse[j]
     persistence = float(abs(P[j]) / denom) if denom > 0 else 0.0
 
     Mfull = model.inertia(log.position[k0])
     Mdiag = np.diag(Mfull)
-    q_j = log.position[s - 1 : b, j]
-    frozen = len(q_j) > 3 and np.all(q_j == q_j[0])
+    q_j = log.position[max(0, k0 - 1) : hi, j]
+    frozen = len(q_j) > 3 and bool(np.all(q_j == q_j[0]))
     if frozen or persistence <= PERSISTENCE:
-        A = E[:, j] * T**2 / Mdiag[j]  # Δ²δq per sample
-        V = np.cumsum(A)  # Δδq
-        D = np.cumsum(V)  # δq
+        seg_start = _segment_start(res.grid, k0)
+        clean_start = k0 > seg_start + config.warmup  # a quiet residual just before onset
+        if clean_start and bool(np.all(np.diff(res.grid[post]) == 1)):
+            # δq from e: Δ²δq = T² E / M̂_jj per period, summed twice over the signature;
+            # this sees through the controller's reaction, which the model predicts.
+            A = E[:, j] * T**2 / Mdiag[j]
+            V = np.cumsum(A)
+            size, rate = float(V.cumsum()[-1]), float(V[-1] / T)
+        else:
+            # Samples missing around the onset: the jump of the reading away from a quadratic
+            # fitted to the readings before it (on the controller grid).
+            size, rate = _position_jump(log, seg_start, k0, j), None
         return Signature(
             joint=j,
             type="sensor",
-            size=float(D[-1]),
+            size=size,
             unit="rad",
-            rate=float(V[-1] / T),
+            rate=rate,
             persistence=persistence,
             mode="freeze" if frozen else None,
         )
@@ -225,6 +254,24 @@ def isolate(
         rate=None,
         persistence=persistence,
     )
+
+
+def _segment_start(grid: np.ndarray, k: int) -> int:
+    """Index of the first sample of the run of consecutive periods that holds sample k."""
+    breaks = np.flatnonzero(np.diff(grid[: k + 1]) != 1)
+    return int(breaks[-1] + 1) if breaks.size else 0
+
+
+def _position_jump(log: JointLog, seg_start: int, k0: int, j: int) -> float:
+    """q_j(k0) minus the quadratic through the readings of the 3 PRE periods before the
+    segment that holds k0 (the fault began somewhere in that segment), rad."""
+    g = log.grid
+    lo = int(np.searchsorted(g, g[seg_start] - 3 * PRE))
+    x = (g[lo:seg_start] - g[k0]).astype(float)
+    if x.size < 3:
+        return float("nan")
+    coef = np.polyfit(x, log.position[lo:seg_start, j], 2)
+    return float(log.position[k0, j] - np.polyval(coef, 0.0))
 
 
 def _crossed(over_rows: np.ndarray, names: list[str], joint: int, n: int) -> list[str]:

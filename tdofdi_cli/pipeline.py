@@ -10,7 +10,7 @@ import numpy as np
 from tdofdi_cli.errors import TdofdiError
 from tdofdi_cli.logs import JointLog, read_log
 from tdofdi_cli.model import NominalModel
-from tdofdi_cli.observer import Residuals, compute_residuals
+from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
 from tdofdi_cli.settings import Settings
 from tdofdi_cli.thresholds import CalibrationRun, Thresholds, check_match
 
@@ -31,12 +31,19 @@ def open_log(path: str, settings: Settings, model: NominalModel) -> JointLog:
 
 
 def log_residuals(log: JointLog, settings: Settings, model: NominalModel) -> Residuals:
-    return compute_residuals(
-        log,
-        model,
-        settings.observer_config(),
-        method=settings.implementation,  # type: ignore[arg-type]
-    )
+    """Residuals (31) of a log, with the torque prediction error detection also reads."""
+    config = settings.observer_config()
+    return residuals_for_detection(log, model, config, settings.implementation)
+
+
+def residuals_for_detection(
+    log: JointLog, model: NominalModel, config: ObserverConfig, method: str = "batch"
+) -> Residuals:
+    from tdofdi_cli.detect import torque_prediction_error
+
+    res = compute_residuals(log, model, config, method=method)  # type: ignore[arg-type]
+    res.prediction = torque_prediction_error(log, res, model, config)
+    return res
 
 
 def inertia_max(log: JointLog, model: NominalModel, stride: int = 10) -> np.ndarray:

@@ -43,7 +43,7 @@ from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import ObserverConfig, Residuals
 
 FORMAT_VERSION = 1
-DEFAULT_MARGIN = 0.25
+DEFAULT_MARGIN = 0.5
 DEFAULT_QUANTILE = 0.999
 # Logs whose sample times differ by more than this fraction are not the same setup.
 SAMPLE_TIME_TOLERANCE = 0.01

@@ -78,7 +78,7 @@ def test_options_reach_the_simulator(tmp_path):
     result = run(
         "-o", str(out), "--joints", "joint2,joint3", "--q0", "-1.5,0.5", "--dq", "0.3,-0.2",
         "--duration", "0.4", "--hold", "0.1", "--sample-time", "0.002", "--log-velocity",
-        "--ideal", "--payload-mass", "2",
+        "--ideal", "--payload-mass", "2", "--settle", "0",
     )  # fmt: skip
     assert result.exit_code == 0, result.stderr
     log = read_log(str(out), ("joint2", "joint3"), want_velocity=True)
@@ -97,6 +97,7 @@ def test_options_reach_the_simulator(tmp_path):
             sample_time=0.002,
             log_velocity=True,
             payload_mass=2.0,
+            settle=0.0,
         )
     )
     np.testing.assert_array_equal(log.position, expect.q_measured)

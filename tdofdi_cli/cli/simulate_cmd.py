@@ -111,6 +111,14 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float | None):
     help="Motion time of the quintic trajectory, s. Default: 5 (the paper).",
 )
 @click.option(
+    "--settle",
+    type=float,
+    callback=_nonneg,
+    default=None,
+    help="Time the controller holds q0 before the recording starts, s (no switch-on "
+    "transient in the log). Default: 0.25.",
+)
+@click.option(
     "--hold",
     type=float,
     callback=_nonneg,

@@ -72,6 +72,11 @@ class SimConfig:
     Gaussian noise of ``torque_noise`` N m; with ``log_velocity`` the log carries the true
     velocity plus ``velocity_noise`` rad/s of white noise (a drive's velocity estimate).
 
+    Recording starts ``settle`` s after the controller took over at rest at q0 (holding q0
+    meanwhile, with the same noise and no faults), as a real recording starts on an arm
+    already under control: the log has no switch-on transient, and the first sample's
+    backward-difference velocity uses the last pre-roll reading.
+
     ``faults``: :class:`~.faults.Fault` objects or ``--fault`` strings. ``seed``: the random
     streams. ``substeps``: RK4 steps per period (default: at least 10, at most 0.1 ms each, and
     enough for the friction's stiffness). ``start_time``: log time of the first sample, s.
@@ -105,6 +110,7 @@ class SimConfig:
     log_velocity: bool = False
     faults: tuple[Fault | str, ...] = ()
     seed: int = 0
+    settle: float = 0.25
     substeps: int | None = None
     start_time: float = 0.0
 
@@ -327,8 +333,8 @@ def simulate(
     T = float(config.sample_time)
     if not (T > 0 and math.isfinite(T)):
         raise BadOptions(f"sample time must be a positive number of seconds, not {T!r}")
-    if not (config.duration > 0) or config.hold < 0:
-        raise BadOptions("duration must be positive and hold non-negative")
+    if not (config.duration > 0) or config.hold < 0 or config.settle < 0:
+        raise BadOptions("duration must be positive, hold and settle non-negative")
     N = int(round((config.duration + config.hold) / T))
     if N < 2:
         raise BadOptions(f"{config.duration + config.hold:g} s at T = {T:g} s is under 2 samples")
@@ -361,7 +367,7 @@ def simulate(
     injector = FaultInjector(active, perm.tolist(), N)  # log joint i is model joint perm[i]
 
     # Noise streams, drawn up front (one independent stream per source).
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(3)]
+    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(4)]
     pos_noise = (
         streams[0].normal(0.0, config.position_noise, (N, n)) if config.position_noise > 0 else None
     )
@@ -385,6 +391,19 @@ def simulate(
     previous: np.ndarray | None = None
     zero_v = np.zeros(n)
     sensor_on, actuator_on = injector.sensor_on, injector.actuator_on
+    # Pre-roll: the controller holds q0 for ``settle`` s before the log starts (stream 3).
+    n_pre = int(round(config.settle / T))
+    hold_v = np.zeros(n)
+    for _ in range(n_pre):
+        reading = q.copy()
+        if config.position_noise > 0:
+            reading = reading + streams[3].normal(0.0, config.position_noise, n)
+        reading = encoder.read(reading)
+        vm = zero_v if previous is None else (reading - previous) / T
+        u = controller.command(reading, vm, q_start, hold_v, hold_v)
+        tau = u + streams[3].normal(0.0, config.torque_noise, n) if config.torque_noise > 0 else u
+        q, v = plant.step(q, v, tau, T, substeps)
+        previous = reading
     for k in range(N):
         Q[k], V[k] = q, v
         reading = q + pos_noise[k] if pos_noise is not None else q.copy()
