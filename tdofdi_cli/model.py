@@ -288,7 +288,7 @@ class NominalModel:
                 bias[s:e] = self._to_log(g)
 
         starts = range(0, N, _CRB_CHUNK)
-        if self.threads > 1 and N > _CRB_CHUNK:
+        if self.threads > 1 and N > 4 * _CRB_CHUNK:
             # numpy releases the GIL in its loops and gemms: chunks run side by side.
             from concurrent.futures import ThreadPoolExecutor
 

@@ -156,6 +156,11 @@ def _segment_state(
     return q, v, u
 
 
+# Output rows per window of the batch path: every temporary of a window stays in cache, and
+# windows of the composite-rigid-body path run side by side on the model's threads.
+_WINDOW = 8192
+
+
 def batch_segment(
     q: np.ndarray,
     v: np.ndarray,
@@ -170,15 +175,69 @@ def batch_segment(
     Residual: r(k) = B_d*(z(k-1)) [η̂(k) - η̂(k-1)] (with delay compensation) or
     B_d*(z(k-1)) η̂(k) (without), B_d* = blockdiag(I, M̂/T), eq. (32).
     """
-    L, n = q.shape
-    out = np.full((L, 2 * n), np.nan)
+    out = np.empty((q.shape[0], 2 * q.shape[1]))
+    _batch_into(out, q, v, u, T, model, config)
+    return out
+
+
+def _batch_into(
+    out: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray | None,
+    u: np.ndarray,
+    T: float,
+    model: NominalModel,
+    config: ObserverConfig,
+) -> None:
+    """:func:`batch_segment` written into ``out`` (L, 2n), window by window; ``v`` None means
+    backward-difference velocities (eq. 12), computed per window.
+
+    r(k) depends on samples k - warmup .. k only, so a window of output rows [s, e) is
+    computed from input rows [s - warmup, e): the same operations on the same numbers as one
+    pass over the segment.
+    """
+    L = q.shape[0]
     first = config.warmup
+    out[: min(first, L)] = np.nan
     if L <= first:
-        return out
+        return
+    starts = range(first, L, _WINDOW)
+
+    def window(s: int) -> None:
+        e = min(L, s + _WINDOW)
+        rows = slice(s - first, e)
+        vw = measured_velocity(q[rows], T) if v is None else v[rows]
+        _window_residuals(q[rows], vw, u[rows], T, model, config, out[s:e])
+
+    # Only the numpy path runs windows in threads: Pinocchio's parallel calls share one pool.
+    numpy_only = (
+        config.inertia == "diagonal" and config.dynamics != "full" and model._composite is not None
+    )
+    if numpy_only and model.threads > 1 and len(starts) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(model.threads) as ex:
+            list(ex.map(window, starts))
+    else:
+        for s in starts:
+            window(s)
+
+
+def _window_residuals(
+    q: np.ndarray,
+    v: np.ndarray,
+    u: np.ndarray,
+    T: float,
+    model: NominalModel,
+    config: ObserverConfig,
+    out: np.ndarray,
+) -> None:
+    """Residuals of rows warmup .. L-1 of a window (L, n), into ``out`` (L - warmup, 2n)."""
+    L, n = q.shape
     z0 = 1 if config.velocity == "difference" else 0  # first sample with a state z
-    vv = np.where(np.isfinite(v), v, 0.0)
     # Terms at z(j) for j = z0 .. L-2 (the states predictions start from).
-    qz, vz, uz = q[z0 : L - 1], vv[z0 : L - 1], u[z0 : L - 1]
+    qz, uz = q[z0 : L - 1], u[z0 : L - 1]
+    vz = np.where(np.isfinite(v[z0 : L - 1]), v[z0 : L - 1], 0.0)
     if config.inertia == "diagonal":
         terms = model.batch_terms(qz, vz, config.dynamics, config.inertia)
         M = terms.inertia
@@ -196,18 +255,17 @@ def batch_segment(
     rows = slice(1, None) if config.delay_compensation else slice(None)
     if config.delay_compensation:
         # B_d*(z(k-1)) for k = z0+2 .. applied to Δη̂(k)
-        np.subtract(eta_q[1:], eta_q[:-1], out=out[first:, :n])
+        np.subtract(eta_q[1:], eta_q[:-1], out=out[:, :n])
         dv = eta_v[1:] - eta_v[:-1]
     else:
-        out[first:, :n] = eta_q
+        out[:, :n] = eta_q
         dv = eta_v
-    rt = out[first:, n:]
+    rt = out[:, n:]
     if config.inertia == "diagonal":
         np.multiply(M[rows], dv, out=rt)
     else:
         rt[:] = model.batch_inertia_product(qz[rows], dv)
     rt /= T
-    return out
 
 
 def reference_segment(
@@ -271,11 +329,16 @@ def compute_residuals(
             f"{', '.join(model.joints)}"
         )
     config.gains(model.n)  # validate the gain vector lengths early
-    segment = batch_segment if method == "batch" else reference_segment
     values = np.full((log.samples, 2 * model.n), np.nan)
     for a, b in log.segments():
-        q, v, u = _segment_state(log, a, b, config)
-        values[a:b] = segment(q, v, u, log.sample_time, model, config)
+        if method == "batch":  # written in place, velocities per window
+            v = _segment_state(log, a, b, config)[1] if config.velocity == "logged" else None
+            _batch_into(
+                values[a:b], log.position[a:b], v, log.torque[a:b], log.sample_time, model, config
+            )
+        else:
+            q, v, u = _segment_state(log, a, b, config)
+            values[a:b] = reference_segment(q, v, u, log.sample_time, model, config)
     return Residuals(
         joints=model.joints,
         time=log.time,

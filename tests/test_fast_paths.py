@@ -121,3 +121,33 @@ def test_full_inertia_segment_equals_formed_inertia(mismatch_log, dynamics, dela
     ok = np.isfinite(slow)
     # torque residuals are M̂/T times differences of ~1 rad/s velocities: 1e-9 N m is round-off
     np.testing.assert_allclose(fast[ok], slow[ok], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        ObserverConfig(),
+        ObserverConfig(dynamics="full"),
+        ObserverConfig(dynamics="full", inertia="full", k2=(0.7,)),
+        ObserverConfig(velocity="logged", delay_compensation=False),
+    ],
+    ids=["paper", "full-dynamics", "full", "logged-no-delay"],
+)
+def test_windowed_batch_path_equals_one_pass(mismatch_log, monkeypatch, config):
+    import tdofdi_cli.observer as obs
+    from tdofdi_cli.logs.types import JointLog
+
+    model = NominalModel.load()
+    log = mismatch_log
+    if config.velocity == "logged":
+        log = JointLog(
+            **{**log.__dict__, "velocity": measured_velocity(log.position, log.sample_time)}
+        )
+    monkeypatch.setattr(obs, "_WINDOW", 10**9)
+    whole = obs.compute_residuals(log, model, config).values
+    monkeypatch.setattr(obs, "_WINDOW", 37)  # many windows, threaded on the numpy path
+    windowed = obs.compute_residuals(log, model, config).values
+    assert np.array_equal(whole, windowed, equal_nan=True)
+    q, u, T = log.position, log.torque, log.sample_time
+    v = log.velocity if config.velocity == "logged" else measured_velocity(q, T)
+    assert np.array_equal(batch_segment(q, v, u, T, model, config), whole, equal_nan=True)
