@@ -275,3 +275,19 @@ def test_detect_plot_is_a_png(thresholds, logs, tmp_path):
     w, h = png_size(out)
     assert 800 <= w <= 3000 and 600 <= h <= 3000
     assert 30_000 < out.stat().st_size < 3_000_000
+
+
+def test_outputs_are_checked_before_any_work(thresholds, logs, tmp_path):
+    result = run("detect", "--thresholds", thresholds, logs["sensor"], "--plot", logs["sensor"])
+    assert result.exit_code == 2 and "one of the logs" in result.stderr
+    assert result.stdout == ""
+    result = run(
+        "detect",
+        "--thresholds",
+        thresholds,
+        logs["sensor"],
+        "--residuals-out",
+        str(tmp_path / "nowhere" / "r.mcap"),
+    )
+    assert result.exit_code == 2 and "does not exist" in result.stderr
+    assert result.stdout == ""

@@ -30,19 +30,23 @@ def per_log_path(template: str | None, paths: list[str], option: str) -> dict[st
 
     if template is None:
         return {}
-    if "{stem}" not in template:
-        if len(paths) > 1:
-            raise BadOptions(
-                f"{option} {template} with {len(paths)} logs: put {{stem}} in the file name "
-                f"(e.g. {option} '{{stem}}{Path(template).suffix}') to write one file per log"
-            )
-        return {paths[0]: template}
+    if "{stem}" not in template and len(paths) > 1:
+        raise BadOptions(
+            f"{option} {template} with {len(paths)} logs: put {{stem}} in the file name "
+            f"(e.g. {option} '{{stem}}{Path(template).suffix}') to write one file per log"
+        )
+    inputs = {Path(p).resolve() for p in paths if p != "-"}
     out: dict[str, str] = {}
     for p in paths:
         stem = "stdin" if p == "-" else Path(p).name.split(".")[0]
         target = template.replace("{stem}", stem)
         if target in out.values():
             raise BadOptions(f"{option}: two logs named {stem} would both write {target}")
+        if Path(target).resolve() in inputs:
+            raise BadOptions(f"{option} {target} is one of the logs; not overwriting it")
+        folder = Path(target).parent
+        if not folder.is_dir():
+            raise BadOptions(f"{option} {target}: folder {folder} does not exist")
         out[p] = target
     return out
 
