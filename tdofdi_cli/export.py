@@ -73,11 +73,16 @@ GROUPS = {
 }
 
 
-def monitored(res: Residuals, thresholds: Any | None = None) -> tuple[list[str], np.ndarray]:
+def monitored(
+    res: Residuals, thresholds: Any | None = None, filtered: bool | None = None
+) -> tuple[list[str], np.ndarray]:
     """Names and values (N, g n) of what the thresholds bound: the residuals, plus the
-    filtered torque channel of :mod:`tdofdi_cli.detect` when the thresholds cover one."""
+    filtered torque channel of :mod:`tdofdi_cli.detect` when the thresholds cover one (or,
+    whatever the thresholds, when ``filtered`` is true)."""
     n = len(res.joints)
-    if thresholds is not None and len(thresholds.components) > 2 * n:
+    if filtered is None:
+        filtered = thresholds is not None and len(thresholds.components) > 2 * n
+    if filtered:
         from tdofdi_cli.detect import statistic_names, statistics
 
         return statistic_names(res), statistics(res)

@@ -80,7 +80,8 @@ def residual_figure(
     n = len(joints)
     t = np.asarray(res.time, dtype=float)
     unit, scale = _position_unit(res, thresholds)
-    names, values = monitored(res, thresholds)
+    # Without thresholds, still the filtered torque residual: actuator steps show there.
+    names, values = monitored(res, thresholds, filtered=True if thresholds is None else None)
     faults = [] if report is None else report.get("faults", [])
     alarms = [] if report is None else report.get("alarms", [])
     status = {}
