@@ -169,6 +169,8 @@ def run_demo(folder: Path, force: bool = False, say: Callable[[str], None] | Non
     say(f"calibrating from {len(CALIBRATION)} fault-free logs")
     runs = [calibration_run(str(folder / r.log), settings, model) for r in CALIBRATION]
     th = calibrate(runs, model, settings.observer_config())
+    alarms = sum(x["alarms"] for x in th.leave_one_out)
+    say(f"leave-one-out check: {alarms} alarms on the calibration logs")
     _atomic_write(folder / "thresholds.json", save_thresholds(th))
 
     reports, checks, ok = [], [], True

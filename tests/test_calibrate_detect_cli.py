@@ -291,3 +291,18 @@ def test_outputs_are_checked_before_any_work(thresholds, logs, tmp_path):
     )
     assert result.exit_code == 2 and "does not exist" in result.stderr
     assert result.stdout == ""
+
+
+def test_missing_thresholds_say_how_to_make_them(logs, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = run("detect", logs["validation"])
+    assert result.exit_code == 2 and result.stdout == ""
+    assert "thresholds.json" in result.stderr and "tdofdi calibrate" in result.stderr
+
+
+def test_calibrate_never_writes_over_a_log(logs, tmp_path):
+    log = tmp_path / "run.csv"
+    log.write_bytes(open(logs["healthy0"], "rb").read())
+    result = run("calibrate", str(log), "-o", str(log), "--force")
+    assert result.exit_code == 2 and "one of the logs" in result.stderr
+    assert log.read_bytes() == open(logs["healthy0"], "rb").read()

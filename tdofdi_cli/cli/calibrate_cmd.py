@@ -55,6 +55,8 @@ def command(logs, output, force, method, margin, quantile, encoder_resolution, *
     calibration statistics, and a leave-one-out check: how many alarms each log would raise
     with thresholds from the others.
     """
+    from pathlib import Path
+
     import numpy as np
 
     from tdofdi_cli.errors import BadOptions
@@ -70,10 +72,10 @@ def command(logs, output, force, method, margin, quantile, encoder_resolution, *
     if "-" in paths and len(paths) > 1:
         raise BadOptions("stdin (-) can only be the only log")
     target = output or settings.thresholds or "thresholds.json"
-    from pathlib import Path
-
     if Path(target).exists() and not force:
         raise BadOptions(f"{target} exists; use --force to overwrite it")
+    if any(p != "-" and Path(p).resolve() == Path(target).resolve() for p in paths):
+        raise BadOptions(f"{target} is one of the logs; not overwriting it")
     model = settings.load_model()
     runs = []
     with progress(paths, "calibrating") as items:

@@ -90,20 +90,26 @@ def command(logs, thresholds_path, fmt, residuals_out, plot_path, **kwargs) -> N
     Exit status: 0 every log healthy, 1 a fault in at least one log, 2 an error (bad usage, an
     unreadable log, thresholds that do not match).
     """
-    from tdofdi_cli.errors import ExitStatus
+    from pathlib import Path
+
+    from tdofdi_cli.errors import BadOptions, ExitStatus
     from tdofdi_cli.pipeline import detect_log
     from tdofdi_cli.report import render
     from tdofdi_cli.thresholds import load_thresholds
 
     paths = list(logs)
     if "-" in paths and len(paths) > 1:
-        from tdofdi_cli.errors import BadOptions
-
         raise BadOptions("stdin (-) can only be the only log")
     residual_files = per_log_path(residuals_out, paths, "--residuals-out")
     plot_files = per_log_path(plot_path, paths, "--plot")
     settings = pop_settings(kwargs)
-    th = load_thresholds(thresholds_path or settings.thresholds or "thresholds.json")
+    th_path = thresholds_path or settings.thresholds or "thresholds.json"
+    if not Path(th_path).exists():
+        raise BadOptions(
+            f"no thresholds file {th_path}: run tdofdi calibrate on fault-free logs first, "
+            "or give --thresholds FILE"
+        )
+    th = load_thresholds(th_path)
     model = settings.load_model()
     fmt = fmt or ("table" if sys.stdout.isatty() else "jsonl")
     reports = []
