@@ -59,3 +59,60 @@ def test_schemas_describe_every_joint_and_component():
 def test_format_by_extension():
     assert export_format("x.MCAP") == "mcap"
     assert export_format("x.csv") == export_format("x.txt") == "csv"
+
+
+def conforms(value, schema) -> bool:
+    """A small JSON-schema check (object, number, string, array, enum): enough for ours."""
+    kind = schema.get("type")
+    if "enum" in schema and value not in schema["enum"]:
+        return False
+    if kind == "object":
+        props = schema.get("properties", {})
+        return isinstance(value, dict) and all(
+            k in props and conforms(v, props[k]) for k, v in value.items()
+        )
+    if kind == "number":
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind == "string":
+        return isinstance(value, str)
+    if kind == "array":
+        return isinstance(value, list) and all(conforms(v, schema["items"]) for v in value)
+    return True
+
+
+def test_every_message_conforms_to_its_channel_schema():
+    from mcap.reader import make_reader
+
+    from tdofdi_cli.detect import error_report
+    from tdofdi_cli.thresholds import Thresholds
+
+    res = small_residuals()
+    th = Thresholds(res.names, -np.ones(4) * 0.01, np.ones(4) * 0.01, config={})
+    report = error_report("x", "")  # the fields of a report, with one fault and one alarm
+    fault = {
+        "joint": "a",
+        "type": "sensor",
+        "onset_time": 100.02,
+        "onset_offset": 0.02,
+        "size": 0.001,
+        "unit": "rad",
+        "components": ["r_pos.a"],
+    }
+    report.update(faults=[fault], alarms=[{**fault, "joint": "b", "caused_by": "a"}])
+    buf = io.BytesIO()
+    counts = write_residuals_mcap(res, buf, th, report)
+    assert counts == {"/tdofdi/residuals": 4, "/tdofdi/thresholds": 2, "/tdofdi/events": 2}
+    buf.seek(0)
+    reader = make_reader(buf)
+    seen = set()
+    for schema, channel, message in reader.iter_messages():
+        body = json.loads(message.data)
+        assert conforms(body, json.loads(schema.data)), (channel.topic, body)
+        seen.add(channel.topic)
+        if channel.topic == "/tdofdi/residuals":
+            assert body["over"]["r_pos"]["b"] == body["r_pos"]["b"] / 0.01
+    assert seen == set(counts)
+    # log-time order across channels: an event at its onset, between the samples around it
+    reader = make_reader(io.BytesIO(buf.getvalue()))
+    times = [m.log_time for _, _, m in reader.iter_messages(log_time_order=False)]
+    assert times == sorted(times)
