@@ -37,21 +37,39 @@ THRESHOLDS_TOPIC = "/tdofdi/thresholds"
 EVENTS_TOPIC = "/tdofdi/events"
 
 
+# Rows formatted per block of the residual CSV: bounds the text held in memory at once.
+_CSV_BLOCK = 65536
+
+
 def residuals_csv_text(res: Residuals) -> str:
     """``time`` (log time, s), ``r_pos.<joint>`` (rad), ``r_tau.<joint>`` (N m); empty fields
     where a sample has no residual."""
-    import pandas as pd
-
-    frame = pd.DataFrame(res.values, columns=res.names)
-    # Epoch times (1.7e9 s) need their own format: 10 significant digits would drop the fraction.
-    frame.insert(0, "time", np.char.mod("%.6f", res.start_time + res.time))
     buf = io.StringIO()
-    frame.to_csv(buf, index=False, na_rep="", float_format="%.10g")
+    write_residuals_csv(res, buf)
     return buf.getvalue()
 
 
 def write_residuals_csv(res: Residuals, out: IO[str]) -> None:
-    out.write(residuals_csv_text(res))
+    """The residual CSV, block by block: the text pandas' ``to_csv(index=False, na_rep="",
+    float_format="%.10g")`` writes for the same frame (``tests/test_export_csv.py``), at about
+    four times its speed: one ``%`` format per row instead of one call per cell."""
+    values = res.values
+    width = values.shape[1]
+    out.write(",".join(["time", *res.names]) + "\n")
+    # Epoch times (1.7e9 s) need their own format: 10 significant digits would drop the fraction.
+    row = "%.6f," + ",".join(["%.10g"] * width) + "\n"
+    for s in range(0, len(values), _CSV_BLOCK):
+        block = values[s : s + _CSV_BLOCK]
+        times = (res.start_time + res.time[s : s + _CSV_BLOCK]).tolist()
+        full = np.isfinite(block).all(axis=1).tolist()
+        lines = []
+        for t, r, ok in zip(times, block.tolist(), full):
+            if ok:
+                lines.append(row % (t, *r))
+            else:  # NaN fields are empty
+                cells = ["" if x != x else f"{x:.10g}" for x in r]
+                lines.append(f"{t:.6f}," + ",".join(cells) + "\n")
+        out.write("".join(lines))
 
 
 def residual_rows(res: Residuals) -> np.ndarray:
