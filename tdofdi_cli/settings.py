@@ -17,10 +17,12 @@ thresholds path::
     torque_topic = "/effort_controller/commands"
     time_source = "header"
     torque_pairing = "next"
+    columns = "time=stamp,pos=q{n},tau=u{n}"   # CSV column mapping, as --columns
     thresholds = "thresholds.json"
     calibration_logs = ["runs/healthy/*.mcap"]
 
-Relative paths in the file are relative to the file's folder. An unknown key or a wrong type
+Relative paths in the file are relative to the file's folder. Options given on the command
+line override the file. An unknown key, a wrong type or a value out of the option's choices
 is a :class:`BadSettings` that names the key.
 """
 
