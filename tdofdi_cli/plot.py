@@ -178,7 +178,8 @@ def residual_figure(
     if len(t):
         axes[0, 0].set_xlim(t[0], t[-1])
     head = title if title is not None else (report or {}).get("log", "residuals")
-    fig.suptitle(f"{head} — {verdict(report)}", fontsize=12, fontweight="bold")
+    colour = {"fault": _FAULT, "healthy": "#1e7b34"}.get((report or {}).get("status"), "black")
+    fig.suptitle(f"{head} — {verdict(report)}", fontsize=12, fontweight="bold", color=colour)
     legend: dict[str, Any] = {}
     for ax in axes.flat:
         for handle, label in zip(*ax.get_legend_handles_labels()):
