@@ -62,3 +62,17 @@ def test_folder_rules(tmp_path):
     afile.write_text("x")
     with pytest.raises(BadOptions, match="not a folder"):
         prepare_folder(afile, force=True)
+
+
+def test_a_wrong_verdict_is_reported():
+    from tdofdi_cli.demo import check
+
+    healthy, drift, _ = TESTS
+    fault = {"joint": "joint5", "type": "sensor", "onset_offset": 2.001}
+    assert check(drift, {"status": "fault", "faults": [fault]})[0]
+    ok, line = check(drift, {"status": "fault", "faults": [{**fault, "type": "actuator"}]})
+    assert not ok and "found actuator fault on joint5" in line
+    assert not check(drift, {"status": "fault", "faults": [{**fault, "onset_offset": 2.5}]})[0]
+    assert not check(drift, {"status": "healthy", "faults": []})[0]
+    assert check(healthy, {"status": "healthy", "faults": []})[0]
+    assert not check(healthy, {"status": "fault", "faults": [fault]})[0]
