@@ -81,7 +81,10 @@ def _cells(j: dict[str, Any], ev: dict[str, Any] | None) -> tuple[str, ...]:
     peak = f"{j.get('peak_over_threshold', 0.0):.2f}"
     if ev is None:
         return (j["joint"], j["status"], "", "", "", peak)
-    typ = ev["type"] if j["status"] == "fault" else f"caused by {ev.get('caused_by', '?')}"
+    if j["status"] == "fault":
+        typ = ev["type"] + (f" ({ev['mode']})" if ev.get("mode") else "")  # e.g. a frozen reading
+    else:
+        typ = f"caused by {ev.get('caused_by', '?')}"
     return (
         j["joint"],
         j["status"],

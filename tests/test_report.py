@@ -25,6 +25,7 @@ FAULTY = {
             "size": 9.2e-4,
             "unit": "rad",
             "components": ["r_pos.joint5", "r_tau.joint5"],
+            "mode": "freeze",
         },
         {
             "joint": "joint2",
@@ -81,7 +82,9 @@ def test_table_rows_per_joint_with_units_and_warnings():
     lines = text.splitlines()
     assert lines[0].startswith("a.mcap: FAULT") and "joint5" in lines[0]
     row5 = next(x for x in lines if x.strip().startswith("joint5"))
-    assert "sensor" in row5 and "2.0010" in row5 and "+0.92 mrad" in row5 and "21.50" in row5
+    assert (
+        "sensor (freeze)" in row5 and "2.0010" in row5 and "+0.92 mrad" in row5 and "21.50" in row5
+    )
     row4 = next(x for x in lines if x.strip().startswith("joint4"))
     assert "alarm" in row4 and "caused by joint5" in row4 and "N m" in row4
     assert "  warning: 12 samples missing at 3.2 s, interpolated" in lines
