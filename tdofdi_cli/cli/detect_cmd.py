@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import sys
 
 import click
@@ -77,8 +78,17 @@ def per_log_path(template: str | None, paths: list[str], option: str) -> dict[st
     help="Also write a PNG of each joint's residuals, bounds and fault onsets. With several "
     "logs, put {stem} in FILE.png.",
 )
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Logs processed side by side, each in its own process (for a sweep over many logs: "
+    "the number of cores). Reports keep the order of LOGS.",
+)
 @all_observer_options
-def command(logs, thresholds_path, fmt, residuals_out, plot_path, **kwargs) -> None:
+def command(logs, thresholds_path, fmt, residuals_out, plot_path, jobs, **kwargs) -> None:
     """Detect and isolate faults in LOGS.
 
     For each log: whether a sensor or an actuator fault happened, on which joint, when, and
@@ -93,7 +103,7 @@ def command(logs, thresholds_path, fmt, residuals_out, plot_path, **kwargs) -> N
     from pathlib import Path
 
     from tdofdi_cli.errors import BadOptions, ExitStatus
-    from tdofdi_cli.pipeline import detect_log
+    from tdofdi_cli.parallel import detect_reports
     from tdofdi_cli.report import render
     from tdofdi_cli.thresholds import load_thresholds
 
@@ -113,16 +123,10 @@ def command(logs, thresholds_path, fmt, residuals_out, plot_path, **kwargs) -> N
     model = settings.load_model()
     fmt = fmt or ("table" if sys.stdout.isatty() else "jsonl")
     reports = []
+    outputs = functools.partial(write_outputs, residual_files, plot_files)
     with progress(paths, "detecting") as items:
-        for path in items:
-            report, _, res = detect_log(path, settings, model, th)
+        for _, report in zip(items, detect_reports(paths, settings, th, jobs, outputs, model)):
             reports.append(report)
-            if res is None:
-                continue
-            if path in residual_files:
-                write_residuals(residual_files[path], res, th, report)
-            if path in plot_files:
-                write_plot(plot_files[path], res, th, report)
     click.echo(render(reports, fmt), nl=False)
     if any(r["status"] == "error" for r in reports):
         for r in reports:
@@ -131,6 +135,14 @@ def command(logs, thresholds_path, fmt, residuals_out, plot_path, **kwargs) -> N
                 click.echo(f"tdofdi: error: {where}{r['error']}", err=True)
         sys.exit(ExitStatus.ERROR)
     sys.exit(ExitStatus.FAULT if any(r["status"] == "fault" for r in reports) else ExitStatus.OK)
+
+
+def write_outputs(residual_files: dict, plot_files: dict, path: str, res, th, report) -> None:
+    """The --residuals-out and --plot files of one log (run where the log was processed)."""
+    if path in residual_files:
+        write_residuals(residual_files[path], res, th, report)
+    if path in plot_files:
+        write_plot(plot_files[path], res, th, report)
 
 
 def write_residuals(path: str, res, th, report) -> None:
