@@ -24,14 +24,16 @@ from tdofdi_cli.logs.types import JointLog
 __all__ = ["JointLog", "read_log", "inspect_log"]
 
 
-def _read_topics(path: str, fmt: str, only_topics: set[str] | None):
+def _read_topics(
+    path: str, fmt: str, only_topics: set[str] | None, effort_topics: set[str] | None = None
+):
     from tdofdi_cli.logs.bags import open_bag1, open_db3, open_rosbag2
     from tdofdi_cli.logs.mcaplog import open_mcap
     from tdofdi_cli.logs.topics import Damage, TopicLog, scan
 
     damage = Damage()
     opener = {"mcap": open_mcap, "bag": open_bag1, "rosbag2": open_rosbag2, "db3": open_db3}[fmt]
-    topics = scan(opener(path, damage), only_topics)
+    topics = scan(opener(path, damage), only_topics, effort_topics)
     return TopicLog(topics, damage)
 
 
@@ -46,6 +48,7 @@ def _topic_joint_log(
     torque_topic: str | None,
     time_source: str,
     torque_pairing: str,
+    consume: bool = False,
 ) -> JointLog:
     from tdofdi_cli.logs.defects import condition
     from tdofdi_cli.logs.topics import build_samples, damage_warning, select_signals
@@ -53,7 +56,9 @@ def _topic_joint_log(
     lost = damage_warning(tlog.topics, tlog.damage)
     try:
         pos, tq, notes = select_signals(tlog.topics, joints, position_topic, torque_topic, path)
-        raw = build_samples(pos, tq, joints, time_source, torque_pairing)
+        raw = build_samples(
+            pos, tq, joints, time_source, torque_pairing, consume, want_velocity=want_velocity
+        )
         errors = [
             f"{td.errors} messages on {td.channel.topic} could not be decoded ({td.first_error})"
             for td in (pos, tq)
@@ -121,7 +126,7 @@ def read_log(
         if position_topic and torque_topic
         else None
     )
-    tlog = _read_topics(path, fmt, only)
+    tlog = _read_topics(path, fmt, only, {torque_topic} if torque_topic else None)
     return _topic_joint_log(
         tlog,
         path,
@@ -133,6 +138,7 @@ def read_log(
         torque_topic,
         time_source,
         torque_pairing,
+        consume=True,
     )
 
 
@@ -211,7 +217,7 @@ def inspect_log(
     }
     tlog = None
     if fmt != "csv":
-        tlog = _read_topics(path, fmt, None)
+        tlog = _read_topics(path, fmt, None, {torque_topic} if torque_topic else None)
         out["damage"] = _damage_dict(tlog)
         for td in tlog.topics.values():
             row = td.describe()

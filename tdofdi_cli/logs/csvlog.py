@@ -159,22 +159,28 @@ def read_csv_samples(
         missing = next(c for c in vel_c if c not in have)
         raise BadLog(f"{path}: --velocity logged, but there is no column {missing!r}")
     wanted = ([time_c] if time_c else []) + pos_c + tau_c + (vel_c if has_vel else [])
+    wanted_set = set(wanted)
     if isinstance(source, io.BytesIO):
         source.seek(0)
     try:
         frame = pd.read_csv(
             source,
             sep=delim,
-            usecols=wanted,
+            # Header names are matched stripped (``time, pos.j1`` works) without the cost of
+            # skipinitialspace on every field; the number parser skips leading blanks itself.
+            usecols=lambda c: c.strip() in wanted_set,
             engine="c",
-            skipinitialspace=True,
         )
     except (OSError, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise BadLog(f"{path}: not a readable CSV log ({first})") from err
     frame.columns = [str(c).strip() for c in frame.columns]
 
+    numeric = {c for c in frame.columns if pd.api.types.is_numeric_dtype(frame[c])}
+
     def block(cols: list[str]) -> np.ndarray:
+        if all(c in numeric for c in cols):  # the common case: one conversion, no loop
+            return frame[cols].to_numpy(dtype=float)
         out = np.empty((len(frame), len(cols)))
         for i, c in enumerate(cols):
             col = frame[c]

@@ -73,6 +73,7 @@ class RawSamples:
 def _position_resolution(q: np.ndarray) -> float:
     """Median over joints of the smallest non-zero position increment (rad): the logged
     precision (a 6-digit CSV: about 1e-6 rad)."""
+    q = q[:20001]  # the logged precision shows in any stretch; keeps long logs cheap
     d = np.abs(np.diff(q, axis=0))
     d = np.where(d > 0, d, np.inf)
     if d.size == 0:
@@ -193,9 +194,9 @@ def condition(
         bad_idx = np.flatnonzero(~good)
         pg = prev_good[bad_idx]
         gap_after[pg[pg >= 0]] = True
-    keep = np.flatnonzero(good)
-    t, q, u, gap_after = t[keep], q[keep], u[keep], gap_after[keep]
-    v = v[keep] if v is not None else None
+        keep = np.flatnonzero(good)
+        t, q, u, gap_after = t[keep], q[keep], u[keep], gap_after[keep]
+        v = v[keep] if v is not None else None
     if len(t) < _MIN_SAMPLES:
         raise BadLog(f"{path}: {len(t)} usable samples; the observer needs at least {_MIN_SAMPLES}")
 

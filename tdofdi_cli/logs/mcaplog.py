@@ -157,6 +157,23 @@ def _message_index(buf, o: int) -> tuple[int, np.ndarray]:
     return cid, pairs[:, 1].astype(np.int64)
 
 
+_DROP_EVERY = 64 << 20
+
+
+def _forget(buf, start: int, end: int) -> int:
+    """Let the kernel drop the pages of ``buf[start:end]`` already read, so that a long
+    memory-mapped file does not count in full towards the resident set; returns the new
+    start (page aligned)."""
+    page = mmap.PAGESIZE
+    end = end // page * page
+    if isinstance(buf, mmap.mmap) and hasattr(mmap, "MADV_DONTNEED") and end > start:
+        try:
+            buf.madvise(mmap.MADV_DONTNEED, start, end - start)
+        except OSError:
+            pass
+    return max(start, end)
+
+
 def mcap_stream(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
     """Yield ("channel", (id, Channel)), ("message", ...) and ("batch", ...) items."""
     size = len(buf)
@@ -165,6 +182,7 @@ def mcap_stream(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
         return
     r = _Reader(damage)
     o = 8
+    dropped = 0
     ended = False
     pending: int | None = None  # a chunk waiting for the message indexes that follow it
     index: dict[int, np.ndarray] = {}
@@ -194,6 +212,8 @@ def mcap_stream(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
                     ended = True
             o = nxt
             damage.bytes_read = o
+            if o - dropped > _DROP_EVERY:
+                dropped = _forget(buf, dropped, o)
         if pending is not None:
             yield from r.chunk(buf, pending, index)
     except (ValueError, struct.error, IndexError) as err:

@@ -42,7 +42,8 @@ from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs.defects import RawSamples
 from tdofdi_cli.logs.messages import KINDS, Decoder, normalise_type
 
-_BLOCK = 16384
+_BLOCK = 65536
+_NONE = np.empty(0)
 _COMMAND_HINT = re.compile(r"command|cmd|desired|reference|target|setpoint|goal", re.I)
 
 
@@ -68,6 +69,28 @@ class Damage:
     @property
     def damaged(self) -> bool:
         return self.error is not None
+
+
+_LIBC: Any = None
+
+
+def _trim() -> None:
+    """Give freed heap memory back to the system (glibc ``malloc_trim``).
+
+    The blocks are a few MB each; once glibc's adaptive mmap threshold has grown past that,
+    they live on the heap, and without a trim the memory they held stays resident while the
+    next arrays are built: a 1-hour log would peak 0.6 GB higher."""
+    global _LIBC
+    if _LIBC is None:
+        try:
+            import ctypes
+
+            _LIBC = ctypes.CDLL("libc.so.6")
+            _LIBC.malloc_trim  # noqa: B018  (probe: not glibc -> AttributeError)
+        except (OSError, AttributeError):
+            _LIBC = False
+    if _LIBC:
+        _LIBC.malloc_trim(0)
 
 
 class _Blocks:
@@ -96,13 +119,38 @@ class _Blocks:
         self.r += 1
         return row
 
+    def skip_row(self) -> None:
+        """One row without values: only counted while no row has had values."""
+        if self.cur is not None:
+            self.next_row()
+        elif self.parts and isinstance(self.parts[-1], int):
+            self.parts[-1] += 1
+        else:
+            self.parts.append(1)  # type: ignore[arg-type]
+
     def extend(self, values: np.ndarray, cols: np.ndarray) -> None:
-        """Append ``len(values)`` rows; ``values[:, i]`` goes to column ``cols[i]``."""
-        self._flush()
-        blk = np.full((len(values), self.width), self.fill, dtype=self.dtype)
-        if len(cols):
-            blk[:, cols] = values
-        self.parts.append(blk)
+        """Append ``len(values)`` rows; ``values[:, i]`` goes to column ``cols[i]``.
+
+        Rows with no values (``cols`` empty) are only counted while no row has had values.
+        Rows are copied into the fixed blocks (large allocations the allocator returns to the
+        system when released, unlike many small per-chunk arrays)."""
+        m = len(values)
+        if len(cols) == 0 and self.cur is None:
+            if self.parts and isinstance(self.parts[-1], int):
+                self.parts[-1] += m
+            else:
+                self.parts.append(m)  # type: ignore[arg-type]
+            return
+        done = 0
+        while done < m:
+            if self.cur is None or self.r == _BLOCK:
+                self._flush()
+                self.cur = np.full((_BLOCK, self.width), self.fill, dtype=self.dtype)
+            take = min(m - done, _BLOCK - self.r)
+            if len(cols):
+                self.cur[self.r : self.r + take, cols] = values[done : done + take]
+            self.r += take
+            done += take
 
     def widen(self, width: int) -> None:
         if width > self.width:
@@ -111,34 +159,39 @@ class _Blocks:
                 self.cur = np.concatenate([self.cur, pad], axis=1)
             self.width = width
 
-    def all_parts(self) -> list[np.ndarray]:
+    def all_parts(self) -> list:
+        """Arrays of rows, and ints (that many rows of ``fill``)."""
         return [*self.parts, *([self.cur[: self.r]] if self.cur is not None else [])]
+
+    def release(self) -> None:
+        """Drop the rows (after :meth:`array`), to keep the peak memory of long logs down."""
+        self.parts, self.cur, self.r = [], None, 0
+        _trim()
 
     def array(self, cols: list[int] | None = None) -> np.ndarray:
         parts = self.all_parts()
-        rows = sum(len(p) for p in parts)
+        rows = sum(p if isinstance(p, int) else len(p) for p in parts)
         w = self.width if cols is None else len(cols)
         out = np.full((rows, w), self.fill, dtype=self.dtype)
         r = 0
         for p in parts:
-            src = p if cols is None else _take(p, cols, self.fill)
-            out[r : r + len(p), : src.shape[1]] = src
+            if isinstance(p, int):
+                r += p
+                continue
+            if cols is None:
+                out[r : r + len(p), : p.shape[1]] = p
+            else:
+                for i, c in enumerate(cols):
+                    if 0 <= c < p.shape[1]:
+                        out[r : r + len(p), i] = p[:, c]
             r += len(p)
         return out
-
-
-def _take(p: np.ndarray, cols: list[int], fill: float) -> np.ndarray:
-    out = np.full((len(p), len(cols)), fill)
-    for i, c in enumerate(cols):
-        if 0 <= c < p.shape[1]:
-            out[:, i] = p[:, c]
-    return out
 
 
 class TopicData:
     """Count, times and (if decoded) the values of one topic."""
 
-    def __init__(self, channel: Channel, decode: bool):
+    def __init__(self, channel: Channel, decode: bool, keep_effort: bool = True):
         self.channel = channel
         self.msgtype = normalise_type(channel.msgtype)
         self.kind = KINDS.get(self.msgtype)
@@ -146,6 +199,9 @@ class TopicData:
         self.first_ns: int | None = None
         self.last_ns: int | None = None
         self.decode = decode and self.kind is not None
+        # The measured effort of a position topic is not kept unless it may be the command
+        # (a long log's effort column would otherwise cost as much as its positions).
+        self.keep_effort = keep_effort
         self.decoder = (
             Decoder(channel.msgtype, channel.encoding, channel.msgdef) if self.decode else None
         )
@@ -220,7 +276,8 @@ class TopicData:
         times[:, 1] = -1 if b.stamps is None else b.stamps
         self.times.extend(times, np.array([0, 1]))
         none = np.empty(0, dtype=np.intp)
-        for blk, vals in ((self.pos, b.position), (self.vel, b.velocity), (self.eff, b.effort)):
+        eff = b.effort if self.keep_effort else np.empty((m, 0))
+        for blk, vals in ((self.pos, b.position), (self.vel, b.velocity), (self.eff, eff)):
             if vals.shape[1] == len(cols):
                 blk.extend(vals, cols)
             else:
@@ -246,12 +303,14 @@ class TopicData:
         trow[0] = log_ns
         trow[1] = -1 if d.stamp is None else d.stamp
         n = len(m)
-        for blk, vals in ((self.pos, d.position), (self.vel, d.velocity), (self.eff, d.effort)):
-            row = blk.next_row()
-            if len(vals) == n:
-                row[m] = vals
-            elif len(vals):
-                self.mismatched += 1
+        eff = d.effort if self.keep_effort else _NONE
+        for blk, vals in ((self.pos, d.position), (self.vel, d.velocity), (self.eff, eff)):
+            if len(vals) == n and n:
+                blk.next_row()[m] = vals
+            else:
+                if len(vals):
+                    self.mismatched += 1
+                blk.skip_row()
         self.decoded += 1
 
     # -- summaries ------------------------------------------------------------------------------
@@ -269,6 +328,8 @@ class TopicData:
             return False
         cols = [self.index[j] for j in joints]
         for p in blk.all_parts():
+            if isinstance(p, int):
+                continue
             if p.shape[1] > max(cols) and np.isfinite(p[:, cols]).all(axis=1).any():
                 return True
         return False
@@ -287,11 +348,14 @@ class TopicData:
 def scan(
     channels_and_messages: Iterator[tuple[str, Any]],
     only_topics: set[str] | None = None,
+    effort_topics: set[str] | None = None,
 ) -> dict[str, TopicData]:
     """Consume a source's stream: ``("channel", (cid, Channel))``, ``("message", (cid,
     log_ns, data))`` and ``("batch", (cid, log_ns[], buffer, offsets[], lengths[]))`` items.
 
-    Decodes the readable types, or only ``only_topics`` when given; counts every topic."""
+    Decodes the readable types, or only ``only_topics`` when given; counts every topic. The
+    effort of JointState topics is kept for topics whose name says command/desired/... and
+    for ``effort_topics`` (a topic named with ``--torque-topic``)."""
     by_cid: dict[Any, TopicData] = {}
     by_topic: dict[str, TopicData] = {}
     for what, item in channels_and_messages:
@@ -300,7 +364,12 @@ def scan(
             td = by_topic.get(ch.topic)
             if td is None:
                 decode = only_topics is None or ch.topic in only_topics
-                td = TopicData(ch, decode)
+                keep = (
+                    KINDS.get(normalise_type(ch.msgtype)) != "joint_state"
+                    or bool(_COMMAND_HINT.search(ch.topic))
+                    or ch.topic in (effort_topics or ())
+                )
+                td = TopicData(ch, decode, keep_effort=keep)
                 by_topic[ch.topic] = td
             by_cid[cid] = td
         elif what == "batch":
@@ -449,6 +518,17 @@ def _command_columns(td: TopicData, joints: tuple[str, ...]) -> list[int]:
     return [td.index[j] for j in joints]
 
 
+def _clean_stamps(t_ns: np.ndarray) -> bool:
+    from tdofdi_cli.logs.defects import _clean_clock
+
+    if len(t_ns) < 3:
+        return False
+    rel = (t_ns - t_ns.min()).astype(float) * 1e-9
+    steps = np.diff(rel)
+    steps = steps[steps > 0]
+    return bool(steps.size) and _clean_clock(rel, float(np.median(steps)))
+
+
 def _times(td: TopicData, time_source: str) -> tuple[np.ndarray, bool]:
     """Chosen times (ns) and whether they are header stamps."""
     t = td.times.array()
@@ -491,8 +571,14 @@ def build_samples(
     joints: tuple[str, ...],
     time_source: str,
     torque_pairing: str,
+    consume: bool = False,
+    want_velocity: bool = True,
 ) -> RawSamples:
-    """Position samples with their paired command, in the model's joint order."""
+    """Position samples with their paired command, in the model's joint order.
+
+    With ``consume`` the topics' rows are released as they are converted (a long log then
+    does not hold two copies). Logged velocities are kept when ``want_velocity`` or when the
+    clock is jittery (the grid placement needs them then)."""
     if time_source not in ("header", "log"):
         raise BadLog(f"time source must be header or log, not {time_source!r}")
     if torque_pairing not in ("next", "previous"):
@@ -500,10 +586,16 @@ def build_samples(
     warnings: list[str] = []
     cols = [pos.index[j] for j in joints]
     q = pos.pos.array(cols)
-    v = pos.vel.array(cols)
-    if not np.isfinite(v).any():
-        v = None
+    if consume:
+        pos.pos.release()
     tp_ns, p_header = _times(pos, time_source)
+    v = None
+    if want_velocity or not _clean_stamps(tp_ns):
+        v = pos.vel.array(cols)
+        if not np.isfinite(v).any():
+            v = None
+    if consume:
+        pos.vel.release()
     log_ns = pos.times.array()[:, 0]
     # A message repeating the stamp of the one before is the same sample published twice:
     # dropped before pairing, so that it does not take the command of the sample it repeats.
@@ -528,13 +620,19 @@ def build_samples(
             tp_pair = log_ns
             tc_ns = tq.times.array()[:, 0]
             basis = "log times"
-        order = np.argsort(tc_ns, kind="stable")
-        tc_sorted = tc_ns[order]
-        eff = tq.eff.array(_command_columns(tq, joints))[order]
+        eff = tq.eff.array(_command_columns(tq, joints))
+        if consume:
+            tq.eff.release()
+        if np.all(tc_ns[1:] >= tc_ns[:-1]):
+            tc_sorted = tc_ns
+        else:
+            order = np.argsort(tc_ns, kind="stable")
+            tc_sorted, eff = tc_ns[order], eff[order]
         idx, missing, lenient = pair_commands(tp_pair, tc_sorted, torque_pairing)
-        u = np.full((len(q), len(joints)), np.nan)
         has = idx >= 0
-        u[has] = eff[idx[has]]
+        u = eff[np.where(has, idx, 0)]
+        u[~has] = np.nan
+        del eff
         pairing = f"{torque_pairing} command by {basis}"
         if lenient:
             rule = (
