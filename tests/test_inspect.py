@@ -111,3 +111,23 @@ def test_columns_option_maps_another_csv_layout(tmp_path):
         cli, ["inspect", str(p), "--joints", "a,b", "--columns", "pos=x"], catch_exceptions=False
     )
     assert res.exit_code == 2 and "--columns" in res.stderr
+
+
+def test_stdin_csv_and_signal_options(tmp_path):
+    p = make("csv", tmp_path)
+    res = CliRunner().invoke(
+        cli, ["inspect", "-", "--format", "json"], input=p.read_bytes(), catch_exceptions=False
+    )
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["samples"]["kept"] == N
+    rep = inspect_json(
+        str(make("mcap-cdr", tmp_path)),
+        "--joints",
+        ",".join(JOINTS),
+        "--time-source",
+        "log",
+        "--torque-pairing",
+        "previous",
+    )
+    assert rep["signals"]["time"] == "log times"
+    assert rep["signals"]["pairing"].startswith("previous")

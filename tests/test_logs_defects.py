@@ -186,6 +186,9 @@ def test_csv_defects_end_to_end(tmp_path):
 def test_topic_log_with_defects(tmp_path):
     """MCAP: a dropped message (skip), a duplicate (repeat), a swapped pair (out of order)."""
     msgs = _messages(2, skip={100, 300, 301}, dup={200})
+    js = [i for i, m in enumerate(msgs) if m[1] == "/joint_states"]
+    a, b = js[400], js[401]
+    msgs[a], msgs[b] = msgs[b], msgs[a]  # recorded out of order
     p = tmp_path / "d.mcap"
     write_mcap(p, messages=msgs)
     log = read_log(str(p), JOINTS)
@@ -193,6 +196,7 @@ def test_topic_log_with_defects(tmp_path):
     assert d["repeated_stamps"] == 1
     assert d["skips"] == 2 and d["skipped_samples"] == 3
     assert d["missing_commands"] == 0  # the duplicate is dropped before pairing
+    assert d["out_of_order"] == 1
 
 
 def test_coarse_encoder_on_a_clean_clock_is_not_a_repeat():

@@ -84,9 +84,16 @@ def parse_column_map(spec: str) -> ColumnMap:
     )
 
 
+_STDIN: bytes | None = None
+
+
 def _source(path: str):
+    """A path, or for ``-`` the bytes of stdin (read once: inspect looks at them twice)."""
+    global _STDIN
     if path == "-":
-        return io.BytesIO(sys.stdin.buffer.read())
+        if _STDIN is None:
+            _STDIN = sys.stdin.buffer.read()
+        return io.BytesIO(_STDIN)
     return path
 
 

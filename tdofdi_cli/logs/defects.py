@@ -202,14 +202,16 @@ def condition(
 
     # 2. Out-of-order stamps: sorted (stable), counted as rows earlier than the row before.
     back = int(np.sum(np.diff(t) < 0))
-    defects["out_of_order"] = back
+    defects["out_of_order"] = int(defects.get("out_of_order", 0)) + back  # + a reader's count
+    if defects["out_of_order"]:
+        warnings.append(
+            f"{defects['out_of_order']} timestamps earlier than the sample before them: "
+            "samples sorted by time"
+        )
     if back:
         order = np.argsort(t, kind="stable")
         t, q, u, gap_after = t[order], q[order], u[order], gap_after[order]
         v = v[order] if v is not None else None
-        warnings.append(
-            f"{back} timestamps earlier than the sample before them: samples sorted by time"
-        )
 
     # 3. Repeated samples.
     dup_stamp = np.zeros(len(t), dtype=bool)

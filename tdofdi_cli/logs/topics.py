@@ -597,6 +597,12 @@ def build_samples(
     if consume:
         pos.vel.release()
     log_ns = pos.times.array()[:, 0]
+    # Messages recorded out of order: sorted by their time before they are paired.
+    back = int(np.sum(tp_ns[1:] < tp_ns[:-1]))
+    if back:
+        order = np.argsort(tp_ns, kind="stable")
+        q, tp_ns, log_ns = q[order], tp_ns[order], log_ns[order]
+        v = v[order] if v is not None else None
     # A message repeating the stamp of the one before is the same sample published twice:
     # dropped before pairing, so that it does not take the command of the sample it repeats.
     rep = np.zeros(len(tp_ns), dtype=bool)
@@ -609,7 +615,8 @@ def build_samples(
     if time_source == "header" and not p_header:
         warnings.append(f"{pos.channel.topic} has no header stamps: its log times are used")
     if tq is pos:
-        u = pos.eff.array(cols)[~rep]
+        u = pos.eff.array(cols)
+        u = (u[order] if back else u)[~rep]
         pairing = "same message"
         missing = 0
     else:
@@ -655,6 +662,7 @@ def build_samples(
     raw = RawSamples(time=t_rel, t0=t0 * 1e-9, position=q, torque=u, velocity=v, warnings=warnings)
     raw.defects["missing_commands"] = missing
     raw.defects["repeated_stamps"] = n_rep
+    raw.defects["out_of_order"] = back
     raw.signals = {
         "position": {"topic": pos.channel.topic, "type": pos.msgtype},
         "torque": {
