@@ -6,9 +6,11 @@ outputs (``--residuals-out``, ``--plot``) and sends back only the report, so no 
 array crosses a process boundary. Reports come back in the order of the inputs, as soon as
 each is ready (the command's progress bar advances with them).
 
-Workers are started with ``spawn``: Pinocchio's parallel algorithms use OpenMP, which is not
-safe in a child forked from a parent that used it. Each worker gets an equal share of the
-cores for the model's own threads.
+Workers are forked from a ``forkserver`` that has imported tdofdi, numpy and Pinocchio once
+but never run anything: Pinocchio's parallel algorithms use OpenMP, which is not safe in a
+child forked from a parent that used it (a plain fork of the command), and ``spawn`` would
+import everything again in every worker. Each worker gets an equal share of the cores for the
+model's own threads.
 """
 
 from __future__ import annotations
@@ -58,7 +60,9 @@ def detect_reports(
     from concurrent.futures import ProcessPoolExecutor
 
     threads = max(1, cores() // jobs)
-    ctx = multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    # The server imports the heavy modules once; each worker is a fork of it.
+    ctx.set_forkserver_preload(["tdofdi_cli.pipeline", "tdofdi_cli.detect", "pinocchio"])
     with ProcessPoolExecutor(
         jobs, mp_context=ctx, initializer=_init, initargs=(settings, th, outputs, threads)
     ) as ex:
