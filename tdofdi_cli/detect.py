@@ -106,18 +106,28 @@ def prediction_error(res: Residuals) -> np.ndarray:
 def filtered_torque(res: Residuals, m: int | None = None) -> np.ndarray:
     """f_tau (N, n), N m: mean of e over its last m defined samples minus the mean over the m
     before, where those 2m samples span at most 3m periods (so short gaps, such as skipped
-    samples, do not blind the channel); NaN elsewhere."""
+    samples, do not blind the channel); NaN elsewhere.
+
+    This is the time-delayed compensation of eq. (21) at the scale of a window: the level of
+    e m samples ago stands for the disturbance. Without delay compensation (the paper's
+    baseline, ``res.delay_compensation`` False) it is the mean of e over the last m samples,
+    which drifts with the model error as the baseline's residual does."""
     m = m or filter_length(res.sample_time)
     e = prediction_error(res)
     out = np.full(e.shape, np.nan)
     idx = np.flatnonzero(np.isfinite(e).all(axis=1))
-    if idx.size < 2 * m:
+    compensated = getattr(res, "delay_compensation", True)
+    width = 2 * m if compensated else m
+    if idx.size < width:
         return out
     S = np.vstack([np.zeros((1, e.shape[1])), np.cumsum(e[idx], axis=0)])
-    p = np.arange(2 * m, idx.size + 1)  # S index just past the window's end
-    f = (S[p] - 2 * S[p - m] + S[p - 2 * m]) / m
-    span = res.grid[idx[p - 1]] - res.grid[idx[p - 2 * m]]
-    ok = span <= 3 * m
+    p = np.arange(width, idx.size + 1)  # S index just past the window's end
+    if compensated:
+        f = (S[p] - 2 * S[p - m] + S[p - 2 * m]) / m
+    else:
+        f = (S[p] - S[p - m]) / m
+    span = res.grid[idx[p - 1]] - res.grid[idx[p - width]]
+    ok = span <= 1.5 * width
     out[idx[p - 1][ok]] = f[ok]
     return out
 

@@ -1,0 +1,114 @@
+"""Shared machinery of the detection acceptance tests: simulated calibration and test runs.
+
+Calibration runs and test runs use different trajectories and seeds, so the thresholds never
+see the runs they are judged on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from tdofdi_cli.detect import detect
+from tdofdi_cli.model import NominalModel
+from tdofdi_cli.observer import ObserverConfig
+from tdofdi_cli.pipeline import inertia_max, residuals_for_detection
+from tdofdi_cli.simulate import PAPER_DQ, PAPER_Q0, SimConfig, simulate
+from tdofdi_cli.thresholds import CalibrationRun, Thresholds, calibrate
+
+JOINTS = tuple(f"joint{i}" for i in range(1, 7))
+
+
+@lru_cache(maxsize=1)
+def model() -> NominalModel:
+    return NominalModel.load()
+
+
+def random_trajectory(rng: np.random.Generator, duration=(1.2, 4.0)) -> dict:
+    """A quintic move around the paper's start: other start, amplitudes, signs, durations."""
+    q0 = np.array(PAPER_Q0) + rng.uniform(-0.4, 0.4, 6)
+    dq = np.array(PAPER_DQ) * rng.uniform(0.4, 1.2, 6) * rng.choice([-1.0, 1.0], 6)
+    dq[3] = rng.uniform(-0.6, 0.6)  # the paper leaves joint 4 still; these runs move it
+    return {"q0": tuple(q0), "dq": tuple(dq), "duration": float(rng.uniform(*duration))}
+
+
+def run(T: float, seed: int, faults=(), **traj) -> tuple:
+    sim = simulate(SimConfig(sample_time=T, seed=seed, faults=tuple(faults), **traj), model())
+    return sim, sim.to_joint_log(f"sim-{seed}")
+
+
+@lru_cache(maxsize=4)
+def calibration_logs(T: float, runs: int = 8) -> tuple:
+    """``runs`` fault-free runs on random trajectories (seeds 1000+), 1.2-4 s moves."""
+    rng = np.random.default_rng(1000)
+    return tuple(run(T, 1000 + i, **random_trajectory(rng))[1] for i in range(runs))
+
+
+@lru_cache(maxsize=8)
+def thresholds(T: float, delay_compensation: bool = True) -> Thresholds:
+    """Thresholds from :func:`calibration_logs` with the paper's defaults (or without delay
+    compensation)."""
+    config = ObserverConfig(delay_compensation=delay_compensation)
+    cal = []
+    for log in calibration_logs(T):
+        res = residuals_for_detection(log, model(), config)
+        cal.append(CalibrationRun(log.path, log, res, inertia_max(log, model())))
+    return calibrate(cal, model(), config)
+
+
+def report(log, th: Thresholds, delay_compensation: bool = True) -> dict:
+    config = ObserverConfig(delay_compensation=delay_compensation)
+    res = residuals_for_detection(log, model(), config)
+    return detect(log, res, th, model(), config)
+
+
+@dataclass
+class Case:
+    joint: int  # 0-based
+    kind: str  # sensor | actuator
+    spec: str
+    onset: float
+    T: float
+    seed: int
+
+
+FAULT_MODES = {
+    "sensor": ["bias=0.001", "drift=0.05", "freeze"],
+    "actuator": ["null", "scale=0.4", "offset"],
+}
+OFFSET = [10.0, 10.0, 5.0, 1.0, 1.0, 1.0]  # N m, about a quarter of each joint's load
+
+
+def matrix(T: float, seed0: int) -> list[Case]:
+    """Every joint x every fault mode, onsets spread over the motion."""
+    rng = np.random.default_rng(seed0)
+    cases = []
+    for j in range(6):
+        for kind, modes in FAULT_MODES.items():
+            for mode in modes:
+                if mode == "offset":
+                    mode = f"offset={OFFSET[j] * rng.choice([-1, 1]):g}"
+                onset = float(np.round(rng.uniform(0.5, 1.1) / T) * T)
+                spec = f"{kind}:{j + 1}:{mode}@{onset:g}"
+                cases.append(Case(j, kind, spec, onset, T, seed0 + len(cases)))
+    return cases
+
+
+def expected_visible(sim, case: Case, th: Thresholds) -> bool:
+    """Whether the injected fault is big enough to see, from the truth of the run.
+
+    Actuator: the delivered torque departs from the command by more than twice the filtered
+    channel's bound. Freeze: the joint moves more than twice the position bound per period.
+    Bias and drift as specified are always far above the bounds.
+    """
+    n = 6
+    k = int(round(case.onset / case.T))
+    j = case.joint
+    if case.kind == "actuator":
+        du = sim.torque_applied[k, j] - sim.torque_command[k, j]
+        return abs(du) > 2 * th.upper[2 * n + j]
+    if "freeze" in case.spec:
+        return abs(sim.v_true[k, j]) * case.T > 2 * th.upper[j]
+    return True

@@ -1,0 +1,212 @@
+"""Acceptance: calibrate and detect on the simulator's closed-loop plant, and on the real log.
+
+The plant is continuous-time (RK4, 10+ sub-steps per period), with a payload the nominal model
+does not know, viscous and Coulomb friction, 1 µrad encoders, torque noise and computed-torque
+control on the measured positions. Thresholds come from eight fault-free runs on random
+trajectories (tests/acceptance.py); every test run uses another trajectory and seed.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from tdofdi_cli.detect import detect, statistics
+from tdofdi_cli.model import NominalModel
+from tdofdi_cli.observer import ObserverConfig
+from tdofdi_cli.pipeline import inertia_max, residuals_for_detection
+from tdofdi_cli.thresholds import CalibrationRun, calibrate
+
+from .acceptance import (
+    JOINTS,
+    expected_visible,
+    matrix,
+    random_trajectory,
+    report,
+    run,
+    thresholds,
+)
+from .conftest import REAL
+
+PERIODS = [1e-3, 5e-3]
+
+
+def ids(T):
+    return f"T={T * 1e3:g}ms"
+
+
+# -- the paper's experiments (METHOD.md) ------------------------------------------------------
+@pytest.mark.parametrize("T", PERIODS, ids=ids)
+def test_paper_fault_free_run_raises_no_alarm(T):
+    _, log = run(T, seed=1)  # the paper's q0, Δq, 5 s
+    rep = report(log, thresholds(T))
+    assert rep["status"] == "healthy"
+    assert rep["faults"] == [] and rep["alarms"] == []
+    assert all(j["status"] == "ok" for j in rep["joints"])
+
+
+@pytest.mark.parametrize("T", PERIODS, ids=ids)
+def test_paper_sensor_drift_on_joint5(T):
+    # δq = 0.1 (t - 2) rad on joint 5 from t = 2 s
+    _, log = run(T, seed=1, faults=["sensor:joint5:drift=0.1@2.0"])
+    rep = report(log, thresholds(T))
+    assert rep["status"] == "fault"
+    first = rep["faults"][0]
+    assert (first["joint"], first["type"], first["unit"]) == ("joint5", "sensor", "rad")
+    assert 2.0 <= first["onset_offset"] <= 2.0 + 0.010
+    # rate from the signature (measured: 0.100 at 1 ms, 0.117 at 5 ms, where the window is 40 ms)
+    assert first["rate"] == pytest.approx(0.1, rel=0.25)
+    assert len(rep["faults"]) == 1
+
+
+@pytest.mark.parametrize("T", PERIODS, ids=ids)
+@pytest.mark.parametrize("joint", ["joint5", "joint2"])
+def test_paper_actuator_null(T, joint):
+    # The wrist torque of the PUMA at t = 2 s is only about -1.1 N m, below the per-sample
+    # torque residual's quantisation spread at 1 ms (±1.3 N m on joint 5); the filtered torque
+    # channel sees it. joint2 repeats the experiment on a joint that carries load (17 N m).
+    sim, log = run(T, seed=1, faults=[f"actuator:{joint}:null@2.0"])
+    rep = report(log, thresholds(T))
+    first = rep["faults"][0]
+    assert (first["joint"], first["type"], first["unit"]) == (joint, "actuator", "N m")
+    assert 2.0 < first["onset_offset"] <= 2.0 + max(0.010, 2 * T)
+    # A null torque's δu = -u(k) follows the controller, which pushes harder as the joint
+    # sags: the size is δu over the analysis window (3 to 9 periods after the onset).
+    k = int(round(2.0 / T))
+    j = JOINTS.index(joint)
+    du = np.mean(sim.torque_applied[k + 3 : k + 10, j] - sim.torque_command[k + 3 : k + 10, j])
+    assert first["size"] == pytest.approx(du, rel=0.25)
+    assert len(rep["faults"]) == 1
+
+
+@pytest.mark.parametrize("T", PERIODS, ids=ids)
+def test_without_delay_compensation_the_residual_drifts_into_false_alarms(T):
+    """The paper's baseline (η̂_d = 0) on the fault-free paper run: its torque residual carries
+    the model error itself (the payload's gravity, the friction): tens of N m on the shoulder,
+    where the delayed estimate leaves a zero-mean residual. Against the selected thresholds
+    (those of the compensated observer, as in the paper's Figs. 4-6) it is a false alarm over
+    most of the motion.
+
+    What this plant does not reproduce: thresholds calibrated on the baseline itself. Its drift
+    is a deterministic function of the motion, so eight calibration runs cover it and the
+    leave-one-out count stays at zero; the price is bounds many times wider, i.e. a blunter
+    detector. Both figures are asserted below.
+    """
+    _, log = run(T, seed=1)
+    model = NominalModel.load()
+    base = residuals_for_detection(log, model, ObserverConfig(delay_compensation=False))
+    comp = residuals_for_detection(log, model, ObserverConfig())
+    n = 6
+    drift = np.nanmean(np.abs(base.torque[:, :3]), axis=0)
+    level = np.abs(np.nanmean(comp.torque[:, :3], axis=0))
+    assert drift.max() > 10.0 and level.max() < 0.05
+    th = thresholds(T)
+    stats_base, stats_comp = statistics(base), statistics(comp)
+    over = np.nan_to_num(np.abs(th.normalised(stats_base)), nan=0.0)[:, n : 2 * n] > 1
+    assert over.any(axis=1).mean() > 0.3  # the false alarm: most samples past a bound
+    assert not (np.nan_to_num(np.abs(th.normalised(stats_comp)), nan=0.0) > 1).any()
+    wide = thresholds(T, delay_compensation=False)
+    ratio = wide.upper[n : 2 * n] / th.upper[n : 2 * n]
+    assert ratio[:3].max() > 2.0  # calibrating the baseline costs sensitivity
+
+
+# -- the matrix: joints x fault kinds x onsets x sample times on unseen runs ---------------------
+@pytest.mark.parametrize("T", PERIODS, ids=ids)
+def test_detection_and_isolation_matrix(T):
+    th = thresholds(T)
+    rng = np.random.default_rng(7)
+    visible = correct = onset_ok = false_before = 0
+    failures = []
+    for case in matrix(T, 5000):
+        sim, log = run(T, case.seed, [case.spec], **random_trajectory(rng, (1.6, 2.0)))
+        rep = report(log, th)
+        early = [f for f in rep["faults"] if f["onset_offset"] < case.onset - 1e-9]
+        false_before += bool(early)
+        if not expected_visible(sim, case, th):
+            continue
+        visible += 1
+        first = rep["faults"][0] if rep["faults"] else None
+        if first and first["joint"] == JOINTS[case.joint] and first["type"] == case.kind:
+            correct += 1
+            onset_ok += abs(first["onset_offset"] - case.onset) <= max(0.010, 2 * T)
+        else:
+            failures.append((case.spec, [(f["joint"], f["type"]) for f in rep["faults"]]))
+    print(
+        f"\nT={T * 1e3:g} ms: {visible} visible faults, {correct} detected and isolated, "
+        f"{onset_ok} with the onset within 10 ms, {false_before} runs with a fault reported "
+        f"before the injected one; failures: {failures}"
+    )
+    assert visible >= 30
+    assert correct >= 0.95 * visible, failures
+    assert onset_ok >= 0.95 * correct
+    assert false_before <= 1
+
+
+@pytest.mark.parametrize("T", PERIODS, ids=ids)
+def test_fault_free_unseen_runs_raise_no_fault(T):
+    th = thresholds(T)
+    rng = np.random.default_rng(11)
+    faults = []
+    for i in range(5):
+        _, log = run(T, 3000 + i, **random_trajectory(rng, (1.6, 3.0)))
+        faults += report(log, th)["faults"]
+    assert faults == []
+
+
+# -- the real Panda log ----------------------------------------------------------------------
+PANDA = tuple(f"panda_joint{i}" for i in range(1, 8))
+
+
+def _slice(log, a, b):
+    part = copy.copy(log)
+    for name in ("time", "position", "torque", "grid"):
+        setattr(part, name, getattr(log, name)[a:b])
+    part.velocity = None if log.velocity is None else log.velocity[a:b]
+    return part
+
+
+@pytest.fixture(scope="module")
+def panda():
+    from tdofdi_cli.logs import read_log
+
+    model = NominalModel.load(urdf=REAL / "panda.urdf", joints=PANDA)
+    log = read_log(str(REAL / "panda_excitation.csv"), PANDA, want_velocity=True)
+    config = ObserverConfig()
+    half = log.samples // 2
+    first, second = _slice(log, 0, half), _slice(log, half, log.samples)
+    quarter = half // 4
+    runs = []
+    for i in range(4):  # four pieces of the first half, so that leave-one-out means something
+        piece = _slice(first, i * quarter, (i + 1) * quarter)
+        res = residuals_for_detection(piece, model, config)
+        runs.append(
+            CalibrationRun(f"first half, part {i + 1}", piece, res, inertia_max(piece, model))
+        )
+    th = calibrate(runs, model, config)
+    return model, config, th, second
+
+
+def test_real_log_second_half_is_healthy(panda):
+    model, config, th, second = panda
+    res = residuals_for_detection(second, model, config)
+    rep = detect(second, res, th, model, config)
+    assert rep["status"] == "healthy", rep["faults"]
+    assert max(j["peak_over_threshold"] for j in rep["joints"]) < 1.0
+
+
+@pytest.mark.parametrize("joint, bias", [("panda_joint4", 0.005), ("panda_joint2", 0.002)])
+def test_real_log_injected_bias_is_a_sensor_fault_on_that_joint(panda, joint, bias):
+    model, config, th, second = panda
+    faulty = copy.copy(second)
+    faulty.position = second.position.copy()
+    k = second.samples // 2
+    faulty.position[k:, PANDA.index(joint)] += bias
+    rep = detect(faulty, residuals_for_detection(faulty, model, config), th, model, config)
+    assert len(rep["faults"]) == 1
+    fault = rep["faults"][0]
+    assert (fault["joint"], fault["type"]) == (joint, "sensor")
+    # the first residual after the bias may wait for the observer's restart after a skip
+    assert 0 <= fault["onset_offset"] - second.time[k] <= 0.010
+    assert fault["size"] == pytest.approx(bias, rel=0.1)
