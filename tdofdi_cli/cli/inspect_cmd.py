@@ -53,6 +53,14 @@ def command(log: str, fmt: str, **kwargs) -> None:
     time_unit; pos/tau/vel patterns use {joint}, {i} (0-based) or {n} (1-based), e.g.
     --columns time=stamp,time_unit=ns,pos=q{n},tau=u{n}).
 
+    Topic logs: positions from the sensor_msgs/JointState topic whose names cover the joints
+    (matched by name in every message); the commanded torque from a std_msgs/Float64MultiArray
+    (data[i] is joint i of --joints, or of the model's order without it), the effort of a
+    desired/command JointState topic, or control_msgs/JointTrajectoryControllerState
+    output.effort. The measured effort of the position topic is used only when
+    --torque-topic names it. Each sample takes the first command at or after it (--torque-
+    pairing next) or the last one before it (previous).
+
     Exit status: 0 the log was read (even with defects), 2 it could not be read at all.
     """
     from tdofdi_cli.logs import inspect_log
