@@ -92,9 +92,8 @@ def torque_prediction_error(
 def prediction_error(res: Residuals) -> np.ndarray:
     """The residuals' torque prediction error: ``res.prediction`` when the pipeline set it,
     else rebuilt as the running sum of r_tau within each run (up to a constant per run)."""
-    given = getattr(res, "prediction", None)
-    if given is not None:
-        return given
+    if res.prediction is not None:
+        return res.prediction
     out = np.full(res.torque.shape, np.nan)
     valid = np.concatenate([[False], res.valid, [False]]).astype(np.int8)
     d = np.diff(valid)
@@ -116,7 +115,7 @@ def filtered_torque(res: Residuals, m: int | None = None) -> np.ndarray:
     e = prediction_error(res)
     out = np.full(e.shape, np.nan)
     idx = np.flatnonzero(np.isfinite(e).all(axis=1))
-    compensated = getattr(res, "delay_compensation", True)
+    compensated = res.delay_compensation
     width = 2 * m if compensated else m
     if idx.size < width:
         return out

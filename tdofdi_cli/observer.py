@@ -116,6 +116,11 @@ class Residuals:
     values: np.ndarray
     grid: np.ndarray
     warnings: list[str] = field(default_factory=list)
+    # T⁻¹ M̂(q(k-1)) η̂_d,v(k), N m (N, n): the torque prediction error, i.e. the torque part of
+    # the residual without delay compensation; set by tdofdi_cli.pipeline for detection.
+    prediction: np.ndarray | None = None
+    # Whether the residual has the delayed estimate (21); the filtered channel follows it.
+    delay_compensation: bool = True
 
     @property
     def names(self) -> list[str]:
@@ -188,9 +193,12 @@ def _batch_into(
     T: float,
     model: NominalModel,
     config: ObserverConfig,
+    pred: np.ndarray | None = None,
 ) -> None:
     """:func:`batch_segment` written into ``out`` (L, 2n), window by window; ``v`` None means
-    backward-difference velocities (eq. 12), computed per window.
+    backward-difference velocities (eq. 12), computed per window. With delay compensation,
+    ``pred`` (L, n) receives the torque prediction error T⁻¹ M̂(q(k-1)) η̂_d,v(k) of the same
+    pass (the torque residual without delay compensation), NaN where it is undefined.
 
     r(k) depends on samples k - warmup .. k only, so a window of output rows [s, e) is
     computed from input rows [s - warmup, e): the same operations on the same numbers as one
@@ -199,7 +207,12 @@ def _batch_into(
     L = q.shape[0]
     first = config.warmup
     out[: min(first, L)] = np.nan
+    if pred is not None:
+        pred[: min(first - 1, L)] = np.nan
     if L <= first:
+        if pred is not None and L == first:  # the prediction error has one sample more
+            plain = _batch_into_plain(q, v, u, T, model, config)
+            pred[first - 1 :] = plain[first - 1 :, q.shape[1] :]
         return
     starts = range(first, L, _WINDOW)
 
@@ -207,7 +220,9 @@ def _batch_into(
         e = min(L, s + _WINDOW)
         rows = slice(s - first, e)
         vw = measured_velocity(q[rows], T) if v is None else v[rows]
-        _window_residuals(q[rows], vw, u[rows], T, model, config, out[s:e])
+        # the first window also gives the prediction error at first - 1
+        pw = None if pred is None else pred[s - 1 : e] if s == first else pred[s:e]
+        _window_residuals(q[rows], vw, u[rows], T, model, config, out[s:e], pw)
 
     # Only the numpy path runs windows in threads: Pinocchio's parallel calls share one pool.
     numpy_only = (
@@ -231,8 +246,11 @@ def _window_residuals(
     model: NominalModel,
     config: ObserverConfig,
     out: np.ndarray,
+    pred: np.ndarray | None = None,
 ) -> None:
-    """Residuals of rows warmup .. L-1 of a window (L, n), into ``out`` (L - warmup, 2n)."""
+    """Residuals of rows warmup .. L-1 of a window (L, n), into ``out`` (L - warmup, 2n);
+    with delay compensation, the prediction error of rows warmup - 1 .. L-1 (``pred`` of
+    L - warmup + 1 rows) or warmup .. L-1 into ``pred``."""
     L, n = q.shape
     z0 = 1 if config.velocity == "difference" else 0  # first sample with a state z
     # Terms at z(j) for j = z0 .. L-2 (the states predictions start from).
@@ -266,6 +284,23 @@ def _window_residuals(
     else:
         rt[:] = model.batch_inertia_product(qz[rows], dv)
     rt /= T
+    if pred is not None and config.delay_compensation:
+        # T⁻¹ M̂(z(k-1)) η̂_v(k): the torque residual of the pass without delay compensation
+        p = slice(len(eta_v) - len(pred), None)
+        if config.inertia == "diagonal":
+            np.multiply(M[p], eta_v[p], out=pred)
+        else:
+            pred[:] = model.batch_inertia_product(qz[p], eta_v[p])
+        pred /= T
+
+
+def _batch_into_plain(q, v, u, T, model, config) -> np.ndarray:
+    """The batch residuals of a segment without delay compensation."""
+    from dataclasses import replace
+
+    out = np.empty((q.shape[0], 2 * q.shape[1]))
+    _batch_into(out, q, v, u, T, model, replace(config, delay_compensation=False))
+    return out
 
 
 def reference_segment(
@@ -321,8 +356,14 @@ def compute_residuals(
     model: NominalModel,
     config: ObserverConfig,
     method: Method = "batch",
+    prediction: bool = False,
 ) -> Residuals:
-    """Residuals (31) of a whole log, segment by segment (the observer restarts at gaps)."""
+    """Residuals (31) of a whole log, segment by segment (the observer restarts at gaps).
+
+    ``prediction``: also the torque prediction error T⁻¹ M̂(q(k-1)) η̂_d,v(k) (N m, (N, n),
+    NaN where undefined: the torque residual without delay compensation) in
+    ``Residuals.prediction``; the batch path gets it from the same pass.
+    """
     if tuple(log.joints) != tuple(model.joints):
         raise BadLog(
             f"{log.path}: log joints {', '.join(log.joints)} differ from the model's "
@@ -330,16 +371,18 @@ def compute_residuals(
         )
     config.gains(model.n)  # validate the gain vector lengths early
     values = np.full((log.samples, 2 * model.n), np.nan)
+    same_pass = prediction and method == "batch" and config.delay_compensation
+    pred = np.full((log.samples, model.n), np.nan) if same_pass else None
     for a, b in log.segments():
         if method == "batch":  # written in place, velocities per window
             v = _segment_state(log, a, b, config)[1] if config.velocity == "logged" else None
-            _batch_into(
-                values[a:b], log.position[a:b], v, log.torque[a:b], log.sample_time, model, config
-            )
+            pa = None if pred is None else pred[a:b]
+            q, u, T = log.position[a:b], log.torque[a:b], log.sample_time
+            _batch_into(values[a:b], q, v, u, T, model, config, pa)
         else:
             q, v, u = _segment_state(log, a, b, config)
             values[a:b] = reference_segment(q, v, u, log.sample_time, model, config)
-    return Residuals(
+    res = Residuals(
         joints=model.joints,
         time=log.time,
         start_time=log.start_time,
@@ -347,4 +390,16 @@ def compute_residuals(
         values=values,
         grid=log.grid,
         warnings=list(log.warnings),
+        delay_compensation=config.delay_compensation,
     )
+    if prediction:
+        if pred is None:
+            if config.delay_compensation:  # the reference path: one more batch pass
+                from dataclasses import replace
+
+                plain = replace(config, delay_compensation=False)
+                pred = compute_residuals(log, model, plain, method="batch").torque
+            else:
+                pred = res.torque
+        res.prediction = pred
+    return res

@@ -43,7 +43,6 @@ def residuals_for_detection(
 
     res = compute_residuals(log, model, config, method=method)  # type: ignore[arg-type]
     res.prediction = torque_prediction_error(log, res, model, config)
-    res.delay_compensation = config.delay_compensation
     return res
 
 
