@@ -19,7 +19,7 @@ measured positions (r = Δη_d with η_d,q = Δ²q), so quantisation of step Δ 
 to (1 + 3 + 3 + 1) Δ/2 = 4 Δ, and the torque residual T⁻¹ M̂ Δη_d,v up to 4 Δ M̂ / T²
 (with logged velocities, 2 Δ and 2 Δ M̂/T² from the velocity path are not counted: the floor
 is then 2 Δ on positions only). Δ is the encoder resolution: given, or estimated per joint as
-the smallest non-zero position step in the calibration logs.
+the smallest gap between distinct readings in the calibration logs.
 
 A thresholds file carries the configuration that produced it; :func:`check_match` refuses
 a log or an option set that differs.
@@ -198,17 +198,23 @@ def _show(v: Any) -> str:
 
 # -- calibration ---------------------------------------------------------------------------
 def encoder_resolution(logs: list[JointLog]) -> np.ndarray:
-    """Per joint, the smallest non-zero position step in the logs (rad): an upper bound of the
-    encoder (or logging) resolution, and its value for quantised positions."""
+    """Per joint, the smallest gap between distinct position readings in the logs (rad): an
+    upper bound of the encoder (or logging) resolution, and its value for quantised
+    positions."""
     n = len(logs[0].joints)
     res = np.full(n, np.inf)
     for log in logs:
-        d = np.abs(np.diff(log.position, axis=0))
         for j in range(n):
-            nz = d[:, j][d[:, j] > 1e-15]
+            # Distinct readings sorted: a quantised joint leaves steps of exactly Δ between
+            # neighbours wherever it moved slowly at least once (the ends of every move).
+            d = np.diff(np.unique(log.position[:, j]))
+            nz = d[d > 1e-15]
             if nz.size:
                 res[j] = min(res[j], float(nz.min()))
-    res[~np.isfinite(res)] = 0.0
+    # A joint that never moved gives no estimate: take the finest of the others (the logger's
+    # resolution is usually common to all joints).
+    known = np.isfinite(res)
+    res[~known] = res[known].min() if known.any() else 0.0
     return res
 
 
@@ -313,8 +319,14 @@ def calibrate(
         floor=floor,
         created=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     )
+    still = [
+        j
+        for i, j in enumerate(runs[0].log.joints)
+        if all(np.ptp(r.log.position[:, i]) == 0 for r in runs)
+    ]
     th.statistics = {
         "samples": int(stacked.shape[0]),
+        "still_joints": still,
         "encoder_resolution": [float(x) for x in resolution],
         "logs": [
             {

@@ -1,0 +1,140 @@
+"""Thresholds: bounds, quantisation floor, matching, leave-one-out, refusals."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tdofdi_cli.errors import BadOptions, ThresholdsMismatch
+from tdofdi_cli.model import NominalModel
+from tdofdi_cli.observer import ObserverConfig
+from tdofdi_cli.pipeline import inertia_max, residuals_for_detection
+from tdofdi_cli.thresholds import (
+    CalibrationRun,
+    Thresholds,
+    bounds,
+    calibrate,
+    check_match,
+    encoder_resolution,
+    load_thresholds,
+    save_thresholds,
+)
+
+from .conftest import closed_loop_log
+
+
+@pytest.fixture(scope="module")
+def model():
+    return NominalModel.load()
+
+
+@pytest.fixture(scope="module")
+def runs(model):
+    config = ObserverConfig()
+    out = []
+    for seed, scale in [(0, 0.3), (1, 0.5), (2, 0.2)]:
+        log = closed_loop_log(seed=seed, scale=scale)
+        log.path = f"run{seed}"
+        res = residuals_for_detection(log, model, config)
+        out.append(CalibrationRun(log.path, log, res, inertia_max(log, model)))
+    return out
+
+
+def test_extremes_bounds_with_margin():
+    data = np.array([[-1.0, -2.0], [3.0, 1.0]])
+    lo, hi = bounds(data, "extremes", 0.5, None, np.zeros(2))
+    np.testing.assert_allclose(lo, [-1 - 0.5 * 4, -2 - 0.5 * 3])
+    np.testing.assert_allclose(hi, [3 + 0.5 * 4, 1 + 0.5 * 3])
+
+
+def test_quantile_bounds_and_floor():
+    rng = np.random.default_rng(0)
+    data = rng.normal(0, 1, (100000, 1))
+    lo, hi = bounds(data, "quantile", 0.0, 0.99, np.zeros(1))
+    assert lo[0] == pytest.approx(-2.326, abs=0.05) and hi[0] == pytest.approx(2.326, abs=0.05)
+    lo, hi = bounds(data * 1e-9, "extremes", 0.5, None, np.array([1.0]))
+    assert lo[0] == -1.0 and hi[0] == 1.0  # never tighter than the floor
+
+
+def test_encoder_resolution_is_estimated_and_floors_the_bounds(runs, model):
+    res = encoder_resolution([r.log for r in runs])
+    # The test plant quantises to 1 µrad: the estimate is an upper bound, exact wherever a
+    # joint moved slowly (joint 3 here never moves slower than 3 counts per sample).
+    assert np.all(res >= 1e-6 * (1 - 1e-6)) and np.median(res) == pytest.approx(1e-6)
+    th = calibrate(runs, model, ObserverConfig())
+    n = 6
+    # r_pos: third difference of quantised positions reaches 4 Δ
+    assert np.all(th.upper[:n] >= 4e-6 - 1e-15) and np.all(th.lower[:n] <= -4e-6 + 1e-15)
+    # r_tau: 4 Δ M̂/T², M̂ the largest diagonal inertia seen
+    Mmax = np.max([r.inertia_max for r in runs], axis=0)
+    assert np.all(th.upper[n : 2 * n] >= 4e-6 * Mmax / 1e-6 - 1e-9)
+
+
+def test_thresholds_file_records_configuration_and_round_trips(runs, model, tmp_path):
+    th = calibrate(runs, model, ObserverConfig())
+    path = tmp_path / "th.json"
+    path.write_text(save_thresholds(th))
+    data = json.loads(path.read_text())
+    assert data["config"]["model"]["hash"] == model.digest
+    assert data["config"]["model"]["joints"] == list(model.joints)
+    assert data["config"]["sample_time"] == pytest.approx(1e-3)
+    assert data["config"]["observer"] == ObserverConfig().describe()
+    assert len(data["statistics"]["logs"]) == 3 and data["statistics"]["samples"] > 2900
+    assert [x["log"] for x in data["leave_one_out"]] == ["run0", "run1", "run2"]
+    back = load_thresholds(str(path))
+    np.testing.assert_array_equal(back.upper, th.upper)
+    assert back.components[:1] == ["r_pos.joint1"] and back.components[-1] == "f_tau.joint6"
+
+
+def test_mismatch_says_what_differs(runs, model):
+    th = calibrate(runs, model, ObserverConfig())
+    check_match(th, model, ObserverConfig(), 1e-3)  # the same: no error
+    with pytest.raises(ThresholdsMismatch, match="dynamics gravity .thresholds. vs full"):
+        check_match(th, model, ObserverConfig(dynamics="full"), 1e-3)
+    with pytest.raises(ThresholdsMismatch, match="delay_compensation on .thresholds. vs off"):
+        check_match(th, model, ObserverConfig(delay_compensation=False), 1e-3)
+    with pytest.raises(ThresholdsMismatch, match="k1 1 .thresholds. vs 0.5"):
+        check_match(th, model, ObserverConfig(k1=(0.5,)), 1e-3)
+    with pytest.raises(ThresholdsMismatch, match="sample time 1 ms .thresholds. vs 5 ms"):
+        check_match(th, model, ObserverConfig(), 5e-3)
+    with pytest.raises(ThresholdsMismatch, match="joints"):
+        check_match(th, NominalModel.load(joints=["joint1", "joint2"]), ObserverConfig(), 1e-3)
+
+
+def test_calibration_refuses_logs_that_disagree(runs, model):
+    config = ObserverConfig()
+    slow = closed_loop_log(T=2e-3, duration=1.0, seed=5)
+    res = residuals_for_detection(slow, model, config)
+    other = CalibrationRun("slow", slow, res, inertia_max(slow, model))
+    with pytest.raises(BadOptions, match="sample time"):
+        calibrate([runs[0], other], model, config)
+    with pytest.raises(BadOptions, match="margin"):
+        calibrate(runs, model, config, margin=-1)
+
+
+def test_leave_one_out_counts_alarms_of_an_unusual_run(runs, model):
+    config = ObserverConfig()
+    wild = closed_loop_log(seed=9, scale=1.5, duration=0.6)  # much faster than the others
+    wild.path = "wild"
+    res = residuals_for_detection(wild, model, config)
+    th = calibrate(
+        [*runs, CalibrationRun("wild", wild, res, inertia_max(wild, model))], model, config
+    )
+    loo = {x["log"]: x for x in th.leave_one_out}
+    assert loo["wild"]["alarms"] >= 1 and loo["wild"]["peak_over_threshold"] > 1
+    assert loo["run0"]["alarms"] == 0
+
+
+def test_damaged_thresholds_file(tmp_path):
+    path = tmp_path / "th.json"
+    path.write_text("{not json")
+    with pytest.raises(ThresholdsMismatch, match="not JSON"):
+        load_thresholds(str(path))
+    path.write_text(json.dumps({"tdofdi_thresholds": 1, "components": []}))
+    with pytest.raises(ThresholdsMismatch, match="damaged"):
+        load_thresholds(str(path))
+    with pytest.raises(ThresholdsMismatch, match="cannot read"):
+        load_thresholds(str(tmp_path / "missing.json"))
+    assert Thresholds  # the class is the file's in-memory form
