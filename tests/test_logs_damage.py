@@ -56,16 +56,15 @@ def test_damaged_bytes_in_the_middle(tmp_path):
         assert log.defects["damage"]["damaged"] and 0 < log.samples < N
 
 
-def test_truncated_rosbag2_sqlite(tmp_path):
+@pytest.mark.parametrize("frac", [0.9, 0.5])
+def test_truncated_rosbag2_sqlite(frac, tmp_path):
     d = make("rosbag2-sqlite3", tmp_path)
     db = next(d.glob("*.db3"))
-    _cut(db, db, 0.5)
-    try:
-        log = read_log(str(d), JOINTS)
-    except BadLog as err:  # sqlite may refuse a cut file entirely: then one clean message
-        assert "damaged" in str(err) or "malformed" in str(err) or "nothing usable" in str(err)
-    else:
-        assert log.defects["damage"]["damaged"] or log.samples <= N
+    _cut(db, db, frac)
+    log = read_log(str(d), JOINTS)
+    dmg = log.defects["damage"]
+    assert dmg["damaged"] and "malformed" in dmg["error"]
+    assert 0 < log.samples < N and dmg["messages_lost"] > 0
 
 
 @pytest.mark.parametrize("what", ["random", "cut-header", "empty", "zip", "folder"])

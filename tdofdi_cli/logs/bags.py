@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import bz2
 import os
+import shutil
 import sqlite3
 import struct
 from collections.abc import Iterator
@@ -211,13 +212,62 @@ def _merge(total: Damage, part: Damage, name: str) -> None:
 
 
 def open_db3(path: str, damage: Damage, count_expected: bool = True) -> Iterator[tuple[str, Any]]:
-    """A rosbag2 sqlite3 file: topics table, then messages in insertion order."""
+    """A rosbag2 sqlite3 file: topics table, then messages in insertion order, in batches.
+
+    A file cut off at the end is refused by SQLite as a whole ("malformed": its header still
+    counts the lost pages); it is then read from a copy whose header counts the pages that are
+    there, up to the first lost page of the messages table."""
     damage.bytes_total += os.path.getsize(path)
+    state: dict[str, Any] = {"last_id": -1, "topics": set(), "expected": count_expected}
     try:
-        con = sqlite3.connect(f"file:{os.path.abspath(path)}?mode=ro&immutable=1", uri=True)
+        yield from _db3_rows(path, damage, state)
+        damage.bytes_read = damage.bytes_total
+        return
     except sqlite3.Error as err:
         damage.error = _short(err)
+    copy = _patched_copy(path)
+    if copy is None:
         return
+    try:
+        yield from _db3_rows(copy, damage, state, step=1)
+    except sqlite3.Error as err:
+        damage.error += f"; read up to the damage ({_short(err)})"
+    else:
+        damage.error += "; the pages that are there were read"
+    finally:
+        os.unlink(copy)
+
+
+def _patched_copy(path: str) -> str | None:
+    """A temporary copy of a cut-off SQLite file with its page count set to what is there."""
+    import tempfile
+
+    with open(path, "rb") as fh:
+        head = fh.read(100)
+    if len(head) < 100 or not head.startswith(b"SQLite format 3\x00"):
+        return None
+    (page,) = struct.unpack(">H", head[16:18])
+    page = 65536 if page == 1 else page
+    pages = os.path.getsize(path) // page
+    if pages == 0:
+        return None
+    fd, tmp = tempfile.mkstemp(suffix=".db3")
+    with os.fdopen(fd, "wb") as out, open(path, "rb") as fh:
+        shutil.copyfileobj(fh, out)
+        out.truncate(pages * page)
+        out.seek(28)
+        out.write(struct.pack(">I", pages))
+    return tmp
+
+
+def _db3_rows(
+    path: str, damage: Damage, state: dict[str, Any], step: int = 8192
+) -> Iterator[tuple[str, Any]]:
+    """Channels, then messages ``step`` rows at a time (a failing fetch loses its rows: the
+    salvage of a damaged file goes one row at a time)."""
+    import numpy as np
+
+    con = sqlite3.connect(f"file:{os.path.abspath(path)}?mode=ro&immutable=1", uri=True)
     try:
         defs: dict[str, str] = {}
         try:
@@ -226,28 +276,39 @@ def open_db3(path: str, damage: Damage, count_expected: bool = True) -> Iterator
             ):
                 if enc in ("ros2msg", "ros2idl") and text:
                     defs[typ] = text
-        except sqlite3.Error:
+        except sqlite3.OperationalError:
             pass  # older bags carry no definitions: the typestore has the common types
         for tid, name, typ, fmt in con.execute(
             "SELECT id, name, type, serialization_format FROM topics"
         ):
-            yield (
-                "channel",
-                (tid, Channel(name, typ, "cdr" if fmt == "cdr" else fmt, defs.get(typ))),
-            )
-        if count_expected:
+            if tid not in state["topics"]:
+                state["topics"].add(tid)
+                enc = "cdr" if fmt == "cdr" else fmt
+                yield "channel", (tid, Channel(name, typ, enc, defs.get(typ)))
+        if state["expected"]:
+            state["expected"] = False
             try:
                 (damage.expected_messages,) = con.execute(
                     "SELECT COUNT(*) FROM messages"
                 ).fetchone()
-            except sqlite3.Error:
+            except sqlite3.DatabaseError:
                 pass
-        for tid, ts, data in con.execute(
-            "SELECT topic_id, timestamp, data FROM messages ORDER BY id"
-        ):
-            yield "message", (tid, ts, data)
-        damage.bytes_read = damage.bytes_total
-    except sqlite3.Error as err:
-        damage.error = _short(err)
+        cur = con.execute(
+            "SELECT id, topic_id, timestamp, data FROM messages WHERE id > ? ORDER BY id",
+            (state["last_id"],),
+        )
+        while True:
+            rows = cur.fetchmany(step)
+            if not rows:
+                break
+            state["last_id"] = rows[-1][0]
+            by_topic: dict[int, list] = {}
+            for _, tid, ts, data in rows:
+                by_topic.setdefault(tid, []).append((ts, data))
+            for tid, items in by_topic.items():
+                lens = np.fromiter((len(d) for _, d in items), dtype=np.int64, count=len(items))
+                offs = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+                log_ns = np.fromiter((t for t, _ in items), dtype=np.int64, count=len(items))
+                yield "batch", (tid, log_ns, b"".join(d for _, d in items), offs, lens)
     finally:
         con.close()
