@@ -33,7 +33,7 @@ def _read_topics(
 
     damage = Damage()
     opener = {"mcap": open_mcap, "bag": open_bag1, "rosbag2": open_rosbag2, "db3": open_db3}[fmt]
-    topics = scan(opener(path, damage), only_topics, effort_topics)
+    topics = scan(opener(path, damage), only_topics, effort_topics, damage)
     return TopicLog(topics, damage)
 
 

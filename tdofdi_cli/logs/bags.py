@@ -304,7 +304,8 @@ def _db3_rows(
             state["last_id"] = rows[-1][0]
             by_topic: dict[int, list] = {}
             for _, tid, ts, data in rows:
-                by_topic.setdefault(tid, []).append((ts, data))
+                if isinstance(data, bytes) and isinstance(ts, int):  # damaged rows hold NULL
+                    by_topic.setdefault(tid, []).append((ts, data))
             for tid, items in by_topic.items():
                 lens = np.fromiter((len(d) for _, d in items), dtype=np.int64, count=len(items))
                 offs = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)

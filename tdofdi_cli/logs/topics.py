@@ -349,6 +349,7 @@ def scan(
     channels_and_messages: Iterator[tuple[str, Any]],
     only_topics: set[str] | None = None,
     effort_topics: set[str] | None = None,
+    damage: Damage | None = None,
 ) -> dict[str, TopicData]:
     """Consume a source's stream: ``("channel", (cid, Channel))``, ``("message", (cid,
     log_ns, data))`` and ``("batch", (cid, log_ns[], buffer, offsets[], lengths[]))`` items.
@@ -358,6 +359,17 @@ def scan(
     for ``effort_topics`` (a topic named with ``--torque-topic``)."""
     by_cid: dict[Any, TopicData] = {}
     by_topic: dict[str, TopicData] = {}
+    try:
+        _scan(channels_and_messages, only_topics, effort_topics, by_cid, by_topic)
+    except Exception as err:  # a reader tripped on bytes no check foresaw: keep what came
+        if damage is None:
+            raise
+        damage.error = f"{damage.error}; " if damage.error else ""
+        damage.error += f"reading stopped ({type(err).__name__}: {err})"
+    return by_topic
+
+
+def _scan(channels_and_messages, only_topics, effort_topics, by_cid, by_topic) -> None:
     for what, item in channels_and_messages:
         if what == "channel":
             cid, ch = item
@@ -382,7 +394,6 @@ def scan(
             td = by_cid.get(cid)
             if td is not None:
                 td.add(log_ns, data)
-    return by_topic
 
 
 def _candidates_text(topics: dict[str, TopicData], which: list[TopicData] | None = None) -> str:
