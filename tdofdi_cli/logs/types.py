@@ -17,7 +17,15 @@ class JointLog:
     [t_k, t_k + T) (the paper's held-constant input). ``grid[k]`` is the index of sample k on
     the controller's grid of period ``sample_time``: samples k-1 and k are consecutive
     controller periods iff ``grid[k] - grid[k-1] == 1``; anything else is a gap where the
-    observer restarts. ``velocity`` holds logged velocities (rad/s) when the log has them.
+    observer restarts. ``velocity`` holds logged velocities (rad/s) when the log has them
+    and they were asked for.
+
+    ``warnings`` are plain sentences on what was found and how it was handled (signals picked,
+    defects, damage); ``defects`` holds the counts (keys in :func:`tdofdi_cli.logs.inspect_log`:
+    rows, samples, nan_rows, out_of_order, repeated_stamps, repeated_positions, skips,
+    skipped_samples, gaps, gap_samples, segments, missing_commands, jitter, placement, and
+    damage for topic logs); ``signals`` says which topics/columns, time source and pairing
+    were used.
     """
 
     path: str
