@@ -131,3 +131,10 @@ def test_stdin_csv_and_signal_options(tmp_path):
     )
     assert rep["signals"]["time"] == "log times"
     assert rep["signals"]["pairing"].startswith("previous")
+
+
+def test_text_that_is_no_log_exits_2(tmp_path):
+    p = tmp_path / "notes.txt"
+    p.write_text("just some notes\nnot a log\n")
+    res = CliRunner().invoke(cli, ["inspect", str(p)], catch_exceptions=False)
+    assert res.exit_code == 2 and res.stderr.startswith("tdofdi: error:")

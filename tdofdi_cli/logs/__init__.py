@@ -177,7 +177,9 @@ def inspect_log(
     repeated_stamps, repeated_positions, skips, skipped_samples, gaps, gap_samples,
     missing_commands, undecodable_messages, segments); ``damage`` (damaged, error,
     bytes_total, bytes_read, messages_read, messages_lost); ``warnings``.
-    A log that cannot be read at all raises BadLog.
+    A log that cannot be read at all (not a log format, nothing left of a damaged file, a CSV
+    without position columns) raises BadLog; a bag without usable signals is described, with
+    ``usable`` false and ``error`` saying why.
     """
     from tdofdi_cli.logs.detect import sniff
 
@@ -271,9 +273,16 @@ def inspect_log(
                 out["error"] = str(err)
     if log is None:
         if out["error"] is None:
-            out["error"] = f"{path}: no joint positions found"
+            out["error"] = f"{path}: no joint positions found" + (
+                " (a CSV log needs pos.<joint> columns, an RTDE recording actual_q_<i>, other "
+                "layouts --columns)"
+                if tlog is None
+                else " (no sensor_msgs/JointState topic)"
+            )
         if out["damage"]["damaged"] and not any(t["messages"] for t in out["topics"]):
             raise BadLog(f"{path}: damaged and nothing usable remains ({out['damage']['error']})")
+        if tlog is None:  # a text file in no layout tdofdi knows: nothing to describe
+            raise BadLog(out["error"])
         return out
     out["joints"]["used"] = list(log.joints)
     out["signals"] = log.signals
