@@ -84,16 +84,17 @@ def parse_column_map(spec: str) -> ColumnMap:
     )
 
 
-_STDIN: bytes | None = None
+_STDIN: tuple[object, bytes] | None = None
 
 
 def _source(path: str):
-    """A path, or for ``-`` the bytes of stdin (read once: inspect looks at them twice)."""
+    """A path, or for ``-`` the bytes of stdin (read once per stdin object: inspect looks at
+    them twice; a test runner's next invocation brings a new stdin)."""
     global _STDIN
     if path == "-":
-        if _STDIN is None:
-            _STDIN = sys.stdin.buffer.read()
-        return io.BytesIO(_STDIN)
+        if _STDIN is None or _STDIN[0] is not sys.stdin:
+            _STDIN = (sys.stdin, sys.stdin.buffer.read())
+        return io.BytesIO(_STDIN[1])
     return path
 
 
