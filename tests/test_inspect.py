@@ -138,3 +138,14 @@ def test_text_that_is_no_log_exits_2(tmp_path):
     p.write_text("just some notes\nnot a log\n")
     res = CliRunner().invoke(cli, ["inspect", str(p)], catch_exceptions=False)
     assert res.exit_code == 2 and res.stderr.startswith("tdofdi: error:")
+
+
+def test_each_invocation_reads_its_own_stdin(tmp_path):
+    p = make("csv", tmp_path)
+    lines = p.read_text().splitlines()
+    short = "\n".join(lines[:301]) + "\n"
+    for text, rows in ((p.read_text(), N), (short, 300)):
+        res = CliRunner().invoke(
+            cli, ["inspect", "-", "--format", "json"], input=text, catch_exceptions=False
+        )
+        assert json.loads(res.stdout)["samples"]["kept"] == rows
