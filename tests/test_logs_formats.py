@@ -518,3 +518,27 @@ def test_mcap_damaged_chunk_is_skipped_and_later_chunks_read(tmp_path):
     assert N * 0.8 < log.samples < N
     assert log.grid[-1] == N - 1  # chunks after the damage were read
     assert log.defects["gaps"] + log.defects["skips"] >= 1
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_batch_decode_equals_one_by_one(encoding):
+    """Fixed-layout messages (ROS 1: header.seq counting up) decoded as one batch."""
+    ros = 2 if encoding == "cdr" else 1
+    ts = _typestore(ros)
+    msgs = [m for m in _fixed_order_messages()[:200] if m[1] == "/joint_states"]
+    rows = []
+    for seq, (_, _, msgtype, f) in enumerate(msgs):
+        msg = _ros_msg(ts, msgtype, f, ros)
+        if ros == 1:
+            msg.header.seq = seq
+        rows.append(bytes((ts.serialize_cdr if ros == 2 else ts.serialize_ros1)(msg, msgtype)))
+    mat = np.frombuffer(b"".join(rows), dtype=np.uint8).reshape(len(rows), -1)
+    dec = Decoder("sensor_msgs/msg/JointState", encoding)
+    batch = dec.decode_batch(mat)
+    assert batch is not None
+    for k, data in enumerate(rows):
+        one = Decoder("sensor_msgs/msg/JointState", encoding).decode_slow(data)
+        assert batch.stamps[k] == one.stamp and batch.names == one.names
+        np.testing.assert_array_equal(batch.position[k], one.position)
+        np.testing.assert_array_equal(batch.velocity[k], one.velocity)
+        np.testing.assert_array_equal(batch.effort[k], one.effort)

@@ -29,11 +29,14 @@ def _read_topics(
 ):
     from tdofdi_cli.logs.bags import open_bag1, open_db3, open_rosbag2
     from tdofdi_cli.logs.mcaplog import open_mcap
-    from tdofdi_cli.logs.topics import Damage, TopicLog, scan
+    from tdofdi_cli.logs.topics import Damage, TopicLog, batched, scan
 
     damage = Damage()
     opener = {"mcap": open_mcap, "bag": open_bag1, "rosbag2": open_rosbag2, "db3": open_db3}[fmt]
-    topics = scan(opener(path, damage), only_topics, effort_topics, damage)
+    items = opener(path, damage)
+    if fmt == "bag":  # ROS 1 readers give single messages: decode them in batches too
+        items = batched(items)
+    topics = scan(items, only_topics, effort_topics, damage)
     return TopicLog(topics, damage)
 
 

@@ -21,7 +21,7 @@ from typing import Any
 
 from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs.mcaplog import _short, open_mcap
-from tdofdi_cli.logs.topics import Channel, Damage
+from tdofdi_cli.logs.topics import Channel, Damage, make_batch
 
 _ROS1_MAGIC = b"#ROSBAG V2.0\n"
 
@@ -265,8 +265,6 @@ def _db3_rows(
 ) -> Iterator[tuple[str, Any]]:
     """Channels, then messages ``step`` rows at a time (a failing fetch loses its rows: the
     salvage of a damaged file goes one row at a time)."""
-    import numpy as np
-
     con = sqlite3.connect(f"file:{os.path.abspath(path)}?mode=ro&immutable=1", uri=True)
     try:
         defs: dict[str, str] = {}
@@ -307,9 +305,6 @@ def _db3_rows(
                 if isinstance(data, bytes) and isinstance(ts, int):  # damaged rows hold NULL
                     by_topic.setdefault(tid, []).append((ts, data))
             for tid, items in by_topic.items():
-                lens = np.fromiter((len(d) for _, d in items), dtype=np.int64, count=len(items))
-                offs = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
-                log_ns = np.fromiter((t for t, _ in items), dtype=np.int64, count=len(items))
-                yield "batch", (tid, log_ns, b"".join(d for _, d in items), offs, lens)
+                yield make_batch(tid, items)
     finally:
         con.close()

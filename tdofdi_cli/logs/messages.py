@@ -266,6 +266,8 @@ class Decoder:
         fixed = np.ones(L, dtype=bool)
         if p.stamp_at is not None:
             fixed[p.stamp_at : p.stamp_at + 8] = False
+            if not p.cdr:
+                fixed[p.stamp_at - 4 : p.stamp_at] = False  # ROS 1 header.seq
         for off, cnt in p.spans:
             fixed[off : off + 8 * cnt] = False
         if not (mat[:, fixed] == mat[0, fixed]).all():

@@ -396,6 +396,42 @@ def _scan(channels_and_messages, only_topics, effort_topics, by_cid, by_topic) -
                 td.add(log_ns, data)
 
 
+def make_batch(cid: Any, msgs: list[tuple[int, bytes]]) -> tuple[str, Any]:
+    """A ``("batch", ...)`` item from ``(log_ns, data)`` pairs of one channel."""
+    lens = np.fromiter((len(d) for _, d in msgs), dtype=np.int64, count=len(msgs))
+    offs = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+    log_ns = np.fromiter((t for t, _ in msgs), dtype=np.int64, count=len(msgs))
+    return "batch", (cid, log_ns, b"".join(bytes(d) for _, d in msgs), offs, lens)
+
+
+def batched(items: Iterator[tuple[str, Any]], size: int = 4096) -> Iterator[tuple[str, Any]]:
+    """Group a source's single messages into per-channel ``("batch", ...)`` items (the
+    fixed-layout decode path); channel items pass through, ahead of their messages."""
+    pending: dict[Any, list] = {}
+    count = 0
+
+    def flush():
+        for cid, msgs in pending.items():
+            yield make_batch(cid, msgs)
+        pending.clear()
+
+    try:
+        for what, item in items:
+            if what == "message":
+                cid, log_ns, data = item
+                pending.setdefault(cid, []).append((log_ns, data))
+                count += 1
+                if count >= size:
+                    yield from flush()
+                    count = 0
+            else:
+                yield what, item
+    except Exception:  # the source broke off: hand on what it gave first
+        yield from flush()
+        raise
+    yield from flush()
+
+
 def _candidates_text(topics: dict[str, TopicData], which: list[TopicData] | None = None) -> str:
     rows = which if which is not None else list(topics.values())
     out = []
