@@ -206,3 +206,12 @@ def test_coarse_encoder_on_a_clean_clock_is_not_a_repeat():
     assert ((np.diff(q, axis=0) == 0).all(axis=1)).any()
     log = log_of(t, q, None, u)
     assert log.defects["repeated_positions"] == 0 and log.samples == N
+
+
+def test_velocities_in_other_units_are_not_used_for_placement():
+    t, q, v, u = clean()
+    rng = np.random.default_rng(2)
+    pc_t = np.cumsum(rng.uniform(0.6e-3, 1.4e-3, N))
+    log = log_of(pc_t, q, np.degrees(v), u)  # deg/s logged as if rad/s
+    assert log.defects["placement"] == "timestamps"
+    assert any("do not match the position increments" in w for w in log.warnings)

@@ -252,6 +252,7 @@ def condition(
 
     # 5. Grid placement.
     placement = "timestamps"
+    v_unusable = False
     if clean:
         if sample_time is None:
             T = fit_grid(t - t[0]).sample_time  # grows its span: long epoch-stamped logs
@@ -262,9 +263,19 @@ def condition(
         if v is not None:
             est, has = _velocity_steps(q, v, T, moving_step)
             use = has & np.isfinite(est)
-            steps = np.where(use, np.maximum(np.rint(np.where(use, est, 1.0)), 1), steps)
-            steps = steps.astype(np.int64)
-            placement = "velocities"
+            # Most rows are one period apart: velocities in other units, or of another
+            # signal, show as a typical ratio far from 1 and are not used.
+            typical = float(np.median(est[use])) if use.any() else float("nan")
+            if 0.8 < typical < 1.25:
+                steps = np.where(use, np.maximum(np.rint(np.where(use, est, 1.0)), 1), steps)
+                steps = steps.astype(np.int64)
+                placement = "velocities"
+            else:
+                warnings.append(
+                    "the logged velocities do not match the position increments (typical "
+                    f"Δq/(T v) = {typical:.3g}, not 1): not used to place samples"
+                )
+                v_unusable = True
         g = np.concatenate([[0], np.cumsum(steps)])
         if sample_time is None:
             T = _fit_period(t, g.astype(float))
@@ -300,7 +311,8 @@ def condition(
         how = (
             "samples placed on the controller grid from the logged velocities"
             if placement == "velocities"
-            else "no logged velocities, so samples placed by their timestamps (skips the "
+            else ("no usable" if v_unusable else "no")
+            + " logged velocities, so samples placed by their timestamps (skips the "
             "timestamps do not show cannot be found)"
         )
         warnings.append(
