@@ -151,3 +151,51 @@ def test_windowed_batch_path_equals_one_pass(mismatch_log, monkeypatch, config):
     q, u, T = log.position, log.torque, log.sample_time
     v = log.velocity if config.velocity == "logged" else measured_velocity(q, T)
     assert np.array_equal(batch_segment(q, v, u, T, model, config), whole, equal_nan=True)
+
+
+def _with_gaps(log):
+    """The log with a skipped sample, a short run of exactly `warmup` samples and a long gap."""
+    from tdofdi_cli.logs.types import JointLog
+
+    keep = np.r_[0:300, 301:500, 520:523, 600 : len(log.time)]
+    return JointLog(
+        **{
+            **log.__dict__,
+            "time": log.time[keep],
+            "position": log.position[keep],
+            "torque": log.torque[keep],
+            "grid": log.grid[keep],
+            "velocity": measured_velocity(log.position, log.sample_time)[keep],
+        }
+    )
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        ObserverConfig(),
+        ObserverConfig(dynamics="full", inertia="full"),
+        ObserverConfig(delay_compensation=False),
+        ObserverConfig(velocity="logged", k1=(0.5,)),
+    ],
+    ids=["paper", "full", "no-delay", "logged"],
+)
+@pytest.mark.parametrize("window", [37, 10**9])
+def test_prediction_error_from_the_same_pass_equals_a_second_pass(
+    mismatch_log, monkeypatch, config, window
+):
+    from dataclasses import replace
+
+    import tdofdi_cli.observer as obs
+
+    monkeypatch.setattr(obs, "_WINDOW", window)
+    model = NominalModel.load()
+    log = _with_gaps(mismatch_log)
+    plain = replace(config, delay_compensation=False)
+    second = obs.compute_residuals(log, model, plain).torque  # the general path
+    for method in ("batch", "reference"):
+        res = obs.compute_residuals(log, model, config, method=method, prediction=True)
+        # without the delay term it is the path's own torque residual (detect's definition)
+        expected = second if config.delay_compensation else res.torque
+        assert np.array_equal(res.prediction, expected, equal_nan=True)
+    assert obs.compute_residuals(log, model, config).prediction is None
