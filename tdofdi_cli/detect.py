@@ -313,8 +313,8 @@ def detect(
 
     def when(k: int) -> dict[str, float]:
         return {
-            "onset_time": float(res.start_time + res.time[k]),
-            "onset_offset": float(res.time[k]),
+            "onset_time": _seconds(res.start_time + res.time[k]),
+            "onset_offset": _seconds(res.time[k]),
         }
 
     for first, last in events:
@@ -336,7 +336,7 @@ def detect(
             "components": _crossed(over[rows], names, sig.joint, n),
         }
         if onset != first:
-            primary["detection_offset"] = float(res.time[first])
+            primary["detection_offset"] = _seconds(res.time[first])
         if sig.rate is not None:
             primary["rate"] = sig.rate
         if sig.mode is not None:
@@ -385,15 +385,20 @@ def detect(
     return {
         "log": log.path,
         "status": "fault" if faults else "healthy",
-        "sample_time": float(res.sample_time),
+        "sample_time": round(float(res.sample_time), 12),
         "samples": int(log.samples),
-        "start_time": float(res.start_time),
-        "duration": float(res.time[-1] - res.time[0]) if log.samples else 0.0,
+        "start_time": _seconds(res.start_time),
+        "duration": _seconds(res.time[-1] - res.time[0]) if log.samples else 0.0,
         "faults": faults,
         "alarms": alarms,
         "joints": joints,
         "warnings": list(log.warnings),
     }
+
+
+def _seconds(t: float) -> float:
+    """Times in reports: to the nanosecond, without the float noise of k T sums."""
+    return round(float(t), 9)
 
 
 def error_report(path: str, message: str) -> dict[str, Any]:

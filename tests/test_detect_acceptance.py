@@ -117,7 +117,7 @@ def test_without_delay_compensation_the_residual_drifts_into_false_alarms(T):
 def test_detection_and_isolation_matrix(T):
     th = thresholds(T)
     rng = np.random.default_rng(7)
-    visible = correct = onset_ok = false_before = 0
+    visible = correct = onset_ok = false_before = paper_seen = paper_right = 0
     failures = []
     for case in matrix(T, 5000):
         sim, log = run(T, case.seed, [case.spec], **random_trajectory(rng, (1.6, 2.0)))
@@ -127,6 +127,9 @@ def test_detection_and_isolation_matrix(T):
         if not expected_visible(sim, case, th):
             continue
         visible += 1
+        paper = paper_rule(log, th)
+        paper_seen += paper is not None
+        paper_right += paper == (case.joint, case.kind)
         first = rep["faults"][0] if rep["faults"] else None
         if first and first["joint"] == JOINTS[case.joint] and first["type"] == case.kind:
             correct += 1
@@ -136,12 +139,33 @@ def test_detection_and_isolation_matrix(T):
     print(
         f"\nT={T * 1e3:g} ms: {visible} visible faults, {correct} detected and isolated, "
         f"{onset_ok} with the onset within 10 ms, {false_before} runs with a fault reported "
-        f"before the injected one; failures: {failures}"
+        f"before the injected one; failures: {failures}; the paper's per-sample detector "
+        f"sees {paper_seen}, its rule isolates {paper_right}"
     )
+    # On this plant the paper's rule (eqs. 33-34) is not enough: at 1 ms the per-sample
+    # residual misses most actuator faults (quantisation), at 5 ms it sees them but the
+    # position residual crosses first and the rule calls them sensor faults.
+    assert paper_right < correct
     assert visible >= 30
     assert correct >= 0.95 * visible, failures
     assert onset_ok >= 0.95 * correct
     assert false_before <= 1
+
+
+def paper_rule(log, th):
+    """Isolation by eqs. (33)-(34) on the per-sample residual: at the first crossing, a
+    position component means a sensor fault, else a torque component an actuator fault, on
+    the joint whose component is furthest past its bound. None if r never crosses."""
+    n = 6
+    res = residuals_for_detection(log, NominalModel.load(), ObserverConfig())
+    nu = np.nan_to_num(np.abs(th.normalised(statistics(res))), nan=0.0)[:, : 2 * n]
+    over = nu > 1
+    if not over.any():
+        return None
+    k = int(np.argmax(over.any(axis=1)))
+    if over[k, :n].any():
+        return int(np.argmax(nu[k, :n])), "sensor"
+    return int(np.argmax(nu[k, n:])), "actuator"
 
 
 @pytest.mark.parametrize("T", PERIODS, ids=ids)
