@@ -39,11 +39,8 @@ def log_residuals(log: JointLog, settings: Settings, model: NominalModel) -> Res
 def residuals_for_detection(
     log: JointLog, model: NominalModel, config: ObserverConfig, method: str = "batch"
 ) -> Residuals:
-    from tdofdi_cli.detect import torque_prediction_error
-
-    res = compute_residuals(log, model, config, method=method)  # type: ignore[arg-type]
-    res.prediction = torque_prediction_error(log, res, model, config)
-    return res
+    # The prediction error (detect.torque_prediction_error) comes from the residual pass.
+    return compute_residuals(log, model, config, method=method, prediction=True)  # type: ignore[arg-type]
 
 
 def inertia_max(log: JointLog, model: NominalModel, stride: int = 10) -> np.ndarray:

@@ -75,8 +75,12 @@ class Thresholds:
 
     def normalised(self, values: np.ndarray) -> np.ndarray:
         """Residuals over their bound: > 1 is a crossing; sign kept (NaN stays NaN)."""
+        # One result array and a mask: np.where of two quotients held three log-sized arrays.
+        # values / (-lower) is bit for bit -values / lower.
         with np.errstate(invalid="ignore"):
-            return np.where(values >= 0, values / self.upper, -values / self.lower)
+            out = values / self.upper
+            np.divide(values, -self.lower, out=out, where=values < 0)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -199,3 +199,19 @@ def test_prediction_error_from_the_same_pass_equals_a_second_pass(
         expected = second if config.delay_compensation else res.torque
         assert np.array_equal(res.prediction, expected, equal_nan=True)
     assert obs.compute_residuals(log, model, config).prediction is None
+
+
+def test_normalised_residuals_equal_the_two_quotient_form():
+    from types import SimpleNamespace
+
+    from tdofdi_cli.thresholds import Thresholds
+
+    th = SimpleNamespace(upper=np.array([0.3, 2.0, 5.0]), lower=np.array([-0.2, -1.0, -7.0]))
+    v = np.random.default_rng(0).normal(size=(10_000, 3)) * 3
+    v[::7], v[1::11], v[2::13], v[3::17], v[4::19] = np.nan, -0.0, 0.0, np.inf, -np.inf
+    with np.errstate(invalid="ignore"):
+        general = np.where(v >= 0, v / th.upper, -v / th.lower)
+    fast = Thresholds.normalised(th, v)
+    assert np.array_equal(fast, general, equal_nan=True)
+    finite = np.isfinite(general)
+    assert np.array_equal(np.signbit(fast[finite]), np.signbit(general[finite]))  # -0 stays -0
