@@ -131,3 +131,19 @@ def test_mangled_files_never_raise_anything_but_badlog(fmt, tmp_path):
                 fn(str(p), JOINTS)
             except TdofdiError:
                 pass
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_mcap_cut_inside_its_only_chunk_keeps_the_messages_before_the_cut(compression, tmp_path):
+    from mcap.writer import CompressionType
+    from test_logs_formats import _fixed_order_messages, write_mcap
+
+    p = tmp_path / "one-chunk.mcap"
+    kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[
+        compression
+    ]
+    write_mcap(p, messages=_fixed_order_messages(), chunk_size=1 << 24, compression=kind)
+    cut = _cut(p, tmp_path / "cut.mcap", 0.7)
+    log = read_log(str(cut), JOINTS)
+    assert log.defects["damage"]["damaged"]
+    assert 0.3 * N < log.samples < N

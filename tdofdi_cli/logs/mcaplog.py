@@ -6,7 +6,8 @@ decompressed (zstd, lz4 or none) and, where the file has message indexes (the MC
 its messages are located with numpy from the index and handed on per channel as one batch
 (``("batch", ...)`` items, see :func:`~tdofdi_cli.logs.topics.scan`); chunks without an index
 are walked record by record. A chunk that cannot be decompressed is skipped and counted; a
-record cut off ends the reading (a truncated file), and what came before is kept.
+record cut off ends the reading (a truncated file), and what came before is kept, including
+the whole messages at the start of a chunk the file ends in (decompressed as a stream).
 
 Channels with ``cdr`` (ROS 2), ``ros1`` and ``json`` message encodings are read; the schema
 (``ros2msg``/``ros1msg`` definition, or a JSON schema) gives the type name and, for types
@@ -143,6 +144,33 @@ class _Reader:
                 offs, lens, log_ns, data_at = offs[ok], lens[ok], log_ns[ok], data_at[ok]
             yield "batch", (cid, log_ns, inner, data_at.astype(np.int64), lens.astype(np.int64))
 
+    def partial_chunk(self, buf, o: int) -> Iterator[tuple[str, Any]]:
+        """The whole records at the start of a chunk cut off by the end of the file."""
+        end = len(buf)
+        if o + 28 + 4 > end:
+            return
+        try:
+            compression, o = _string(buf, o + 28)
+            data = bytes(buf[o + 8 : end])
+            if compression == "zstd":
+                import zstandard
+
+                inner = zstandard.ZstdDecompressor().decompressobj().decompress(data)
+            elif compression == "lz4":
+                import lz4.frame
+
+                inner = lz4.frame.LZ4FrameDecompressor().decompress(data)
+            elif compression == "":
+                inner = data
+            else:
+                return
+        except Exception:  # too little of the compressed stream to decode
+            return
+        try:
+            yield from self.walk(inner, 0, len(inner), messages=True)
+        except ValueError:
+            pass  # the last record is cut off: the ones before it were handed on
+
 
 def _u64(arr: np.ndarray, at: np.ndarray) -> np.ndarray:
     """Little-endian uint64 at byte offsets ``at`` of ``arr``."""
@@ -194,6 +222,8 @@ def mcap_stream(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
                 if pending is not None:
                     yield from r.chunk(buf, pending, index)
                     pending = None
+                if op == _OP_CHUNK:  # the chunk being written when the recording stopped
+                    yield from r.partial_chunk(buf, body)
                 raise ValueError("record cut off (the file is truncated)")
             if op == _OP_MESSAGE_INDEX and pending is not None:
                 cid, offs = _message_index(buf, body)
