@@ -147,3 +147,29 @@ def test_mcap_cut_inside_its_only_chunk_keeps_the_messages_before_the_cut(compre
     log = read_log(str(cut), JOINTS)
     assert log.defects["damage"]["damaged"]
     assert 0.3 * N < log.samples < N
+
+
+@pytest.mark.parametrize("compression", ["lz4", "bz2"])
+def test_compressed_bag_cut_off_keeps_the_start_of_its_last_chunk(compression, tmp_path):
+    """lz4 frames decode block by block (64 KB): the start of a cut chunk is kept. bz2 decodes
+    only whole 900 KB blocks: a one-chunk bag cut off leaves nothing, said as such."""
+    from rosbags.rosbag1 import Writer
+    from test_logs_formats import _messages, _ros_msg, _typestore
+
+    ts = _typestore(1)
+    p = tmp_path / "c.bag"
+    w = Writer(p)
+    w.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
+    with w:
+        conns = {}
+        for log_ns, topic, msgtype, f in _messages(1):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+            w.write(conns[topic], log_ns, ts.serialize_ros1(_ros_msg(ts, msgtype, f, 1), msgtype))
+    cut = _cut(p, tmp_path / "cut.bag", 0.7)
+    if compression == "lz4":
+        log = read_log(str(cut), JOINTS)
+        assert log.defects["damage"]["damaged"] and 0.2 * N < log.samples < N
+    else:
+        with pytest.raises(BadLog, match="nothing usable"):
+            read_log(str(cut), JOINTS)

@@ -119,15 +119,14 @@ def _bag1_walk(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
             op = fields.get("op", b"\x00")[:1]
             if op == b"\x05":  # chunk
                 comp = fields.get("compression", b"none")
-                if end < 0:  # cut off: only an uncompressed chunk can be read in part
-                    if comp == b"none":
-                        inner = bytes(data)
-                        try:
-                            for f2, d2, _ in _records(inner, 0, len(inner)):
-                                yield from _bag1_item(f2, d2, seen)
-                        except ValueError:
-                            pass
-                        damage.bytes_read = len(buf)
+                if end < 0:  # cut off: the whole records at its start (streamed decompression)
+                    inner = _partial(comp, bytes(data))
+                    try:
+                        for f2, d2, _ in _records(inner, 0, len(inner)):
+                            yield from _bag1_item(f2, d2, seen)
+                    except ValueError:
+                        pass
+                    damage.bytes_read = len(buf)
                     continue
                 if comp == b"none":
                     inner = bytes(data)
@@ -145,6 +144,22 @@ def _bag1_walk(buf, damage: Damage) -> Iterator[tuple[str, Any]]:
                 damage.bytes_read = end
     except Exception as err:
         damage.error += f"; stopped at damaged bytes ({_short(err)})"
+
+
+def _partial(compression: bytes, data: bytes) -> bytes:
+    """As much of a cut-off chunk as decompresses (b"" when nothing does)."""
+    import lz4.frame
+
+    try:
+        if compression == b"none":
+            return data
+        if compression == b"bz2":
+            return bz2.BZ2Decompressor().decompress(data)
+        if compression == b"lz4":
+            return lz4.frame.LZ4FrameDecompressor().decompress(data)
+    except Exception:  # too little of the stream
+        pass
+    return b""
 
 
 def _bag1_item(fields: dict[str, bytes], data, seen: set[int]) -> Iterator[tuple[str, Any]]:
