@@ -542,3 +542,12 @@ def test_batch_decode_equals_one_by_one(encoding):
         np.testing.assert_array_equal(batch.position[k], one.position)
         np.testing.assert_array_equal(batch.velocity[k], one.velocity)
         np.testing.assert_array_equal(batch.effort[k], one.effort)
+
+
+def test_csv_with_blanks_after_the_commas(tmp_path):
+    lines = ["time, pos.a, pos.b, tau.a, tau.b"]
+    lines += [f"{k * 0.001}, {k * 0.01}, {k * 0.02}, 1.0, 2.0" for k in range(50)]
+    p = tmp_path / "blanks.csv"
+    p.write_text("\n".join(lines) + "\n")
+    log = read_log(str(p), ("a", "b"))
+    assert log.samples == 50 and log.position[1, 1] == 0.02
