@@ -119,12 +119,19 @@ def filtered_torque(res: Residuals, m: int | None = None) -> np.ndarray:
     width = 2 * m if compensated else m
     if idx.size < width:
         return out
-    S = np.vstack([np.zeros((1, e.shape[1])), np.cumsum(e[idx], axis=0)])
+    S = np.empty((idx.size + 1, e.shape[1]))
+    S[0] = 0.0
+    np.cumsum(e[idx], axis=0, out=S[1:])
     p = np.arange(width, idx.size + 1)  # S index just past the window's end
+    # S[p - j] as slices (views, not copies), the same operations in the same order
+    hi = idx.size + 1
     if compensated:
-        f = (S[p] - 2 * S[p - m] + S[p - 2 * m]) / m
+        f = 2 * S[width - m : hi - m]
+        np.subtract(S[width:hi], f, out=f)
+        f += S[width - 2 * m : hi - 2 * m]
     else:
-        f = (S[p] - S[p - m]) / m
+        f = S[width:hi] - S[width - m : hi - m]
+    f /= m
     span = res.grid[idx[p - 1]] - res.grid[idx[p - width]]
     ok = span <= 1.5 * width
     out[idx[p - 1][ok]] = f[ok]
@@ -301,7 +308,9 @@ def detect(
     stats = statistics(res) if len(th.components) == 3 * n else res.values
     names = statistic_names(res) if len(th.components) == 3 * n else res.names
     groups = stats.shape[1] // n
-    absnu = np.nan_to_num(np.abs(th.normalised(stats)), nan=0.0)
+    absnu = th.normalised(stats)  # |ν|, NaN as 0; in place: it is log-sized (N, 3n)
+    np.abs(absnu, out=absnu)
+    np.nan_to_num(absnu, copy=False, nan=0.0)
     over = absnu > 1.0
     m = filter_length(res.sample_time)
     quiet = max(WINDOW + 2, 2 * m, int(round(QUIET / res.sample_time)))

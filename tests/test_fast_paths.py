@@ -215,3 +215,31 @@ def test_normalised_residuals_equal_the_two_quotient_form():
     assert np.array_equal(fast, general, equal_nan=True)
     finite = np.isfinite(general)
     assert np.array_equal(np.signbit(fast[finite]), np.signbit(general[finite]))  # -0 stays -0
+
+
+@pytest.mark.parametrize("delay", [True, False])
+def test_filtered_torque_equals_the_fancy_indexed_form(mismatch_log, delay):
+    from tdofdi_cli.detect import filter_length, filtered_torque
+
+    model = NominalModel.load()
+    log = _with_gaps(mismatch_log)
+    res = compute_residuals_with_prediction(log, model, ObserverConfig(delay_compensation=delay))
+    m = filter_length(res.sample_time)
+    # the general path: the formula as first written, with fancy-indexed copies
+    e = res.prediction
+    out = np.full(e.shape, np.nan)
+    idx = np.flatnonzero(np.isfinite(e).all(axis=1))
+    width = 2 * m if delay else m
+    S = np.vstack([np.zeros((1, e.shape[1])), np.cumsum(e[idx], axis=0)])
+    p = np.arange(width, idx.size + 1)
+    f = (S[p] - 2 * S[p - m] + S[p - 2 * m]) / m if delay else (S[p] - S[p - m]) / m
+    span = res.grid[idx[p - 1]] - res.grid[idx[p - width]]
+    ok = span <= 1.5 * width
+    out[idx[p - 1][ok]] = f[ok]
+    assert np.array_equal(filtered_torque(res, m), out, equal_nan=True)
+
+
+def compute_residuals_with_prediction(log, model, config):
+    from tdofdi_cli.observer import compute_residuals
+
+    return compute_residuals(log, model, config, prediction=True)
