@@ -61,6 +61,9 @@ class TdofdiGroup(click.Group):
         sys.exit(rv if isinstance(rv, int) else ExitStatus.OK)
 
     def invoke(self, ctx: click.Context):
+        from tdofdi_cli.logs.csvlog import forget_stdin
+
+        forget_stdin()  # a command starts: it reads stdin afresh
         try:
             return super().invoke(ctx)
         except TdofdiError as err:

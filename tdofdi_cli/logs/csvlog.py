@@ -84,17 +84,23 @@ def parse_column_map(spec: str) -> ColumnMap:
     )
 
 
-_STDIN: tuple[object, bytes] | None = None
+_STDIN: bytes | None = None
+
+
+def forget_stdin() -> None:
+    """Start a new command: the next ``-`` reads stdin again (the CLI calls this)."""
+    global _STDIN
+    _STDIN = None
 
 
 def _source(path: str):
-    """A path, or for ``-`` the bytes of stdin (read once per stdin object: inspect looks at
-    them twice; a test runner's next invocation brings a new stdin)."""
+    """A path, or for ``-`` the bytes of stdin, read once per command (inspect looks at them
+    twice); :func:`forget_stdin` starts over."""
     global _STDIN
     if path == "-":
-        if _STDIN is None or _STDIN[0] is not sys.stdin:
-            _STDIN = (sys.stdin, sys.stdin.buffer.read())
-        return io.BytesIO(_STDIN[1])
+        if _STDIN is None:
+            _STDIN = sys.stdin.buffer.read()
+        return io.BytesIO(_STDIN)
     return path
 
 
