@@ -13,6 +13,18 @@ PUMA_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "real"
 
 
+def assert_one_line_error(result, *fragments):
+    """A CliRunner result that failed the way users are promised: exit 2, nothing on stdout,
+    one line on stderr naming ``fragments``, no traceback."""
+    assert result.exit_code == 2, result.output
+    assert result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    for frag in fragments:
+        assert frag in lines[0]
+
+
 def make_log(q, u, T, v=None, joints=PUMA_JOINTS, start_time=0.0) -> JointLog:
     """A JointLog on a uniform grid from arrays (N, n)."""
     N = len(q)

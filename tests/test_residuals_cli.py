@@ -13,7 +13,7 @@ from tdofdi_cli.cli.main import cli
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import ObserverConfig, compute_residuals
 
-from .conftest import PUMA_JOINTS, write_csv
+from .conftest import PUMA_JOINTS, assert_one_line_error, write_csv
 
 
 @pytest.fixture
@@ -23,16 +23,6 @@ def log_csv(tmp_path, mismatch_log):
 
 def run(*args, input=None):
     return CliRunner().invoke(cli, list(args), input=input, catch_exceptions=False)
-
-
-def assert_one_line_error(result, *fragments):
-    assert result.exit_code == 2, result.output
-    assert result.stdout == ""
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert "Traceback" not in result.stderr
-    for frag in fragments:
-        assert frag in lines[0]
 
 
 def test_residual_csv_layout_and_values(log_csv, mismatch_log, tmp_path):

@@ -12,21 +12,13 @@ from tdofdi_cli.cli.main import cli
 from tdofdi_cli.logs import read_log
 from tdofdi_cli.simulate import SimConfig, simulate
 
+from .conftest import assert_one_line_error
+
 PUMA = tuple(f"joint{i}" for i in range(1, 7))
 
 
 def run(*args):
     return CliRunner().invoke(cli, ["simulate", *args], catch_exceptions=False)
-
-
-def assert_one_line_error(result, *fragments):
-    assert result.exit_code == 2, result.output
-    assert result.stdout == ""
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert "Traceback" not in result.stderr
-    for frag in fragments:
-        assert frag in lines[0]
 
 
 def test_writes_log_and_truth(tmp_path):
