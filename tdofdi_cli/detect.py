@@ -308,10 +308,7 @@ def detect(
     stats = statistics(res) if len(th.components) == 3 * n else res.values
     names = statistic_names(res) if len(th.components) == 3 * n else res.names
     groups = stats.shape[1] // n
-    absnu = th.normalised(stats)  # |ν|, NaN as 0; in place: it is log-sized (N, 3n)
-    np.abs(absnu, out=absnu)
-    np.nan_to_num(absnu, copy=False, nan=0.0)
-    over = absnu > 1.0
+    over, peak = _crossings(th, stats)
     m = filter_length(res.sample_time)
     quiet = max(WINDOW + 2, 2 * m, int(round(QUIET / res.sample_time)))
     events = find_events(over.any(axis=1), quiet=quiet)
@@ -330,7 +327,7 @@ def detect(
         onset = first
         if e is not None and not over[first, : 2 * n].any():
             # First seen on the filtered channel: place the onset at e's change point.
-            j = int(np.argmax(absnu[first, 2 * n :]))
+            j = int(np.argmax(_abs_normalised(th, stats[first : first + 1])[0, 2 * n :]))
             onset = change_point(e[:, j], first, m)
             while onset > 0 and not res.valid[onset - 1]:
                 onset += 1  # never before the run's first residual
@@ -365,7 +362,7 @@ def detect(
             if not hit.any():
                 continue
             k_i = first + int(np.flatnonzero(hit.any(axis=1))[0])
-            c = cols[int(np.argmax(absnu[rows][:, cols].max(axis=0)))]
+            c = cols[int(np.argmax(_abs_normalised(th, stats[rows])[:, cols].max(axis=0)))]
             seg = stats[rows, c]
             alarms.append(
                 {
@@ -382,7 +379,6 @@ def detect(
     alarms.sort(key=lambda f: f["onset_offset"])
     faulty = {f["joint"] for f in faults}
     alarmed = {a["joint"] for a in alarms}
-    peak = absnu.max(axis=0) if len(absnu) else np.zeros(groups * n)
     joints = [
         {
             "joint": jn,
@@ -403,6 +399,25 @@ def detect(
         "joints": joints,
         "warnings": list(log.warnings),
     }
+
+
+def _abs_normalised(th: Thresholds, stats: np.ndarray) -> np.ndarray:
+    """|ν| of some rows of the statistics, NaN as 0."""
+    nu = th.normalised(stats)
+    np.abs(nu, out=nu)
+    return np.nan_to_num(nu, copy=False, nan=0.0)
+
+
+def _crossings(th: Thresholds, stats: np.ndarray, block: int = 65536):
+    """Where |ν| > 1, (N, g n) bool, and the peak of |ν| per column, block by block: |ν| of
+    the whole log would be another log-sized float array."""
+    over = np.empty(stats.shape, dtype=bool)
+    peak = np.zeros(stats.shape[1])
+    for s in range(0, len(stats), block):
+        a = _abs_normalised(th, stats[s : s + block])
+        np.greater(a, 1.0, out=over[s : s + block])
+        np.maximum(peak, a.max(axis=0), out=peak)
+    return over, peak
 
 
 def _seconds(t: float) -> float:

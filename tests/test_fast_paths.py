@@ -243,3 +243,19 @@ def compute_residuals_with_prediction(log, model, config):
     from tdofdi_cli.observer import compute_residuals
 
     return compute_residuals(log, model, config, prediction=True)
+
+
+def test_crossings_block_by_block_equal_the_whole_array():
+    from types import SimpleNamespace
+
+    from tdofdi_cli.detect import _crossings
+    from tdofdi_cli.thresholds import Thresholds
+
+    th = SimpleNamespace(upper=np.array([0.3, 2.0, 5.0]), lower=np.array([-0.2, -1.0, -7.0]))
+    th.normalised = lambda v: Thresholds.normalised(th, v)
+    stats = np.random.default_rng(1).normal(size=(1000, 3)) * 2
+    stats[:3], stats[500, 1] = np.nan, np.inf
+    absnu = np.nan_to_num(np.abs(Thresholds.normalised(th, stats)), nan=0.0)
+    over, peak = _crossings(th, stats, block=77)
+    assert np.array_equal(over, absnu > 1.0)
+    assert np.array_equal(peak, absnu.max(axis=0))
