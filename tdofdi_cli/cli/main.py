@@ -61,9 +61,11 @@ class TdofdiGroup(click.Group):
         sys.exit(rv if isinstance(rv, int) else ExitStatus.OK)
 
     def invoke(self, ctx: click.Context):
-        from tdofdi_cli.logs.csvlog import forget_stdin
-
-        forget_stdin()  # a command starts: it reads stdin afresh
+        # A command starts: it reads stdin afresh. Only a loaded reader can hold a cached
+        # stdin; importing it here would load numpy for every --help.
+        csvlog = sys.modules.get("tdofdi_cli.logs.csvlog")
+        if csvlog is not None:
+            csvlog.forget_stdin()
         try:
             return super().invoke(ctx)
         except TdofdiError as err:
