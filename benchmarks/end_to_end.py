@@ -1,0 +1,197 @@
+"""End-to-end figures of issue 7, each beside its baseline from the same run.
+
+Sections (``--only a,b``; all by default):
+
+- ``csv``: ``tdofdi detect`` on a 600,000-sample 6-joint CSV log vs a bare
+  ``python -c "import pandas; pandas.read_csv(LOG)"`` on the same file (target <= 4x, aim 2x).
+- ``residuals``: ``tdofdi residuals LOG -o OUT`` vs pandas reading LOG and writing the frame it
+  read (13 columns: the output's shape) with ``to_csv`` (target no slower, aim half).
+- ``mcap``: ``tdofdi detect`` on a ROS 2 MCAP bag of the same log (``sensor_msgs/JointState`` +
+  ``std_msgs/Float64MultiArray``, CDR) vs rosbags deserialising every message of it
+  (target <= half).
+- ``memory``: peak RSS of ``tdofdi detect`` on a 1-hour 1 kHz 7-joint CSV log (Panda arm;
+  target < 2 GB), beside pandas.read_csv of the same file.
+- ``scaling``: ``tdofdi detect`` on CSV logs of three sizes: time against samples.
+- ``jobs``: ``tdofdi detect --jobs N`` over several logs, N = 1 and N = the cores.
+
+Every command runs in a fresh process (imports included), best of ``--repeat``. Logs are
+made in a temporary folder (benchmarks/_logs.py: smooth motion, model-consistent torques,
+epoch timestamps) with tdofdi's own writers.
+
+    python benchmarks/end_to_end.py [--only csv,residuals,mcap,memory,scaling,jobs]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _logs import (  # noqa: E402
+    ENV,
+    TDOFDI,
+    Workdir,
+    bench_model,
+    calibrate,
+    peak_rss,
+    prefault,
+    synthetic_log,
+    timed,
+    write,
+)
+
+SECTIONS = ("csv", "residuals", "mcap", "memory", "scaling", "jobs")
+
+# rosbags deserialising every message of an MCAP file (messages read with the mcap library);
+# prints the messages and the seconds spent in deserialize_cdr alone.
+ROSBAGS_DESERIALISE = """
+import sys, time
+from mcap.reader import make_reader
+from rosbags.typesys import Stores, get_typestore
+store = get_typestore(Stores.ROS2_HUMBLE)
+with open(sys.argv[1], "rb") as fh:
+    messages = [(s.name, m.data) for s, _, m in make_reader(fh).iter_messages()]
+t0 = time.perf_counter()
+for name, data in messages:
+    store.deserialize_cdr(data, name)
+print(len(messages), time.perf_counter() - t0)
+"""
+
+
+def ratio_line(what: str, ours: float, base: float, target: str) -> None:
+    print(f"  {what:52s} {ours / base:6.2f}   ({target})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default=",".join(SECTIONS))
+    ap.add_argument("--samples", type=int, default=600_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--hour-samples", type=int, default=3_600_000)
+    args = ap.parse_args()
+    only = [s for s in args.only.split(",") if s]
+    for s in only:
+        if s not in SECTIONS:
+            ap.error(f"unknown section {s}; sections: {', '.join(SECTIONS)}")
+    N, rep = args.samples, args.repeat
+    print(
+        f"tdofdi end to end, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+        f"{len(os.sched_getaffinity(0))} cores, best of {rep}"
+    )
+    prefault()
+    model, _ = bench_model(6)
+    with Workdir() as d:
+        th = calibrate(
+            write(synthetic_log(model, 60_000, seed=1), d / "cal.csv"), d / "th.json", []
+        )
+        log = synthetic_log(model, N)
+        csv = write(log, d / "log.csv") if {"csv", "residuals", "scaling"} & set(only) else None
+        detect = [*TDOFDI, "detect", "--thresholds", str(th), "--format", "jsonl"]
+        if "csv" in only:
+            t_ours = timed([*detect, str(csv)], rep, env=ENV)
+            t_base = timed(
+                [sys.executable, "-c", f"import pandas; pandas.read_csv({str(csv)!r})"], rep
+            )
+            print(
+                f"csv: detect on a {N}-sample 6-joint CSV log ({csv.stat().st_size / 1e6:.0f} MB)"
+            )
+            print(f"  tdofdi detect                 {t_ours:7.2f} s")
+            print(f"  pandas.read_csv (baseline)    {t_base:7.2f} s")
+            ratio_line("detect / read_csv", t_ours, t_base, "target <= 4, aim 2")
+        if "residuals" in only:
+            out = d / "res.csv"
+            t_ours = timed([*TDOFDI, "residuals", str(csv), "-o", str(out)], rep, env=ENV)
+            code = (
+                f"import pandas; f = pandas.read_csv({str(csv)!r}); "
+                f"f.to_csv({str(d / 'pd.csv')!r}, index=False)"
+            )
+            t_base = timed([sys.executable, "-c", code], rep)
+            print(f"residuals: CSV in ({N} samples), CSV out ({out.stat().st_size / 1e6:.0f} MB)")
+            print(f"  tdofdi residuals              {t_ours:7.2f} s")
+            print(f"  pandas read_csv + to_csv      {t_base:7.2f} s")
+            ratio_line("residuals / (read_csv + to_csv)", t_ours, t_base, "target <= 1, aim 0.5")
+        if "mcap" in only:
+            t0 = time.perf_counter()
+            bag = write(log, d / "log.mcap")
+            made = time.perf_counter() - t0
+            t_ours = timed([*detect, str(bag)], rep, env=ENV)
+            best, deser = float("inf"), float("inf")
+            for _ in range(rep):
+                t0 = time.perf_counter()
+                p = _run([sys.executable, "-c", ROSBAGS_DESERIALISE, str(bag)])
+                best = min(best, time.perf_counter() - t0)
+                count, only_deser = p.stdout.split()
+                deser = min(deser, float(only_deser))
+            print(
+                f"mcap: detect on a ROS 2 MCAP bag, {count} messages "
+                f"({bag.stat().st_size / 1e6:.0f} MB, written in {made:.0f} s)"
+            )
+            print(f"  tdofdi detect                 {t_ours:7.2f} s")
+            print(f"  rosbags, read + deserialise   {best:7.2f} s")
+            print(f"  rosbags, deserialise only     {deser:7.2f} s")
+            ratio_line("detect / rosbags read + deserialise", t_ours, best, "target <= 0.5")
+            ratio_line("detect / rosbags deserialise only", t_ours, deser, "target <= 0.5")
+        if "memory" in only:
+            m7, opts7 = bench_model(7)
+            th7 = calibrate(
+                write(synthetic_log(m7, 60_000, seed=1), d / "cal7.csv"), d / "th7.json", opts7
+            )
+            t0 = time.perf_counter()
+            hour = write(synthetic_log(m7, args.hour_samples), d / "hour.csv")
+            made = time.perf_counter() - t0
+            t_ours, rss = peak_rss(
+                [*TDOFDI, "detect", "--thresholds", str(th7), *opts7, str(hour)], env=ENV
+            )
+            t_base, rss_base = peak_rss(
+                [sys.executable, "-c", f"import pandas; pandas.read_csv({str(hour)!r})"]
+            )
+            print(
+                f"memory: 1 h at 1 kHz, 7 joints ({args.hour_samples} samples, "
+                f"{hour.stat().st_size / 1e6:.0f} MB CSV, written in {made:.0f} s)"
+            )
+            print(
+                f"  tdofdi detect                 {t_ours:7.2f} s  peak RSS {rss:7.0f} MiB (< 2048)"
+            )
+            print(f"  pandas.read_csv               {t_base:7.2f} s  peak RSS {rss_base:7.0f} MiB")
+        if "scaling" in only:
+            sizes = [N // 4, N // 2, N]
+            times = []
+            for k in sizes:
+                path = csv if k == N else write(synthetic_log(model, k), d / f"log{k}.csv")
+                times.append(timed([*detect, str(path)], rep, env=ENV))
+            # t = a + b N through the two smaller sizes, checked at the largest
+            b = (times[1] - times[0]) / (sizes[1] - sizes[0])
+            a = times[0] - b * sizes[0]
+            print("scaling: detect on CSV logs of three sizes")
+            for k, t in zip(sizes, times):
+                print(f"  {k:8d} samples {t:7.2f} s   line a + bN predicts {a + b * k:6.2f} s")
+            print(
+                f"  a = {a:.2f} s (start-up), b = {b * 1e6:.2f} µs/sample; "
+                f"largest size off the line by {100 * (times[2] / (a + b * sizes[2]) - 1):+.0f}%"
+            )
+        if "jobs" in only:
+            cores = len(os.sched_getaffinity(0))
+            k, count = N // 2, 8
+            logs = [
+                str(write(synthetic_log(model, k, seed=10 + i), d / f"j{i}.csv"))
+                for i in range(count)
+            ]
+            t1 = timed([*detect, "--jobs", "1", *logs], rep, env=ENV)
+            tn = timed([*detect, "--jobs", str(cores), *logs], rep, env=ENV)
+            print(f"jobs: detect over {count} CSV logs of {k} samples")
+            print(f"  --jobs 1                      {t1:7.2f} s")
+            print(f"  --jobs {cores}                      {tn:7.2f} s   speed-up {t1 / tn:.2f}x")
+
+
+def _run(cmd):
+    from _logs import run
+
+    return run(cmd, ok=(0,))
+
+
+if __name__ == "__main__":
+    main()
