@@ -102,7 +102,9 @@ def prediction_error(res: Residuals) -> np.ndarray:
     return out
 
 
-def filtered_torque(res: Residuals, m: int | None = None) -> np.ndarray:
+def filtered_torque(
+    res: Residuals, m: int | None = None, out: np.ndarray | None = None
+) -> np.ndarray:
     """f_tau (N, n), N m: mean of e over its last m defined samples minus the mean over the m
     before, where those 2m samples span at most 3m periods (so short gaps, such as skipped
     samples, do not blind the channel); NaN elsewhere.
@@ -110,10 +112,13 @@ def filtered_torque(res: Residuals, m: int | None = None) -> np.ndarray:
     This is the time-delayed compensation of eq. (21) at the scale of a window: the level of
     e m samples ago stands for the disturbance. Without delay compensation (the paper's
     baseline, ``res.delay_compensation`` False) it is the mean of e over the last m samples,
-    which drifts with the model error as the baseline's residual does."""
+    which drifts with the model error as the baseline's residual does. ``out``: an (N, n)
+    array to write it into."""
     m = m or filter_length(res.sample_time)
     e = prediction_error(res)
-    out = np.full(e.shape, np.nan)
+    if out is None:
+        out = np.empty(e.shape)
+    out[:] = np.nan
     idx = np.flatnonzero(np.isfinite(e).all(axis=1))
     compensated = res.delay_compensation
     width = 2 * m if compensated else m
@@ -121,7 +126,9 @@ def filtered_torque(res: Residuals, m: int | None = None) -> np.ndarray:
         return out
     S = np.empty((idx.size + 1, e.shape[1]))
     S[0] = 0.0
-    np.cumsum(e[idx], axis=0, out=S[1:])
+    # e[idx] without a copy when the defined samples are one run (no gaps)
+    runs = idx.size and idx[-1] - idx[0] + 1 == idx.size
+    np.cumsum(e[idx[0] : idx[-1] + 1] if runs else e[idx], axis=0, out=S[1:])
     p = np.arange(width, idx.size + 1)  # S index just past the window's end
     # S[p - j] as slices (views, not copies), the same operations in the same order
     hi = idx.size + 1
@@ -134,13 +141,24 @@ def filtered_torque(res: Residuals, m: int | None = None) -> np.ndarray:
     f /= m
     span = res.grid[idx[p - 1]] - res.grid[idx[p - width]]
     ok = span <= 1.5 * width
-    out[idx[p - 1][ok]] = f[ok]
+    rows = idx[p - 1]
+    out[rows] = f  # then the windows spanning a gap back to NaN: no copy of f[ok]
+    out[rows[~ok]] = np.nan
     return out
 
 
-def statistics(res: Residuals) -> np.ndarray:
-    """What detection compares with thresholds: [r_pos, r_tau, f_tau], (N, 3n)."""
-    return np.hstack([res.values, filtered_torque(res)])
+def statistics(res: Residuals, share: bool = False) -> np.ndarray:
+    """What detection compares with thresholds: [r_pos, r_tau, f_tau], (N, 3n).
+
+    ``share``: afterwards ``res.values`` is a view of the first 2n columns (the same numbers),
+    so that the log-sized residuals are held once, not twice, while detection runs."""
+    N, n2 = res.values.shape
+    stats = np.empty((N, n2 + n2 // 2))
+    stats[:, :n2] = res.values
+    if share:
+        res.values = stats[:, :n2]
+    filtered_torque(res, out=stats[:, n2:])
+    return stats
 
 
 def statistic_names(res: Residuals) -> list[str]:
@@ -305,7 +323,7 @@ def detect(
 ) -> dict[str, Any]:
     """The detection report of one log (INTERFACE.md, "Detection report")."""
     n = len(res.joints)
-    stats = statistics(res) if len(th.components) == 3 * n else res.values
+    stats = statistics(res, share=True) if len(th.components) == 3 * n else res.values
     names = statistic_names(res) if len(th.components) == 3 * n else res.names
     groups = stats.shape[1] // n
     over, peak = _crossings(th, stats)
