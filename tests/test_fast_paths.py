@@ -259,3 +259,17 @@ def test_crossings_block_by_block_equal_the_whole_array():
     over, peak = _crossings(th, stats, block=77)
     assert np.array_equal(over, absnu > 1.0)
     assert np.array_equal(peak, absnu.max(axis=0))
+
+
+def test_shared_statistics_equal_the_stacked_copy(mismatch_log):
+    from tdofdi_cli.detect import filtered_torque, statistics
+
+    model = NominalModel.load()
+    log = _with_gaps(mismatch_log)
+    res = compute_residuals_with_prediction(log, model, ObserverConfig())
+    values = res.values.copy()
+    general = np.hstack([values, filtered_torque(res)])
+    stats = statistics(res, share=True)
+    assert np.array_equal(stats, general, equal_nan=True)
+    assert np.array_equal(res.values, values, equal_nan=True)
+    assert np.shares_memory(res.values, stats)
