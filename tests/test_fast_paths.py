@@ -273,3 +273,23 @@ def test_shared_statistics_equal_the_stacked_copy(mismatch_log):
     assert np.array_equal(stats, general, equal_nan=True)
     assert np.array_equal(res.values, values, equal_nan=True)
     assert np.shares_memory(res.values, stats)
+
+
+def test_csv_read_without_usecols_equals_with_and_trailing_delimiters_parse(tmp_path):
+    from tdofdi_cli.logs import read_log
+
+    from .conftest import PUMA_JOINTS, make_log, write_csv
+
+    rng = np.random.default_rng(7)
+    log = make_log(rng.normal(size=(300, 6)), rng.normal(size=(300, 6)), 1e-3)
+    only = write_csv(tmp_path / "only.csv", log)  # every column wanted: read without usecols
+    text = only.read_text().splitlines()
+    extra = tmp_path / "extra.csv"  # one column not wanted: read with usecols
+    extra.write_text("\n".join(f"{line},{'note' if i == 0 else i}" for i, line in enumerate(text)))
+    trailing = tmp_path / "trailing.csv"  # a delimiter at the end of every data row
+    trailing.write_text("\n".join([text[0]] + [line + "," for line in text[1:]]) + "\n")
+    logs = [read_log(str(p), PUMA_JOINTS) for p in (only, extra, trailing)]
+    for other in logs[1:]:
+        for f in ("time", "position", "torque", "grid"):
+            assert np.array_equal(getattr(other, f), getattr(logs[0], f)), f
+    np.testing.assert_array_equal(logs[0].torque, log.torque)

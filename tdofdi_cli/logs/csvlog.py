@@ -182,7 +182,9 @@ def read_csv_samples(
             sep=delim,
             # Header names are matched stripped (``time, pos.j1`` works) without the cost of
             # skipinitialspace on every field; the number parser skips leading blanks itself.
-            usecols=lambda c: c.strip() in wanted_set,
+            # (usecols costs the C parser a third more: only when some columns are not wanted)
+            usecols=None if have <= wanted_set else (lambda c: c.strip() in wanted_set),
+            index_col=False,  # a trailing delimiter never makes the first column an index
             engine="c",
         )
     except (OSError, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
