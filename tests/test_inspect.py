@@ -11,6 +11,8 @@ from click.testing import CliRunner
 
 from tdofdi_cli.cli.main import cli
 
+from .conftest import REAL
+
 sys.path.insert(0, str(Path(__file__).parent))
 from test_logs_formats import JOINTS, N, make  # noqa: E402
 
@@ -85,9 +87,7 @@ def test_table_and_stderr(tmp_path):
 
 
 def test_real_log_inspect():
-    real = Path("/work/shared/real/panda_excitation.csv")
-    if not real.is_file():
-        pytest.skip("no real log")
+    real = REAL / "panda_excitation.csv"
     rep = inspect_json(str(real))
     assert rep["placement"] == "velocities"
     assert rep["defects"]["repeated_positions"] > 1000 and rep["defects"]["skips"] > 1000

@@ -15,9 +15,6 @@ import pytest
 
 from tdofdi_cli.logs import JointLog, read_log
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "real"
-if not (REAL / "panda_excitation.csv").is_file():
-    REAL = Path("/work/shared/real")
 LOG = REAL / "panda_excitation.csv"
 URDF = REAL / "panda.urdf"
 JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -39,6 +36,8 @@ def model():
 
 def _torque_residuals(log, model) -> np.ndarray:
     from tdofdi_cli.observer import ObserverConfig, compute_residuals
+
+from .conftest import REAL
 
     r = compute_residuals(log, model, ObserverConfig()).torque
     return np.abs(r[np.isfinite(r).all(axis=1)])
