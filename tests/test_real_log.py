@@ -8,19 +8,16 @@ constant-T reading.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from tdofdi_cli.logs import JointLog, read_log
 
+from .conftest import REAL
+
 LOG = REAL / "panda_excitation.csv"
 URDF = REAL / "panda.urdf"
 JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
-
-pytestmark = pytest.mark.skipif(not LOG.is_file(), reason="the real Panda log is not here")
-
 
 @pytest.fixture(scope="module")
 def handled():
@@ -36,8 +33,6 @@ def model():
 
 def _torque_residuals(log, model) -> np.ndarray:
     from tdofdi_cli.observer import ObserverConfig, compute_residuals
-
-from .conftest import REAL
 
     r = compute_residuals(log, model, ObserverConfig()).torque
     return np.abs(r[np.isfinite(r).all(axis=1)])
