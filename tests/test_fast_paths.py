@@ -275,7 +275,8 @@ def test_shared_statistics_equal_the_stacked_copy(mismatch_log):
     assert np.shares_memory(res.values, stats)
 
 
-def test_csv_read_without_usecols_equals_with_and_trailing_delimiters_parse(tmp_path):
+def test_csv_read_without_usecols_equals_with_and_trailing_delimiters_parse(tmp_path, monkeypatch):
+    import tdofdi_cli.logs.csvlog as csvlog
     from tdofdi_cli.logs import read_log
 
     from .conftest import PUMA_JOINTS, make_log, write_csv
@@ -289,6 +290,8 @@ def test_csv_read_without_usecols_equals_with_and_trailing_delimiters_parse(tmp_
     trailing = tmp_path / "trailing.csv"  # a delimiter at the end of every data row
     trailing.write_text("\n".join([text[0]] + [line + "," for line in text[1:]]) + "\n")
     logs = [read_log(str(p), PUMA_JOINTS) for p in (only, extra, trailing)]
+    monkeypatch.setattr(csvlog, "_WHOLE_PARSE_BYTES", 0)  # a large file: always usecols
+    logs += [read_log(str(p), PUMA_JOINTS) for p in (only, trailing)]
     for other in logs[1:]:
         for f in ("time", "position", "torque", "grid"):
             assert np.array_equal(getattr(other, f), getattr(logs[0], f)), f

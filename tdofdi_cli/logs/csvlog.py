@@ -23,6 +23,7 @@ needed columns are parsed (pandas' C parser).
 from __future__ import annotations
 
 import io
+import os
 import re
 import sys
 from dataclasses import dataclass
@@ -33,6 +34,8 @@ from tdofdi_cli.errors import BadLog, BadOptions
 from tdofdi_cli.logs.defects import RawSamples
 
 _UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+# Below this size a CSV whose columns are all wanted is parsed without usecols (faster).
+_WHOLE_PARSE_BYTES = 256 * 2**20
 _ROLES = ("time", "pos", "tau", "vel", "time_unit")
 
 
@@ -176,14 +179,17 @@ def read_csv_samples(
     wanted_set = set(wanted)
     if isinstance(source, io.BytesIO):
         source.seek(0)
+    # usecols costs pandas' C parser a third more time but halves its peak memory: parse every
+    # column when all are wanted and the file is small (1-hour 7-joint log: 0.9 vs 1.8 GB).
+    size = source.getbuffer().nbytes if isinstance(source, io.BytesIO) else os.path.getsize(source)
+    whole = have <= wanted_set and size < _WHOLE_PARSE_BYTES
     try:
         frame = pd.read_csv(
             source,
             sep=delim,
             # Header names are matched stripped (``time, pos.j1`` works) without the cost of
             # skipinitialspace on every field; the number parser skips leading blanks itself.
-            # (usecols costs the C parser a third more: only when some columns are not wanted)
-            usecols=None if have <= wanted_set else (lambda c: c.strip() in wanted_set),
+            usecols=None if whole else (lambda c: c.strip() in wanted_set),
             index_col=False,  # a trailing delimiter never makes the first column an index
             engine="c",
         )
