@@ -132,17 +132,20 @@ def filtered_torque(
     p = np.arange(width, idx.size + 1)  # S index just past the window's end
     # S[p - j] as slices (views, not copies), the same operations in the same order
     hi = idx.size + 1
+    rows = idx[p - 1]
+    # one run: the window ends are consecutive rows of out, and f is computed right there
+    f = out[rows[0] : rows[-1] + 1] if runs else np.empty((hi - width, e.shape[1]))
     if compensated:
-        f = 2 * S[width - m : hi - m]
+        np.multiply(S[width - m : hi - m], 2, out=f)
         np.subtract(S[width:hi], f, out=f)
         f += S[width - 2 * m : hi - 2 * m]
     else:
-        f = S[width:hi] - S[width - m : hi - m]
+        np.subtract(S[width:hi], S[width - m : hi - m], out=f)
     f /= m
     span = res.grid[idx[p - 1]] - res.grid[idx[p - width]]
     ok = span <= 1.5 * width
-    rows = idx[p - 1]
-    out[rows] = f  # then the windows spanning a gap back to NaN: no copy of f[ok]
+    if not runs:
+        out[rows] = f  # then the windows spanning a gap back to NaN: no copy of f[ok]
     out[rows[~ok]] = np.nan
     return out
 
@@ -151,12 +154,24 @@ def statistics(res: Residuals, share: bool = False) -> np.ndarray:
     """What detection compares with thresholds: [r_pos, r_tau, f_tau], (N, 3n).
 
     ``share``: afterwards ``res.values`` is a view of the first 2n columns (the same numbers),
-    so that the log-sized residuals are held once, not twice, while detection runs."""
+    so that the log-sized residuals are held once, not twice, while detection runs; when the
+    residuals were computed with room for the filtered channel (``compute_residuals(...,
+    spare_columns=n)``), that array is used and nothing is copied."""
     N, n2 = res.values.shape
-    stats = np.empty((N, n2 + n2 // 2))
-    stats[:, :n2] = res.values
-    if share:
-        res.values = stats[:, :n2]
+    base = res.values.base
+    if (
+        share
+        and isinstance(base, np.ndarray)
+        and base.shape == (N, n2 + n2 // 2)
+        and base.strides == res.values.strides
+        and base.ctypes.data == res.values.ctypes.data
+    ):
+        stats = base  # res.values is stats[:, :n2] already
+    else:
+        stats = np.empty((N, n2 + n2 // 2))
+        stats[:, :n2] = res.values
+        if share:
+            res.values = stats[:, :n2]
     filtered_torque(res, out=stats[:, n2:])
     return stats
 

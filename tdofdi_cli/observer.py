@@ -357,12 +357,17 @@ def compute_residuals(
     config: ObserverConfig,
     method: Method = "batch",
     prediction: bool = False,
+    spare_columns: int = 0,
 ) -> Residuals:
     """Residuals (31) of a whole log, segment by segment (the observer restarts at gaps).
 
     ``prediction``: also the torque prediction error T⁻¹ M̂(q(k-1)) η̂_d,v(k) (N m, (N, n),
     NaN where undefined: the torque residual without delay compensation) in
     ``Residuals.prediction``; the batch path gets it from the same pass.
+
+    ``spare_columns``: ``values`` is then the left part of an (N, 2n + spare_columns) array
+    whose other columns (NaN) a caller may fill, so that residuals and what is derived from
+    them are held in one log-sized array (detection's statistics, ``detect.statistics``).
     """
     if tuple(log.joints) != tuple(model.joints):
         raise BadLog(
@@ -370,7 +375,7 @@ def compute_residuals(
             f"{', '.join(model.joints)}"
         )
     config.gains(model.n)  # validate the gain vector lengths early
-    values = np.full((log.samples, 2 * model.n), np.nan)
+    values = np.full((log.samples, 2 * model.n + spare_columns), np.nan)[:, : 2 * model.n]
     same_pass = prediction and method == "batch" and config.delay_compensation
     pred = np.full((log.samples, model.n), np.nan) if same_pass else None
     for a, b in log.segments():

@@ -39,8 +39,16 @@ def log_residuals(log: JointLog, settings: Settings, model: NominalModel) -> Res
 def residuals_for_detection(
     log: JointLog, model: NominalModel, config: ObserverConfig, method: str = "batch"
 ) -> Residuals:
-    # The prediction error (detect.torque_prediction_error) comes from the residual pass.
-    return compute_residuals(log, model, config, method=method, prediction=True)  # type: ignore[arg-type]
+    # The prediction error (detect.torque_prediction_error) comes from the residual pass;
+    # the residuals leave room for detection's filtered channel (detect.statistics).
+    return compute_residuals(
+        log,
+        model,
+        config,
+        method=method,  # type: ignore[arg-type]
+        prediction=True,
+        spare_columns=model.n,
+    )
 
 
 def inertia_max(log: JointLog, model: NominalModel, stride: int = 10) -> np.ndarray:

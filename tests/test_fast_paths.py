@@ -217,12 +217,13 @@ def test_normalised_residuals_equal_the_two_quotient_form():
     assert np.array_equal(np.signbit(fast[finite]), np.signbit(general[finite]))  # -0 stays -0
 
 
+@pytest.mark.parametrize("gaps", [True, False], ids=["gaps", "one-run"])
 @pytest.mark.parametrize("delay", [True, False])
-def test_filtered_torque_equals_the_fancy_indexed_form(mismatch_log, delay):
+def test_filtered_torque_equals_the_fancy_indexed_form(mismatch_log, delay, gaps):
     from tdofdi_cli.detect import filter_length, filtered_torque
 
     model = NominalModel.load()
-    log = _with_gaps(mismatch_log)
+    log = _with_gaps(mismatch_log) if gaps else mismatch_log
     res = compute_residuals_with_prediction(log, model, ObserverConfig(delay_compensation=delay))
     m = filter_length(res.sample_time)
     # the general path: the formula as first written, with fancy-indexed copies
@@ -296,3 +297,18 @@ def test_csv_read_without_usecols_equals_with_and_trailing_delimiters_parse(tmp_
         for f in ("time", "position", "torque", "grid"):
             assert np.array_equal(getattr(other, f), getattr(logs[0], f)), f
     np.testing.assert_array_equal(logs[0].torque, log.torque)
+
+
+def test_statistics_in_the_residuals_spare_columns_equal_the_copy(mismatch_log):
+    from tdofdi_cli.detect import statistics
+    from tdofdi_cli.observer import compute_residuals
+
+    model = NominalModel.load()
+    log = _with_gaps(mismatch_log)
+    plain = compute_residuals(log, model, ObserverConfig(), prediction=True)
+    roomy = compute_residuals(log, model, ObserverConfig(), prediction=True, spare_columns=6)
+    assert np.array_equal(roomy.values, plain.values, equal_nan=True)
+    general = statistics(plain)  # a new array
+    fast = statistics(roomy, share=True)  # the residuals' own array, nothing copied
+    assert fast is roomy.values.base
+    assert np.array_equal(fast, general, equal_nan=True)
