@@ -70,28 +70,11 @@ def filter_length(sample_time: float) -> int:
     return max(2, int(round(FILTER_SECONDS / sample_time)))
 
 
-def torque_prediction_error(
-    log: JointLog, res: Residuals, model: NominalModel, config: ObserverConfig
-) -> np.ndarray:
-    """e(k) = T⁻¹ M̂(q(k-1)) η̂_d,v(k), N m (N, n), NaN where undefined.
-
-    It is the torque part of the residual without delay compensation (eq. 31 with η̂_d = 0),
-    and r_tau(k) = e(k) - (M̂(k-1)/M̂(k-2)) e(k-1) with it. Unlike r it needs only two
-    previous samples, so it is defined right after a gap.
-    """
-    from dataclasses import replace
-
-    from tdofdi_cli.observer import compute_residuals
-
-    if not config.delay_compensation:
-        return res.torque
-    plain = replace(config, delay_compensation=False)
-    return compute_residuals(log, model, plain, method="batch").torque
-
-
 def prediction_error(res: Residuals) -> np.ndarray:
-    """The residuals' torque prediction error: ``res.prediction`` when the pipeline set it,
-    else rebuilt as the running sum of r_tau within each run (up to a constant per run)."""
+    """The residuals' torque prediction error e(k) = T⁻¹ M̂(q(k-1)) η̂_d,v(k), N m:
+    ``res.prediction`` (``compute_residuals(..., prediction=True)``: defined right after a gap,
+    unlike r), else rebuilt as the running sum of r_tau within each run (up to a constant per
+    run)."""
     if res.prediction is not None:
         return res.prediction
     out = np.full(res.torque.shape, np.nan)

@@ -39,7 +39,7 @@ def log_residuals(log: JointLog, settings: Settings, model: NominalModel) -> Res
 def residuals_for_detection(
     log: JointLog, model: NominalModel, config: ObserverConfig, method: str = "batch"
 ) -> Residuals:
-    # The prediction error (detect.torque_prediction_error) comes from the residual pass;
+    # The torque prediction error comes from the residual pass;
     # the residuals leave room for detection's filtered channel (detect.statistics).
     return compute_residuals(
         log,
