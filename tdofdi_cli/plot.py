@@ -168,12 +168,14 @@ def residual_figure(
             f"{f['type']} fault onset\n{f['onset_offset']:.3f} s",
             xy=(f["onset_offset"], 1.0),
             xycoords=("data", "axes fraction"),
-            xytext=(4, -4),
+            xytext=(6, -4),
             textcoords="offset points",
             ha="left",
             va="top",
             fontsize=8,
             color=_FAULT,
+            zorder=5,
+            bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "none", "pad": 1.0},
         )
     if len(t):
         axes[0, 0].set_xlim(t[0], t[-1])
