@@ -7,7 +7,7 @@ import sys
 import click
 
 from tdofdi_cli.cli.common import note
-from tdofdi_cli.cli.detect_cmd import format_option
+from tdofdi_cli.cli.options import report_format_option
 
 
 @click.command("demo")
@@ -25,7 +25,7 @@ from tdofdi_cli.cli.detect_cmd import format_option
     help="Write into a non-empty --out folder. Files the demo did not write itself are "
     "still never overwritten.",
 )
-@format_option
+@report_format_option
 def command(out_dir: str | None, force: bool, fmt: str | None) -> None:
     """Run the whole job on simulated runs of the built-in PUMA 560.
 
@@ -50,7 +50,6 @@ def command(out_dir: str | None, force: bool, fmt: str | None) -> None:
         folder = Path(out_dir)
     note(f"demo folder: {folder}")
     result = run_demo(folder, force=force, say=note)
-    fmt = fmt or ("table" if sys.stdout.isatty() else "jsonl")
     click.echo(render(result.reports, fmt), nl=False)
     for line in result.checks:
         note(line)

@@ -8,18 +8,7 @@ import sys
 import click
 
 from tdofdi_cli.cli.common import output_file, progress
-from tdofdi_cli.cli.options import all_observer_options, pop_settings
-
-# The report formats of detect and demo (tdofdi_cli.report renders them).
-format_option = click.option(
-    "--format",
-    "fmt",
-    type=click.Choice(["table", "json", "jsonl", "csv"]),
-    default=None,
-    help="Report format: table (for people; one row per joint), json (one array), jsonl (one "
-    "object per log and line), csv (one row per fault). Default: table on a terminal, jsonl "
-    "otherwise.",
-)
+from tdofdi_cli.cli.options import all_observer_options, pop_settings, report_format_option
 
 
 def per_log_path(template: str | None, paths: list[str], option: str) -> dict[str, str]:
@@ -61,7 +50,7 @@ def per_log_path(template: str | None, paths: list[str], option: str) -> dict[st
     metavar="FILE",
     help="Thresholds from tdofdi calibrate (default: the settings file's, else thresholds.json).",
 )
-@format_option
+@report_format_option
 @click.option(
     "--residuals-out",
     default=None,
@@ -121,7 +110,6 @@ def command(logs, thresholds_path, fmt, residuals_out, plot_path, jobs, **kwargs
         )
     th = load_thresholds(th_path)
     model = settings.load_model()
-    fmt = fmt or ("table" if sys.stdout.isatty() else "jsonl")
     reports = []
     outputs = functools.partial(write_outputs, residual_files, plot_files)
     with progress(paths, "detecting") as items:

@@ -206,3 +206,23 @@ def pop_settings(kwargs: dict[str, Any], **extra: Any):
     given = {k: kwargs.pop(k, None) for k in SETTING_KEYS}
     given.update(extra)
     return resolve_settings(given, kwargs.pop("config", None))
+
+
+def _report_format(ctx: click.Context, param: click.Parameter, value: str | None) -> str:
+    """Default: the table for people on a terminal, JSON lines in a pipe."""
+    import sys
+
+    return value or ("table" if sys.stdout.isatty() else "jsonl")
+
+
+# The report formats of detect and demo (tdofdi_cli.report renders them).
+report_format_option = click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["table", "json", "jsonl", "csv"]),
+    default=None,
+    callback=_report_format,
+    help="Report format: table (for people; one row per joint), json (one array), jsonl (one "
+    "object per log and line), csv (one row per fault). Default: table on a terminal, jsonl "
+    "otherwise.",
+)
