@@ -99,7 +99,8 @@ class NominalModel:
                 text = Path(urdf).read_text(encoding="utf-8")
             except (OSError, UnicodeDecodeError) as err:
                 raise BadModel(f"cannot read URDF {urdf}: {err}") from err
-            name, urdf_path = Path(urdf).stem, str(urdf)
+            # Absolute, so that a thresholds file names a model that detect can find again.
+            name, urdf_path = Path(urdf).stem, str(Path(urdf).resolve())
         try:
             full = pin.buildModelFromXML(text)
         except Exception as err:  # pinocchio raises ValueError/RuntimeError on bad XML

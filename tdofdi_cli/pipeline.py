@@ -15,6 +15,22 @@ from tdofdi_cli.settings import Settings
 from tdofdi_cli.thresholds import CalibrationRun, Thresholds, check_match
 
 
+def with_thresholds_model(settings: Settings, th: Thresholds) -> Settings:
+    """The thresholds' model when the user named none (no --robot, --urdf or --joints, on the
+    command line or in the settings file): the thresholds know what they were made with, so
+    ``tdofdi detect --thresholds th.json log`` works for any robot. A model the user names
+    is kept, and :func:`check_match` then says if it differs."""
+    from dataclasses import replace
+
+    if settings.robot is not None or settings.urdf is not None or settings.joints is not None:
+        return settings
+    model = th.config.get("model", {})
+    joints = tuple(model.get("joints") or ()) or None
+    if model.get("urdf"):
+        return replace(settings, urdf=model["urdf"], joints=joints)
+    return replace(settings, robot=model.get("name"), joints=joints)
+
+
 def open_log(path: str, settings: Settings, model: NominalModel) -> JointLog:
     """Read ``path`` for the model's joints with the settings' signal choices."""
     return read_log(
@@ -71,8 +87,9 @@ def detect_log(
     from tdofdi_cli.detect import detect, error_report
 
     try:
-        log = open_log(path, settings, model)
         config = settings.observer_config()
+        check_match(th, model, config, None)  # model and options first: clearer than a read error
+        log = open_log(path, settings, model)
         check_match(th, model, config, log.sample_time)
         res = log_residuals(log, settings, model)
         return detect(log, res, th, model, config), log, res

@@ -306,3 +306,21 @@ def test_calibrate_never_writes_over_a_log(logs, tmp_path):
     result = run("calibrate", str(log), "-o", str(log), "--force")
     assert result.exit_code == 2 and "one of the logs" in result.stderr
     assert log.read_bytes() == open(logs["healthy0"], "rb").read()
+
+
+def test_detect_takes_the_model_from_the_thresholds(logs, tmp_path):
+    # Calibrated on a URDF (here: the PUMA without its rotor inertia, so another model):
+    # detect with no model option uses that URDF; naming another model is refused, first.
+    from tdofdi_cli.robots import BUILTIN_ROBOTS, builtin_urdf_text
+
+    urdf = tmp_path / "cell.urdf"
+    urdf.write_text(builtin_urdf_text(BUILTIN_ROBOTS["puma560"]))
+    th = tmp_path / "cell.json"
+    healthy = [logs[f"healthy{i}"] for i in range(3)]
+    assert run("calibrate", *healthy, "--urdf", str(urdf), "-o", str(th)).exit_code == 0
+    result = run("detect", "--thresholds", str(th), logs["validation"], "--format", "jsonl")
+    assert result.exit_code == 0, result.output
+    assert jsonl(result.stdout)[0]["status"] == "healthy"
+    result = run("detect", "--thresholds", str(th), logs["validation"], "--robot", "puma560")
+    assert result.exit_code == 2
+    assert "thresholds do not match: model" in jsonl(result.stdout)[0]["error"]

@@ -93,6 +93,7 @@ def command(logs, thresholds_path, fmt, residuals_out, plot_path, jobs, **kwargs
 
     from tdofdi_cli.errors import BadOptions, ExitStatus
     from tdofdi_cli.parallel import detect_reports
+    from tdofdi_cli.pipeline import with_thresholds_model
     from tdofdi_cli.report import render
     from tdofdi_cli.thresholds import load_thresholds
 
@@ -109,6 +110,7 @@ def command(logs, thresholds_path, fmt, residuals_out, plot_path, jobs, **kwargs
             "or give --thresholds FILE"
         )
     th = load_thresholds(th_path)
+    settings = with_thresholds_model(settings, th)
     model = settings.load_model()
     reports = []
     outputs = functools.partial(write_outputs, residual_files, plot_files)

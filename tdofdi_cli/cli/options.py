@@ -47,7 +47,12 @@ model_options_list = [
         default=None,
         help="Settings file (TOML). Default: ./tdofdi.toml when present.",
     ),
-    click.option("--robot", default=None, help="Built-in nominal model (default: puma560)."),
+    click.option(
+        "--robot",
+        default=None,
+        help="Built-in nominal model. Default: puma560, or for detect and plot the model the "
+        "thresholds were calibrated with.",
+    ),
     click.option(
         "--urdf",
         type=click.Path(dir_okay=False),

@@ -37,12 +37,11 @@ def command(log: str, thresholds_path: str | None, output: str, **kwargs) -> Non
     from pathlib import Path
 
     from tdofdi_cli.detect import detect
-    from tdofdi_cli.pipeline import log_residuals, open_log
+    from tdofdi_cli.pipeline import log_residuals, open_log, with_thresholds_model
     from tdofdi_cli.plot import save_residual_plot
     from tdofdi_cli.thresholds import check_match, load_thresholds
 
     settings = pop_settings(kwargs)
-    model = settings.load_model()
     th_path = thresholds_path
     if th_path is None and settings.thresholds is not None:
         if Path(settings.thresholds).is_file():
@@ -50,6 +49,9 @@ def command(log: str, thresholds_path: str | None, output: str, **kwargs) -> Non
         else:
             note(f"no thresholds ({settings.thresholds} does not exist): residuals only")
     th = load_thresholds(th_path) if th_path is not None else None
+    if th is not None:
+        settings = with_thresholds_model(settings, th)
+    model = settings.load_model()
     jlog = open_log(log, settings, model)
     for w in jlog.warnings:
         warn(f"{log}: {w}")
