@@ -46,9 +46,14 @@ def open_log(path: str, settings: Settings, model: NominalModel) -> JointLog:
     )
 
 
-def log_residuals(log: JointLog, settings: Settings, model: NominalModel) -> Residuals:
-    """Residuals (31) of a log, with the torque prediction error detection also reads."""
+def log_residuals(
+    log: JointLog, settings: Settings, model: NominalModel, detection: bool = True
+) -> Residuals:
+    """Residuals (31) of a log; with ``detection``, also what detection reads (the torque
+    prediction error, room for the filtered channel). ``tdofdi residuals`` needs neither."""
     config = settings.observer_config()
+    if not detection:
+        return compute_residuals(log, model, config, method=settings.implementation)  # type: ignore[arg-type]
     return residuals_for_detection(log, model, config, settings.implementation)
 
 

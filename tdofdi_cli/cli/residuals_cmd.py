@@ -33,6 +33,6 @@ def command(log: str, output: str | None, **kwargs) -> None:
     jlog = open_log(log, settings, model)
     for w in jlog.warnings:
         warn(f"{log}: {w}")
-    res = log_residuals(jlog, settings, model)
+    res = log_residuals(jlog, settings, model, detection=False)
     with output_file(output) as out:
         write_residuals_csv(res, out)
