@@ -119,6 +119,14 @@ def _detect_one(path: str) -> dict[str, Any]:
     return _detect(_worker["analysis"], path, _worker["outputs"])
 
 
+def worker_path(path: str, cwd: str) -> str:
+    """Where a worker finds the log the user named ``path`` in the folder ``cwd``: a URL as
+    it is (:mod:`tdofdi_cli.logs.remote`), a relative path from the command's folder."""
+    from tdofdi_cli.logs.remote import is_url
+
+    return path if is_url(path) else os.path.join(cwd, path)
+
+
 def _detect_on_worker(
     path: str, cwd: str, settings: Settings, th: Thresholds | None, outputs: Outputs | None
 ) -> dict[str, Any]:
@@ -126,7 +134,7 @@ def _detect_on_worker(
     folder ``cwd`` (a worker's own is another), reported under the name the user gave."""
     from tdofdi_cli.cluster import worker_analysis
 
-    where = os.path.join(cwd, path)
+    where = worker_path(path, cwd)
     result = worker_analysis(settings, th).detect(where)
     result.path = path
     result.report["log"] = path
@@ -164,7 +172,7 @@ def calibration_run_on_worker(path: str, cwd: str, settings: Settings) -> Calibr
     from tdofdi_cli.cluster import worker_analysis
     from tdofdi_cli.errors import TdofdiError
 
-    where = os.path.join(cwd, path)
+    where = worker_path(path, cwd)
     try:
         run = worker_analysis(settings, None).calibration_run(where)
     except TdofdiError as err:

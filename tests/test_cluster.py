@@ -128,3 +128,19 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(sweep, monkeypatch):
     assert result.exit_code == 2
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in result.stderr
     assert "Traceback" not in result.output
+
+
+def test_workers_read_logs_named_by_url(sweep, cluster):
+    """A log named by URL is read by the worker that runs its task (here file:// URLs, which
+    every worker of this machine can open; an object store's s3:// goes the same way)."""
+    th, logs, d = sweep
+    urls = [Path(p).absolute().as_uri() for p in logs]
+    out = {}
+    for where in ("local", "dask"):
+        opts = ["--scheduler", cluster.scheduler_address] if where == "dask" else []
+        result = run("detect", "--thresholds", th, *opts, "--format", "jsonl", *urls)
+        assert result.exit_code == 2, result.stderr
+        out[where] = [json.loads(line) for line in result.stdout.splitlines()]
+    assert out["dask"] == out["local"]
+    assert [r["log"] for r in out["dask"]] == urls
+    assert [r["status"] for r in out["dask"]] == ["fault", "error", "healthy", "error", "healthy"]

@@ -111,7 +111,8 @@ def command(
     how large; consequential alarms on other joints; the status of every joint; what was
     found wrong with the log. An unreadable log is reported with status "error" and does not
     stop the others. The report goes to stdout; --residuals-out and --plot files are
-    overwritten.
+    overwritten. A log may be named by URL (s3://, gs://, https://, file://), read through
+    fsspec (pip install 'tdofdi[dask]' and the store's own package).
 
     Exit status: 0 every log healthy, 1 a fault in at least one log, 2 an error (bad usage, an
     unreadable log, thresholds that do not match).

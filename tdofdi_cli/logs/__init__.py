@@ -21,6 +21,7 @@ from contextlib import nullcontext
 from typing import TYPE_CHECKING, Any
 
 from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.remote import url_aware
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.wallclock import iso_or_none, plural
 
@@ -116,6 +117,7 @@ def _damage_dict(tlog: TopicLog) -> dict[str, Any]:
     }
 
 
+@url_aware
 def read_log(
     path: str,
     joints: tuple[str, ...],
@@ -181,6 +183,7 @@ def _csv_joints(path: str) -> tuple[str, ...]:
     return tuple(c[4:] for c in names if c.startswith("pos."))
 
 
+@url_aware
 def inspect_log(
     path: str,
     joints: tuple[str, ...] | None = None,

@@ -1,0 +1,103 @@
+"""Logs named by URL (issue 15, item 3): every command reads ``memory://`` and ``file://`` URLs
+through fsspec as it reads local files, names the log by its URL, and gives an unreadable URL
+its own one-line error report without costing the other logs. (``s3://`` and the other
+object stores go through the same ``fsspec.open``; they need their own packages, s3fs and
+the like, which the project does not install, so they are not tested here.)"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import fsspec
+import pytest
+from click.testing import CliRunner
+
+from tdofdi_cli.cli.main import cli
+from tdofdi_cli.logs.remote import is_url
+
+from .conftest import closed_loop_log, write_csv
+
+
+def run(*args: str):
+    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    """Two calibration logs and three logs to check, on disk and in fsspec's memory store."""
+    d = tmp_path_factory.mktemp("remote")
+    files = {
+        "cal0.csv": closed_loop_log(duration=0.6, seed=0),
+        "cal1.csv": closed_loop_log(duration=0.6, seed=1),
+        "sensor.csv": closed_loop_log(duration=0.6, seed=5, sensor=(4, 2e-4, 300)),
+        "healthy.csv": closed_loop_log(duration=0.6, seed=5, scale=0.28),
+    }
+    mem = fsspec.filesystem("memory")
+    for name, log in files.items():
+        write_csv(d / name, log)
+        mem.pipe(f"/fleet/{name}", (d / name).read_bytes())
+    yield d
+    mem.rm("/fleet", recursive=True)
+
+
+def test_urls_are_told_from_paths():
+    assert is_url("s3://bucket/robot/log.mcap") and is_url("file:///data/log.csv")
+    assert not is_url("log.csv") and not is_url("/data/s3:/x.csv") and not is_url("-")
+
+
+def test_calibrate_and_detect_from_urls_give_the_local_results(store, tmp_path):
+    local_th, url_th = tmp_path / "local.json", tmp_path / "url.json"
+    cal = ["cal0.csv", "cal1.csv"]
+    result = run("-q", "calibrate", *(str(store / c) for c in cal), "-o", str(local_th))
+    assert result.exit_code == 0, result.stderr
+    result = run("-q", "calibrate", *(f"memory://fleet/{c}" for c in cal), "-o", str(url_th))
+    assert result.exit_code == 0, result.stderr
+    a, b = json.loads(local_th.read_text()), json.loads(url_th.read_text())
+    assert a["lower"] == b["lower"] and a["upper"] == b["upper"]
+    assert [x["log"] for x in b["leave_one_out"]] == [f"memory://fleet/{c}" for c in cal]
+
+    names = ["sensor.csv", "missing.csv", "healthy.csv"]
+    urls = [f"memory://fleet/{n}" for n in names]
+    result = run("detect", "--thresholds", str(local_th), "--format", "jsonl", *urls)
+    assert result.exit_code == 2, result.stderr  # the missing one; the others are reported
+    got = [json.loads(line) for line in result.stdout.splitlines()]
+    assert [r["log"] for r in got] == urls
+    assert [r["status"] for r in got] == ["fault", "error", "healthy"]
+    assert got[1]["error"] == "memory://fleet/missing.csv: no such file"
+    assert "Traceback" not in result.stderr
+    local = run("detect", "--thresholds", str(local_th), "--format", "jsonl", str(store / names[0]))
+    want = json.loads(local.stdout)
+    assert {k: v for k, v in got[0].items() if k != "log"} == {
+        k: v for k, v in want.items() if k != "log"
+    }
+
+
+def test_file_urls_and_residuals_named_by_the_url(store, tmp_path):
+    url = (store / "healthy.csv").as_uri()
+    assert url.startswith("file://")
+    out = tmp_path / "res.csv"
+    result = run("-q", "residuals", url, "-o", str(out))
+    assert result.exit_code == 0, result.stderr
+    local = tmp_path / "res-local.csv"
+    assert run("-q", "residuals", str(store / "healthy.csv"), "-o", str(local)).exit_code == 0
+    assert out.read_text() == local.read_text()
+    result = run("inspect", "--format", "json", url)
+    assert result.exit_code == 0, result.stderr
+    assert json.loads(result.stdout)["log"] == url
+    assert str(Path("/tmp")) not in result.stdout.replace(url, "")  # no temporary copy's name
+
+
+@pytest.mark.parametrize(
+    ("url", "says"),
+    [
+        ("memory://fleet/none.mcap", "no such file"),
+        ("nosuchprotocol://bucket/log.csv", "cannot read this URL"),
+    ],
+)
+def test_an_unreadable_url_is_one_line_and_exit_2(store, url, says):
+    result = CliRunner().invoke(cli, ["inspect", url])
+    assert result.exit_code == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"tdofdi: error: {url}: {says}")
+    assert "Traceback" not in result.output
