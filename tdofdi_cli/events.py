@@ -40,7 +40,7 @@ EPOCH_FROM = 1e9
 EPOCH_UNTIL = 1e10
 # Significant digits of the estimated figures in the machine-readable reports.
 DIGITS = 4
-FIGURES = ("size", "rate", "ratio")
+FIGURES = ("size", "rate", "ratio", "rise_time")
 
 
 def absolute(start_time: float | None) -> bool:

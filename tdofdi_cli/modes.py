@@ -36,6 +36,9 @@ onset, either
 - (r - 1) u_j(k) (``scale``: τ = r u, and ``null``, τ = 0, when r is below
   :data:`NULL_RATIO`).
 
+- a ramp o clip((t - t_f) / D, 0, 1) (``ramp``: the error rises to o over D s and stays; a
+  push, a dragging brake), fitted over a longer stretch (:func:`_ramp`).
+
 The model with the smaller residual sum of squares wins when the difference is significant
 (an F-like statistic above :data:`EVIDENCE`); when the commanded torque hardly varied after
 the onset the two cannot be told apart, and the fault is called an ``offset`` (the torque's
@@ -53,7 +56,9 @@ on simulated runs, through the command line.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -77,6 +82,11 @@ SETTLE = 3
 NULL_RATIO = 0.2
 # Evidence (F-like statistic) needed to prefer one actuator model over the other.
 EVIDENCE = 10.0
+# Ramp: seconds after the onset fitted, the rise times tried (s), and the shortest rise
+# that is a ramp rather than a step.
+RAMP_SECONDS = 1.0
+RAMP_TIMES = np.geomspace(0.01, RAMP_SECONDS, 40)
+RAMP_MIN_SECONDS = 0.05
 # Frozen: the reading identical over at least this many samples from the onset.
 FREEZE_SAMPLES = 5
 # Samples of the onset's run before it that the reading's error rebuilt from e needs
@@ -221,18 +231,14 @@ def _actuator(
     stop: int,
     fallback: float,
 ) -> Mode:
-    T = res.sample_time
-    first, last = _run_bounds(res.grid, k0)
-    lo = max(first, k0 - int(round(PRE_SECONDS / T)))
-    hi = min(last + 1, stop, k0 + int(round(POST_SECONDS / T)) + 1)
-    rows = np.arange(lo, hi)
-    rows = rows[np.isfinite(e[rows]).all(axis=1)]
-    after = rows >= k0 + SETTLE
-    keep = (rows < k0) | after
-    rows, after = rows[keep], after[keep]
+    rows, after = _fit_rows(res, e, k0, stop, POST_SECONDS)
     if after.sum() < 3 or (~after).sum() < 3:
         return Mode("offset", fallback)
-    du = _decoupled(log, e, model, inertia, j, rows)
+    decouple = partial(_decoupled, log, e, model, inertia, j)
+    ramp = _ramp(res, e, log.torque[:, j], decouple, k0, stop)
+    if ramp is not None:
+        return ramp
+    du = decouple(rows)
     u = log.torque[rows, j]
     t = res.time[rows] - res.time[k0]
     H = after.astype(float)
@@ -249,6 +255,62 @@ def _actuator(
         return Mode("offset", float(off[2]))
     # The command hardly varied: a scale fault of this ratio would look the same.
     return Mode("offset", float(off[2]), {"ratio": ratio}, alternative="scale")
+
+
+def _fit_rows(
+    res: Residuals, e: np.ndarray, k0: int, stop: int, post: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The samples an actuator fit reads: :data:`PRE_SECONDS` before the onset ``k0`` and
+    ``post`` s after it, within its run of consecutive periods and before ``stop``, with a
+    prediction error on every joint, less the :data:`SETTLE` samples after the onset; and
+    which of them are after the onset."""
+    T = res.sample_time
+    first, last = _run_bounds(res.grid, k0)
+    lo = max(first, k0 - int(round(PRE_SECONDS / T)))
+    hi = min(last + 1, stop, k0 + int(round(post / T)) + 1)
+    rows = np.arange(lo, hi)
+    rows = rows[np.isfinite(e[rows]).all(axis=1)]
+    after = rows >= k0 + SETTLE
+    keep = (rows < k0) | after
+    return rows[keep], after[keep]
+
+
+def _ramp(
+    res: Residuals,
+    e: np.ndarray,
+    u: np.ndarray,
+    decouple: Callable[[np.ndarray], np.ndarray],
+    k0: int,
+    stop: int,
+) -> Mode | None:
+    """A ``ramp``: the torque error grows linearly from the onset to its level o over D s and
+    then stays (a hand pushing the arm, a brake starting to drag, a drive losing torque
+    gradually). Fitted on :data:`RAMP_SECONDS` after the onset (a ramp's level is seen once
+    it is reached), with the healthy level and slope as the other actuator fits: a ramp of
+    some rise time D of :data:`RAMP_TIMES` must fit the decoupled δu better than the step
+    (offset) and the scale model, by :data:`EVIDENCE`, and D be at least
+    :data:`RAMP_MIN_SECONDS` (a step takes a few periods to show in e, and that is no ramp).
+    Figures: ``size`` the level o (N m), ``rise_time`` D (s). ``u``: the joint's commanded
+    torque; ``decouple``: δu on given rows."""
+    rows, after = _fit_rows(res, e, k0, stop, RAMP_SECONDS)
+    if after.sum() < 3 or (~after).sum() < 3:
+        return None
+    t = res.time[rows] - res.time[k0]
+    rises = RAMP_TIMES[(RAMP_TIMES >= RAMP_MIN_SECONDS) & (RAMP_TIMES <= t.max())]
+    if rises.size == 0:
+        return None
+    du = decouple(rows)
+    base = np.c_[np.ones_like(t), t]
+    H = after.astype(float)
+    _, rss_off = _fit(np.c_[base, H], du)
+    _, rss_sca = _fit(np.c_[base, H * u[rows]], du)
+    fits = [_fit(np.c_[base, np.clip(t / D, 0.0, 1.0) * H], du) for D in rises]
+    best = int(np.argmin([rss for _, rss in fits]))
+    coef, rss = fits[best]
+    dof = max(len(du) - 4, 1)  # level, slope, o and D
+    if min(rss_off, rss_sca) - rss > EVIDENCE * rss / dof:
+        return Mode("ramp", float(coef[2]), {"rise_time": float(rises[best])})
+    return None
 
 
 def _fit(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:

@@ -33,6 +33,7 @@ CSV_FIELDS = [
     "mode",
     "rate",
     "ratio",
+    "rise_time",
     "frozen_at",
     "alternative",
     "cause_type",
@@ -117,7 +118,8 @@ def format_size(size: float, unit: str) -> str:
 
 def figures(ev: dict[str, Any]) -> str:
     """What an event's mode needs, in words: a bias or offset its size, a drift its rate and
-    the error it reached, a scale or null fault its ratio, a frozen reading where it stuck;
+    the error it reached, a scale or null fault its ratio, a ramp its level and rise time, a
+    frozen reading where it stuck;
     its end when it ended within the log."""
     mode = ev.get("mode")
     size = format_size(ev["size"], ev["unit"])
@@ -125,6 +127,8 @@ def figures(ev: dict[str, Any]) -> str:
         text = f"{_number(ev['rate'])} rad/s, {size} at the end"
     elif mode in ("scale", "null") and "ratio" in ev:
         text = f"ratio {ev['ratio']:.2f} ({size})"
+    elif mode == "ramp" and "rise_time" in ev:
+        text = f"{size} reached over {ev['rise_time']:.2f} s"
     elif mode == "freeze" and "frozen_at" in ev:
         text = f"stuck at {ev['frozen_at']:.4f} rad, {size} off"
     elif ev.get("alternative") == "scale" and "ratio" in ev:

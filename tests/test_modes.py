@@ -152,3 +152,29 @@ def test_table_shows_mode_figures_and_times(folder: Path) -> None:
     assert "scale" in text and "ratio" in text
     assert "bias" in text and "ends 1.8" in text
     assert "2023-11-14T22:13:21.5" in text  # wall-clock onset of the MCAP logs
+
+
+def test_a_ramp_and_a_push_at_rest_are_ramps_with_their_level_and_rise(folder: Path) -> None:
+    """A torque error that rises over 0.3 s (a ramped actuator fault while moving; a hand
+    pushing the arm at rest) is a ``ramp``: its level and rise time are reported. Thresholds
+    with the simulated plant's friction in n̂ (``--friction urdf``), so that the slow channel
+    sees the ramp rather than the unmodelled friction."""
+    cal = [str(folder / f"cal{s}.mcap") for s in (1, 2, 3)]
+    th = folder / "th-friction.json"
+    r = run("-q", "calibrate", *cal, "-o", str(th), "--friction", "urdf")
+    assert r.exit_code == 0, r.stderr
+    cases = {
+        "ramp": (["--fault", "actuator:2:ramp=40/0.3@1.5"], 40.0, 1.5),
+        "push": (["--fault", "actuator:5:push=-3/0.3@3.4", "--hold", "2"], -3.0, 3.4),
+    }
+    for name, (opts, level, onset) in cases.items():
+        out = folder / f"{name}-rising.csv"
+        r = run("-q", "simulate", "-o", str(out), "--seed", "9", "--duration", DURATION, *opts)
+        assert r.exit_code == 0, r.stderr
+        r = run("-q", "detect", "--thresholds", str(th), "--format", "json", str(out))
+        assert r.exit_code == 1, r.stderr
+        f = only_fault(json.loads(r.stdout)[0])
+        assert (f["type"], f["mode"]) == ("actuator", "ramp"), f
+        assert f["size"] == pytest.approx(level, rel=0.15)
+        assert 0.15 < f["rise_time"] < 0.45
+        assert onset - 0.005 <= f["onset_offset"] < onset + 0.1

@@ -239,7 +239,7 @@ REPORT_FIELDS: list[tuple[str, str]] = [
         "(caused_by names its joint); the same fields.",
     ),
     ("joint, type", "The joint, and sensor or actuator."),
-    ("mode", "sensor: bias, drift, freeze; actuator: offset, scale, null (when known)."),
+    ("mode", "sensor: bias, drift, freeze; actuator: offset, scale, null, ramp (when known)."),
     (
         "onset_time, onset_offset",
         "Log time of the first threshold crossing, and the same in seconds after the first sample.",
@@ -248,6 +248,7 @@ REPORT_FIELDS: list[tuple[str, str]] = [
     ("end_time, end_offset", "When the fault ends within the log."),
     ("size, unit", "Estimated size: rad for a sensor fault, N m for an actuator fault."),
     ("rate, ratio", "A drift's rate (rad/s); a scale fault's delivered over commanded torque."),
+    ("rise_time", "A ramp's rise time (s): how long the torque error took to reach its size."),
     (
         "components",
         "The residual components that crossed (r_pos.<joint>, r_tau.<joint>, f_tau.<joint>).",
