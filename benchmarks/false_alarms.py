@@ -53,7 +53,7 @@ def healthy_runs(folder: Path, T: float, minutes: float) -> list[Path]:
 def measure(T: float, folder: Path, minutes: float, options: list[str]) -> None:
     t0 = time.perf_counter()
     th = folder / "thresholds.json"
-    cal = acc.sim_calibration(folder, T)
+    cal = sorted(folder.glob("cal-*.csv")) or acc.sim_calibration(folder, T)  # made once
     acc.calibrate(cal, th, "--force", *options)
     paths = healthy_runs(folder, T, minutes)
     made = time.perf_counter() - t0
