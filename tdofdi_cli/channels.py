@@ -44,6 +44,8 @@ the windows below), so a block of a log can be computed from its rows plus that 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from tdofdi_cli.observer import Residuals
@@ -130,39 +132,81 @@ def filtered_torque(
     which drifts with the model error as the baseline's residual does. ``out``: an (N, n)
     array to write it into."""
     m = m or filter_length(res.step)
+    per_sample = res.step / res.sample_time  # controller periods per logged sample
     e = prediction_error(res)
+    compensated = res.delay_compensation
+    width = 2 * m if compensated else m
+
+    def step(S: np.ndarray, lo: int, hi: int, f: np.ndarray) -> None:
+        if compensated:
+            np.multiply(S[lo - m : hi - m], 2, out=f)
+            np.subtract(S[lo:hi], f, out=f)
+            f += S[lo - 2 * m : hi - 2 * m]
+        else:
+            np.subtract(S[lo:hi], S[lo - m : hi - m], out=f)
+        f /= m
+
+    return _window_statistic(e, res.grid, width, per_sample, res.row0, step, out)
+
+
+# Window sums restart at every ANCHOR-th row of the log (counted from its first row): the
+# running sum a window statistic is the difference of starts at the anchor before the
+# window's last row, less the window's reach. So a statistic at row k is the same sequence of
+# operations on the same numbers however the log is cut into blocks (blocks start at
+# anchors: :mod:`tdofdi_cli.blocks`), and a long log's running sums stay short (no
+# accumulated rounding over hours).
+ANCHOR = 8192
+
+
+def reach(width: int, per_sample: float) -> int:
+    """Rows a window of ``width`` defined samples may span and still count (1.5 width
+    samples of ``per_sample`` periods each, rows being at least a period apart), plus one."""
+    return int(np.ceil(1.5 * width * per_sample)) + 1
+
+
+def _window_statistic(
+    e: np.ndarray,
+    grid: np.ndarray,
+    width: int,
+    per_sample: float,
+    row0: int,
+    combine: Callable[[np.ndarray, int, int, np.ndarray], None],
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """A statistic of the last ``width`` defined rows of e at every row where those rows span
+    at most 1.5 ``width`` samples (``per_sample`` grid periods each), NaN elsewhere.
+
+    ``combine(S, lo, hi, f)`` writes into f the values at the windows that end just before
+    S[lo:hi], S the running sum of e over the defined rows (S[0] = 0). ``row0``: the log row
+    of e's first row (anchors, see :data:`ANCHOR`)."""
+    N, n = e.shape
     if out is None:
         out = np.empty(e.shape)
     out[:] = np.nan
     idx = np.flatnonzero(np.isfinite(e).all(axis=1))
-    compensated = res.delay_compensation
-    width = 2 * m if compensated else m
     if idx.size < width:
         return out
-    S = np.empty((idx.size + 1, e.shape[1]))
-    S[0] = 0.0
-    # e[idx] without a copy when the defined samples are one run (no gaps)
-    runs = bool(idx.size) and idx[-1] - idx[0] + 1 == idx.size
-    np.cumsum(e[idx[0] : idx[-1] + 1] if runs else e[idx], axis=0, out=S[1:])
-    p = np.arange(width, idx.size + 1)  # S index just past the window's end
-    # S[p - j] as slices (views, not copies), the same operations in the same order
-    hi = idx.size + 1
-    rows = idx[p - 1]
-    # one run: the window ends are consecutive rows of out, and f is computed right there
-    f = out[rows[0] : rows[-1] + 1] if runs else np.empty((hi - width, e.shape[1]))
-    if compensated:
-        np.multiply(S[width - m : hi - m], 2, out=f)
-        np.subtract(S[width:hi], f, out=f)
-        f += S[width - 2 * m : hi - 2 * m]
-    else:
-        np.subtract(S[width:hi], S[width - m : hi - m], out=f)
-    f /= m
-    span = res.grid[idx[p - 1]] - res.grid[idx[p - width]]
-    per_sample = res.step / res.sample_time  # controller periods per logged sample
-    ok = span <= 1.5 * width * per_sample
-    if not runs:
-        out[rows] = f  # then the windows spanning a gap back to NaN: no copy of f[ok]
-    out[rows[~ok]] = np.nan
+    back = reach(width, per_sample)
+    limit = 1.5 * width * per_sample
+    for c in range(row0 // ANCHOR, (row0 + N - 1) // ANCHOR + 1):
+        lo, hi = max(0, c * ANCHOR - row0), min(N, (c + 1) * ANCHOR - row0)
+        i0 = int(np.searchsorted(idx, max(0, lo - back)))
+        j0 = max(int(np.searchsorted(idx, lo)), i0 + width - 1)
+        i1 = int(np.searchsorted(idx, hi))
+        if i1 <= j0:
+            continue
+        S = np.empty((i1 - i0 + 1, n))
+        S[0] = 0.0
+        rows = idx[i0:i1]
+        # e's rows without a copy when they are consecutive (no gap in the chunk)
+        run = rows[-1] - rows[0] + 1 == rows.size
+        np.cumsum(e[rows[0] : rows[-1] + 1] if run else e[rows], axis=0, out=S[1:])
+        ends = idx[j0:i1]
+        f = np.empty((i1 - j0, n))
+        combine(S, j0 - i0 + 1, i1 - i0 + 1, f)
+        span = grid[ends] - grid[idx[j0 - width + 1 : i1 - width + 1]]
+        ok = span <= limit
+        out[ends[ok]] = f[ok]
     return out
 
 
@@ -174,7 +218,7 @@ def slow_torque(res: Residuals, out: np.ndarray | None = None) -> np.ndarray:
     a, b = slow_lengths(res.step)
     per_sample = res.step / res.sample_time  # controller periods per logged sample
     e = prediction_error(res)
-    return window_step(e, res.grid, a, b, res.delay_compensation, out, per_sample)
+    return window_step(e, res.grid, a, b, res.delay_compensation, out, per_sample, res.row0)
 
 
 def window_step(
@@ -185,31 +229,22 @@ def window_step(
     compensated: bool = True,
     out: np.ndarray | None = None,
     per_sample: float = 1.0,
+    row0: int = 0,
 ) -> np.ndarray:
     """mean(e over the last a defined samples) - mean(e over the b before), (N, n), at every
     row where those a + b samples span at most 1.5 (a + b) samples of ``per_sample`` grid
     periods each, NaN elsewhere;
     without ``compensated`` the first mean alone (a samples). A function of the last a + b
-    rows only."""
-    if out is None:
-        out = np.empty(e.shape)
-    out[:] = np.nan
-    idx = np.flatnonzero(np.isfinite(e).all(axis=1))
+    rows only (``row0``: the log row of e's first row, see :data:`ANCHOR`)."""
     width = a + b if compensated else a
-    if idx.size < width:
-        return out
-    S = np.zeros((idx.size + 1, e.shape[1]))
-    np.cumsum(e[idx], axis=0, out=S[1:])
-    hi = idx.size + 1
-    recent = (S[width:hi] - S[width - a : hi - a]) / a
-    if compensated:
-        recent -= (S[width - a : hi - a] - S[: hi - width]) / b
-    p = np.arange(width, hi)
-    rows = idx[p - 1]
-    span = grid[rows] - grid[idx[p - width]]
-    ok = span <= 1.5 * width * per_sample
-    out[rows[ok]] = recent[ok]
-    return out
+
+    def step(S: np.ndarray, lo: int, hi: int, f: np.ndarray) -> None:
+        np.subtract(S[lo:hi], S[lo - a : hi - a], out=f)
+        f /= a
+        if compensated:
+            f -= (S[lo - a : hi - a] - S[lo - width : hi - width]) / b
+
+    return _window_statistic(e, grid, width, per_sample, row0, step, out)
 
 
 def statistics(res: Residuals, share: bool = False, groups: int = 4) -> np.ndarray:

@@ -182,7 +182,7 @@ def run_demo(
     for run in TESTS:
         say(f"detecting in {run.log}")
         result = detector.detect(str(folder / run.log))
-        report, res = result.report, result.residuals
+        report, res = result.report, result.whole_residuals()
         report["log"] = run.log  # relative to the folder, as a user there would type it
         reports.append(report)
         good, line = check(run, report)

@@ -273,11 +273,36 @@ def detect(
     n = len(res.joints)
     groups = len(th.components) // n
     stats = statistics(res, share=True, groups=groups) if groups >= 3 else res.values
+    over, peak = crossings(stats, th.lower, th.upper)
+    events = find_events(np.asarray(over.any(axis=1)), res.time, quiet_seconds(res.step))
+    return report_events(log, res, th, model, config, stats, over, peak, events)
+
+
+def report_events(
+    log: JointLog,
+    res: Residuals,
+    th: Thresholds,
+    model: NominalModel,
+    config: ObserverConfig | MomentumConfig,
+    stats: np.ndarray,
+    over: np.ndarray,
+    peak: np.ndarray,
+    events: list[tuple[int, int]],
+    envelope: list[str] | None = None,
+) -> dict[str, Any]:
+    """The report from the crossings: ``stats`` the monitored statistics (N, groups n),
+    ``over`` where they cross, ``peak`` the peak of |ν| per column, ``events`` the [first,
+    last] rows of each event (:func:`channels.find_events`); ``envelope``: the envelope
+    warnings when computed already.
+
+    Every read of the arrays is within an event's own window (its rows, the signature and
+    mode windows around its onset: :func:`tdofdi_cli.blocks.event_margins`), so the block-wise path
+    (:mod:`tdofdi_cli.blocks`) passes arrays whose other rows were never computed."""
+    n = len(res.joints)
+    groups = stats.shape[1] // n
     names = statistic_names(res.joints, groups)
     channel_names = list(GROUPS)
-    over, peak = crossings(stats, th.lower, th.upper)
     m = filter_length(res.step)
-    events = find_events(np.asarray(over.any(axis=1)), res.time, quiet_seconds(res.step))
     faults: list[dict[str, Any]] = []
     alarms: list[dict[str, Any]] = []
     seen: set[tuple[int, str]] = set()
@@ -422,7 +447,8 @@ def detect(
         "faults": faults,
         "alarms": alarms,
         "joints": joints,
-        "warnings": list(log.warnings) + envelope_warnings(log, th),
+        "warnings": list(log.warnings)
+        + (envelope_warnings(log, th) if envelope is None else envelope),
     }
     from tdofdi_cli.events import annotate
 

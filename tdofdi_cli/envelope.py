@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from tdofdi_cli.channels import filter_length
+from tdofdi_cli.channels import ANCHOR, filter_length
 from tdofdi_cli.logs.types import JointLog
 
 # A log may exceed the calibrated envelope by this fraction before detect warns.
@@ -50,24 +50,45 @@ def envelope(
     sample_time: float,
     window: int,
 ) -> dict[str, list[float]]:
-    """Per joint, the largest smoothed |q̇| (rad/s), |q̈| (rad/s²) and |u| (N m) of one log."""
+    """Per joint, the largest smoothed |q̇| (rad/s), |q̈| (rad/s²) and |u| (N m) of one log.
+
+    Piece by piece (pieces of :data:`channels.ANCHOR` rows of the log, each read with the
+    2m + 1 rows before it): the temporaries stay bounded for any length of log, and the
+    numbers are those of the rows, however the log is held (:mod:`tdofdi_cli.blocks`)."""
     n = position.shape[1]
     speed, accel = np.zeros(n), np.zeros(n)
     m = max(1, int(window))
     for a, b in _runs(np.asarray(grid)):
-        q = position[a:b]
-        if len(q) < 2 * m + 1:
+        if b - a < 2 * m + 1:
             continue
-        steps = np.diff(grid[a:b]).astype(float)[:, None] * sample_time
-        v = np.diff(q, axis=0) / steps
-        vm = _window_mean(v, m)
-        speed = np.maximum(speed, np.abs(vm).max(axis=0))
-        dt = float(np.median(steps))  # the window's span in seconds: m typical steps
-        acc = (vm[m:] - vm[:-m]) / (m * dt)
-        if len(acc):
-            accel = np.maximum(accel, np.abs(acc).max(axis=0))
-    ok = np.isfinite(torque).all(axis=1)
-    tau = np.abs(torque[ok]).max(axis=0) if ok.any() else np.zeros(n)
+        dt = float(np.median(np.diff(grid[a:b]))) * sample_time  # a window: m typical steps
+        for p in range(a - a % ANCHOR, b, ANCHOR):
+            lo, hi = max(a, p - 2 * m - 1), min(b, p + ANCHOR)
+            if hi - lo < 2 * m + 1:
+                continue
+            q = position[lo:hi]
+            steps = np.diff(grid[lo:hi]).astype(float)[:, None] * sample_time
+            v = np.diff(q, axis=0) / steps  # rows lo+1 .. hi-1
+            vm = _window_mean(v, m)  # windows ending at rows lo+m .. hi-1
+            acc = (vm[m:] - vm[:-m]) / (m * dt)  # ending at rows lo+2m .. hi-1
+            # only the windows ending in this piece (the first piece of a run: all)
+            own = max(p, a) - lo
+            vm_own = vm[max(0, own - m) :] if lo > a else vm
+            acc_own = acc[max(0, own - 2 * m) :] if lo > a else acc
+            if len(vm_own):
+                speed = np.maximum(speed, np.abs(vm_own).max(axis=0))
+            if len(acc_own):
+                accel = np.maximum(accel, np.abs(acc_own).max(axis=0))
+    tau = np.zeros(n)
+    seen = False
+    for p in range(0, len(torque), ANCHOR):
+        part = torque[p : p + ANCHOR]
+        ok = np.isfinite(part).all(axis=1)
+        if ok.any():
+            tau = np.maximum(tau, np.abs(part[ok]).max(axis=0))
+            seen = True
+    if not seen:
+        tau = np.zeros(n)
     return {
         "speed": [float(x) for x in speed],
         "acceleration": [float(x) for x in accel],

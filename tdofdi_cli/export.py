@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import io
 import json
+from collections.abc import Iterable, Iterator
 from typing import IO, Any
 
 import numpy as np
@@ -50,13 +51,23 @@ def residuals_csv_text(res: Residuals) -> str:
     return buf.getvalue()
 
 
-def write_residuals_csv(res: Residuals, out: IO[str]) -> None:
+def write_residuals_csv(res: Residuals | Iterable[Residuals], out: IO[str]) -> None:
     """The residual CSV, block by block: the text pandas' ``to_csv(index=False, na_rep="",
     float_format="%.10g")`` writes for the same frame (``tests/test_export_csv.py``), at about
-    four times its speed: one ``%`` format per row instead of one call per cell."""
+    four times its speed: one ``%`` format per row instead of one call per cell.
+
+    ``res``: the residuals, or the pieces of a log's residuals in order (the block-wise path,
+    :func:`tdofdi_cli.blocks.residual_pieces`): the same text, written piece by piece."""
+    pieces = [res] if isinstance(res, Residuals) else res
+    for i, piece in enumerate(pieces):
+        if i == 0:
+            out.write(",".join(["time", *piece.names]) + "\n")
+        _csv_rows(piece, out)
+
+
+def _csv_rows(res: Residuals, out: IO[str]) -> None:
     values = res.values
     width = values.shape[1]
-    out.write(",".join(["time", *res.names]) + "\n")
     # Epoch times (1.7e9 s) need their own format: 10 significant digits would drop the fraction.
     row = "%.6f," + ",".join(["%.10g"] * width) + "\n"
     for s in range(0, len(values), _CSV_BLOCK):
@@ -199,10 +210,12 @@ def _ns(seconds: float) -> int:
 
 
 def write_residuals_mcap(
-    res: Residuals,
+    res: Residuals | Iterable[tuple[Residuals, np.ndarray]],
     out: IO[bytes],
     thresholds: Any | None = None,
     report: dict[str, Any] | None = None,
+    joints: tuple[str, ...] | None = None,
+    sample_time: float | None = None,
 ) -> dict[str, int]:
     """Write the residuals (and thresholds and events, when given) as MCAP to ``out``.
 
@@ -210,11 +223,23 @@ def write_residuals_mcap(
     report (its faults and alarms become ``/tdofdi/events``). Times before the log time 0
     (negative start times) are clipped to 0, which MCAP cannot represent. Returns the number
     of messages per topic.
-    """
+
+    ``res``: the residuals, or the pieces of a log in order with their monitored values
+    ((rows, g n), :func:`monitored`'s), from the block-wise path (then ``joints`` and
+    ``sample_time`` given): the same file, written piece by piece."""
     from mcap.writer import Writer
 
-    joints = tuple(res.joints)
-    names, values = monitored(res, thresholds)
+    if isinstance(res, Residuals):
+        joints, sample_time = tuple(res.joints), float(res.sample_time)
+        names, values = monitored(res, thresholds)
+        pieces: Iterable[tuple[Residuals, np.ndarray]] = [(res, values)]
+    else:
+        assert joints is not None and sample_time is not None
+        pieces = res
+        count = 2
+        if thresholds is not None and len(thresholds.components) > 2 * len(joints):
+            count = max(3, len(thresholds.components) // len(joints))
+        names = channels.statistic_names(joints, count)
     prefixes = groups(names)
     writer = Writer(out)
     writer.start(profile="", library=f"tdofdi {__version__}")
@@ -246,23 +271,21 @@ def write_residuals_mcap(
         )
         counts[topic] += 1
 
-    times = res.start_time + res.time
-    rows = residual_rows(res)
-    over = None if thresholds is None else thresholds.normalised(values)
     events = []
     if report is not None:
         events = [("fault", f) for f in report.get("faults", [])]
         events += [("alarm", a) for a in report.get("alarms", [])]
         events.sort(key=lambda e: e[1]["onset_time"])
     ev = 0
-    # Messages in log-time order: events interleaved with the residual samples.
-    for k in rows:
-        t = float(times[k])
+    # Messages in log-time order: events interleaved with the residual samples; the
+    # thresholds at the first and the last sample with a residual (one row of look-ahead).
+    first = True
+    for t, row, over_row, last in _with_last(_samples(pieces, thresholds)):
         while ev < len(events) and events[ev][1]["onset_time"] <= t:
             kind, e = events[ev]
             put(EVENTS_TOPIC, e["onset_time"], {"kind": kind, **e})
             ev += 1
-        if thresholds is not None and (k == rows[0] or k == rows[-1]):
+        if thresholds is not None and (first or last):
             put(
                 THRESHOLDS_TOPIC,
                 t,
@@ -271,13 +294,14 @@ def write_residuals_mcap(
                     "upper": _split(thresholds.upper, joints, prefixes),
                 },
             )
-        msg: dict[str, Any] = {"time": t, **_split(values[k], joints, prefixes)}
-        if over is not None:
-            msg["over"] = _split(over[k], joints, prefixes)
+        first = False
+        msg: dict[str, Any] = {"time": t, **_split(row, joints, prefixes)}
+        if over_row is not None:
+            msg["over"] = _split(over_row, joints, prefixes)
         put(RESIDUALS_TOPIC, t, msg)
     for kind, e in events[ev:]:
         put(EVENTS_TOPIC, e["onset_time"], {"kind": kind, **e})
-    meta = {"joints": ",".join(joints), "sample_time": repr(float(res.sample_time))}
+    meta = {"joints": ",".join(joints), "sample_time": repr(float(sample_time))}
     if report is not None:
         meta["report"] = json.dumps(report, allow_nan=False)
         meta["log"] = str(report.get("log", ""))
@@ -285,3 +309,28 @@ def write_residuals_mcap(
     writer.add_metadata("tdofdi", meta)
     writer.finish()
     return counts
+
+
+def _samples(
+    pieces: Iterable[tuple[Residuals, np.ndarray]], thresholds: Any | None
+) -> Iterator[tuple[float, np.ndarray, np.ndarray | None]]:
+    """(log time, monitored values, values over their bounds) of every sample with a
+    residual, piece after piece."""
+    for res, values in pieces:
+        times = res.start_time + res.time
+        over = None if thresholds is None else thresholds.normalised(values)
+        for k in residual_rows(res):
+            yield float(times[k]), values[k], None if over is None else over[k]
+
+
+def _with_last(items: Iterator[tuple[Any, ...]]) -> Iterator[tuple[Any, ...]]:
+    """Each item with a flag: whether it is the last."""
+    it = iter(items)
+    try:
+        prev = next(it)
+    except StopIteration:
+        return
+    for item in it:
+        yield (*prev, False)
+        prev = item
+    yield (*prev, True)

@@ -149,6 +149,9 @@ class Residuals:
     observer: str = "td"
     # The log's typical interval between samples (JointLog.log_step), s; None: sample_time.
     log_step: float | None = None
+    # The log row of the first row here: 0 for a whole log, s - history for a block of rows
+    # [s, e) of a longer one (tdofdi_cli.blocks); the window statistics' anchors count from it.
+    row0: int = 0
 
     @property
     def step(self) -> float:

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli import momentum
+from tdofdi_cli.blocks import BlockPath
 from tdofdi_cli.channels import GROUPS
 from tdofdi_cli.errors import BadOptions, TdofdiError, ThresholdsMismatch
 from tdofdi_cli.logs import JointLog, read_log
@@ -43,6 +44,19 @@ class LogResult:
     report: dict[str, Any]
     log: JointLog | None = None
     residuals: Residuals | None = None
+    # The block-wise path's processing of a long log (then ``residuals`` is None): its
+    # residuals again, block after block, for an export that streams (tdofdi_cli.blocks).
+    blocks: BlockPath | None = None
+
+    def whole_residuals(self) -> Residuals | None:
+        """The residuals of the whole log, computed now when the block-wise path ran (a
+        figure of the whole log needs them all)."""
+        if self.residuals is not None or self.blocks is None:
+            return self.residuals
+        b = self.blocks
+        res = compute_residuals(b.log, b.model, b.config, prediction=True)
+        self.residuals = res
+        return res
 
     @property
     def ok(self) -> bool:
@@ -216,6 +230,26 @@ class Analysis:
             spare_columns=(len(GROUPS) - 2) * self.model.n,
         )
 
+    def block_path(self, jlog: JointLog, groups: int = 2) -> BlockPath | None:
+        """The block-wise processing of a log longer than ``block_size`` rows, with the
+        time-delayed observer's batch path (the others carry state no window bounds: they
+        take the whole-log path); None for the whole-log path. ``groups``: the statistics
+        monitored (2: the residuals alone)."""
+        s = self.settings
+        if not isinstance(self.config, ObserverConfig) or s.implementation != "batch":
+            return None
+        if jlog.samples <= s.block_size:
+            return None
+        return BlockPath(jlog, self.model, self.config, s.block_size, groups)
+
+    def residual_pieces(self, jlog: JointLog) -> Iterable[Residuals]:
+        """The residuals (31) of a log in pieces, in order: block after block for a long log
+        (:meth:`block_path`), else the whole log as one piece. The same numbers either way."""
+        path = self.block_path(jlog)
+        if path is None:
+            return [self.residuals(jlog)]
+        return (blk.residuals for blk in path.blocks())
+
     # -- calibration -----------------------------------------------------------------------
     def calibration_run(self, source: str | JointLog) -> CalibrationRun:
         """One fault-free log (a path, or a log already read) ready for :meth:`calibrate`."""
@@ -269,10 +303,17 @@ class Analysis:
         return th
 
     # -- detection -------------------------------------------------------------------------
-    def detect(self, source: str | JointLog, raise_errors: bool = False) -> LogResult:
+    def detect(
+        self, source: str | JointLog, raise_errors: bool = False, whole: bool = False
+    ) -> LogResult:
         """The detection result of one log (a path, or a log already read). A log that cannot
         be processed gives a report with status "error" instead of an exception (unless
-        ``raise_errors``), so that the other logs of a command are still processed."""
+        ``raise_errors``), so that the other logs of a command are still processed.
+
+        A log longer than ``block_size`` is detected block by block (:mod:`tdofdi_cli.blocks`;
+        the same report) unless ``whole``; then the result has no ``residuals`` but
+        ``blocks``."""
+        from tdofdi_cli.blocks import detect_blocks
         from tdofdi_cli.detect import detect, error_report
 
         th = self.thresholds
@@ -284,8 +325,14 @@ class Analysis:
                 raise ThresholdsMismatch(self._mismatch)
             jlog = self.read(source) if isinstance(source, str) else source
             check_match(th, self.model, self.config, jlog.sample_time, jlog.log_step)
-            res = self.residuals(jlog, detection=True)
-            report = detect(jlog, res, th, self.model, self.config)
+            groups = len(th.components) // self.model.n
+            blocks = None if whole else self.block_path(jlog, groups)
+            res: Residuals | None = None
+            if blocks is not None:
+                report = detect_blocks(blocks, th)[0]
+            else:
+                res = self.residuals(jlog, detection=True)
+                report = detect(jlog, res, th, self.model, self.config)
         except TdofdiError as err:
             if raise_errors:
                 raise
@@ -298,4 +345,4 @@ class Analysis:
         damage = jlog.defects.get("damage")
         if damage and damage.get("damaged"):  # salvaged from a damaged file: say so
             report["damage"] = damage
-        return LogResult(path, report, jlog, res)
+        return LogResult(path, report, jlog, res, blocks)

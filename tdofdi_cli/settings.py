@@ -203,6 +203,15 @@ def _bool(value: Any) -> bool:
     return value
 
 
+def _block_size(value: Any) -> int:
+    """Rows per block: a whole number >= 8192 (the window statistics' anchor,
+    tdofdi_cli.channels.ANCHOR), rounded up to a multiple of it."""
+    x = _number(value)
+    if not (math.isfinite(x) and x == int(x) and x >= 8192):
+        raise ValueError(f"must be a whole number of rows >= 8192, not {value!r}")
+    return -(-int(x) // 8192) * 8192
+
+
 def _quantile(value: Any) -> float | None:
     if value is None:
         return None
@@ -320,6 +329,17 @@ class Settings:
         help="batch: h_d and B_d at the measured state, whole log at once; the residual then "
         "does not depend on the gains (eq. 24 holds exactly). reference: eq. (19) literally, "
         "sample by sample (slow; for verification).",
+    )
+    block_size: int = setting(
+        262144,
+        scope=OBSERVER,
+        coerce=_block_size,
+        metavar="ROWS",
+        what="a whole number of rows >= 8192",
+        help="Samples per block of the block-wise path: a log longer than this is observed "
+        "and detected block by block, with the observer's and the channels' state carried "
+        "across block edges, so that memory depends on the block, not on the log's length; "
+        "the results are those of the whole log. Rounded up to a multiple of 8192.",
     )
     sample_time: float | None = setting(
         None,

@@ -179,8 +179,8 @@ def write_outputs(
     residual_files: dict[str, str], plot_files: dict[str, str], result: LogResult, th: Any
 ) -> None:
     """The --residuals-out and --plot files of one log (run where the log was processed)."""
-    res, report = result.residuals, result.report
-    if res is None:
+    res, report, blocks = result.residuals, result.report, result.blocks
+    if res is None and blocks is None:
         return
     if result.path in residual_files:
         target = residual_files[result.path]
@@ -188,12 +188,25 @@ def write_outputs(
 
         if export_format(target) == "mcap":
             with output_file(target, binary=True) as out:
-                write_residuals_mcap(res, out, th, report)
+                if res is not None:
+                    write_residuals_mcap(res, out, th, report)
+                else:  # a long log: its blocks again, one after the other
+                    assert blocks is not None
+                    pieces = ((b.residuals, b.stats) for b in blocks.blocks())
+                    write_residuals_mcap(
+                        pieces, out, th, report, blocks.model.joints, blocks.log.sample_time
+                    )
         else:
             with output_file(target) as out:
-                write_residuals_csv(res, out)
+                if res is not None:
+                    write_residuals_csv(res, out)
+                else:
+                    assert blocks is not None
+                    write_residuals_csv((b.residuals for b in blocks.blocks()), out)
     if result.path in plot_files:
         from tdofdi_cli.plot import save_residual_plot
 
+        whole = result.whole_residuals()  # a figure of the whole log needs all of it
+        assert whole is not None
         with output_file(plot_files[result.path], binary=True) as out:
-            save_residual_plot(out, res, th, report)
+            save_residual_plot(out, whole, th, report)

@@ -62,7 +62,7 @@ def command(log: str, thresholds_path: str | None, output: str, **kwargs: Any) -
     for w in jlog.warnings:
         warn(f"{log}: {w}")
     if th is not None:
-        result = analysis.detect(jlog, raise_errors=True)
+        result = analysis.detect(jlog, raise_errors=True, whole=True)  # a figure of all of it
         res, report = result.residuals, result.report
     else:
         res, report = analysis.residuals(jlog, detection=True), None

@@ -43,10 +43,16 @@ def command(log: str, output: str | None, **kwargs: Any) -> None:
     jlog = analysis.read(log)
     for w in jlog.warnings:
         warn(f"{log}: {w}")
-    res = analysis.residuals(jlog)
+    # block after block for a long log (bounded memory), the same text either way
+    pieces = analysis.residual_pieces(jlog)
     if output is not None and export_format(output) == "mcap":
         with output_file(output, binary=True) as out:
-            write_residuals_mcap(res, out)
+            write_residuals_mcap(
+                ((r, r.values) for r in pieces),
+                out,
+                joints=analysis.model.joints,
+                sample_time=jlog.sample_time,
+            )
         return
     with output_file(output) as out:
-        write_residuals_csv(res, out)
+        write_residuals_csv(pieces, out)
