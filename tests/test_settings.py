@@ -124,6 +124,7 @@ SAMPLES = {
     "delay_compensation": False,
     "velocity": "logged",
     "implementation": "reference",
+    "block_size": 16384,
     "sample_time": 0.002,
     "position_topic": "/js",
     "torque_topic": "/cmd",
@@ -164,6 +165,7 @@ def test_every_setting_of_the_table_is_settable_in_the_file(tmp_path):
     assert s.robot == "ur5e" and s.k2 == (0.5, 0.7) and s.delay_compensation is False
     assert s.scheduler == "tcp://10.0.0.5:8786"
     assert s.observer == "momentum" and s.momentum_gain == (40.0, 30.0)
+    assert s.block_size == 16384
 
 
 @pytest.mark.parametrize(

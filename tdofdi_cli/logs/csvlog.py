@@ -236,6 +236,137 @@ def _unit_for_step(step: float) -> str | None:
     return best
 
 
+# Text from this size on is parsed in chunks of CHUNK_ROWS rows (a long log's frame of every
+# field would be several times the arrays read from it: 1 GB for 2.4 M 6-joint rows).
+CHUNKED_BYTES = 64 * 2**20
+CHUNK_ROWS = 131072
+
+
+def _line_bound(path: str | io.BytesIO) -> int:
+    """Lines in a plain text file (newlines + 1): at least its rows."""
+    if isinstance(path, io.BytesIO):
+        return path.getvalue().count(b"\n") + 1
+    count = 1
+    with open(path, "rb") as fh:
+        while block := fh.read(16 * 2**20):
+            count += block.count(b"\n")
+    return count
+
+
+class _MixedTime(Exception):
+    """An integer time column in some chunks and not in others (a missing stamp makes a
+    chunk's column float): parsed again in one piece, as a shorter log would be."""
+
+
+class _Columns:
+    """The arrays a CSV log gives, filled from one frame or chunk after chunk."""
+
+    def __init__(
+        self,
+        pos_c: list[str],
+        tau_c: list[str],
+        vel_c: list[str],
+        time_c: str | None,
+        path: str,
+        skipped: int,
+    ) -> None:
+        self.names = (pos_c, tau_c, vel_c)
+        self.time_c, self.path, self.skipped = time_c, path, skipped
+        self.rows = 0
+        self.parts: list[tuple[np.ndarray | None, ...]] = []
+        self.int_time: bool | None = None
+        self.capacity: int | None = None
+        self.filled: list[np.ndarray | None] | None = None
+
+    def chunked(self, pd: Any, source: str | io.BytesIO, options: dict[str, Any]) -> None:
+        # A plain file's lines bound its rows: the arrays are made once and filled in place
+        # (pages past the rows read are never touched, so they take no memory).
+        self.capacity = _line_bound(source) if options["compression"] is None else None
+        with pd.read_csv(source, chunksize=CHUNK_ROWS, **options) as reader:
+            for chunk in reader:
+                self.add(pd, chunk, final=False)
+        self.finish()
+
+    def add(self, pd: Any, frame: Any, final: bool = True) -> None:
+        frame.columns = [str(c).strip() for c in frame.columns]
+        numeric = {c for c in frame.columns if pd.api.types.is_numeric_dtype(frame[c])}
+        first_row = self.rows
+
+        def block(cols: list[str]) -> np.ndarray:
+            if all(c in numeric for c in cols):  # the common case: one conversion, no loop
+                return frame[cols].to_numpy(dtype=float)
+            out = np.empty((len(frame), len(cols)))
+            for i, c in enumerate(cols):
+                col = frame[c]
+                if not pd.api.types.is_numeric_dtype(col):
+                    conv = pd.to_numeric(col, errors="coerce")
+                    bad = conv.isna() & col.notna() & (col.astype(str).str.strip() != "")
+                    if bad.any():
+                        row = first_row + int(np.flatnonzero(bad.to_numpy())[0])
+                        raise BadLog(
+                            f"{self.path}: row {row + 2 + self.skipped}, column {c!r}: "
+                            f"{shown(col.iloc[row - first_row])} is not a number"
+                        )
+                    col = conv
+                out[:, i] = col.to_numpy(dtype=float)
+            return out
+
+        pos_c, tau_c, vel_c = self.names
+        part = [block(pos_c), block(tau_c), block(vel_c) if vel_c else None]
+        tail: tuple[Any, ...] = (None, None)
+        if self.time_c is not None:
+            integer = bool(pd.api.types.is_integer_dtype(frame[self.time_c]))
+            if self.int_time is not None and integer != self.int_time:
+                raise _MixedTime
+            self.int_time = integer
+            tail = (
+                (frame[self.time_c].to_numpy(dtype=np.int64), None)
+                if integer
+                else (None, block([self.time_c])[:, 0])
+            )
+        arrays = (*part, *tail)
+        k = len(frame)
+        if self.capacity is not None and self.rows + k <= self.capacity:
+            if self.filled is None:
+                self.filled = [
+                    None if a is None else np.empty((self.capacity, *a.shape[1:]), a.dtype)
+                    for a in arrays
+                ]
+            for dst, a in zip(self.filled, arrays):
+                if (dst is None) != (a is None):
+                    raise _MixedTime
+                if dst is not None and a is not None:
+                    dst[self.rows : self.rows + k] = a
+        else:
+            if self.filled is not None:  # more rows than lines: never, but stay correct
+                self.parts.append(tuple(None if f is None else f[: self.rows] for f in self.filled))
+                self.filled, self.capacity = None, None
+            self.parts.append(arrays)
+        self.rows += k
+        if final:
+            self.finish()
+
+    def finish(self) -> None:
+        if self.filled is not None:
+            self.parts = [tuple(None if f is None else f[: self.rows] for f in self.filled)]
+            self.filled = None
+
+        def joined(i: int) -> np.ndarray | None:
+            got = [p[i] for p in self.parts]
+            if not got or got[0] is None:
+                return None
+            out = got[0] if len(got) == 1 else np.concatenate(got)  # type: ignore[arg-type]
+            self.parts = [(*p[:i], None, *p[i + 1 :]) for p in self.parts]  # freed as joined
+            return out
+
+        self.pos, self.tau, self.vel = joined(0), joined(1), joined(2)
+        self.time_int, self.time_float = joined(3), joined(4)
+        n = len(self.names[0])
+        if self.pos is None:  # no rows at all
+            self.pos, self.tau = np.empty((0, n)), np.empty((0, len(self.names[1])))
+        self.parts = []
+
+
 def read_csv_samples(
     path: str,
     joints: tuple[str, ...],
@@ -307,55 +438,42 @@ def read_csv_samples(
     # usecols costs pandas' C parser a third more time but halves its peak memory: parse every
     # column when all are wanted and the text is small (1-hour 7-joint log: 0.9 vs 1.8 GB).
     whole = have <= wanted_set and _text_size(source, compressed) < _WHOLE_PARSE_BYTES
+    options: dict[str, Any] = dict(
+        sep=delim,
+        compression="gzip" if compressed else None,
+        # Header names are matched stripped (``time, pos.j1`` works) without the cost of
+        # skipinitialspace on every field; the number parser skips leading blanks itself.
+        usecols=None if whole else (lambda c: c.strip() in wanted_set),
+        index_col=False,  # a trailing delimiter never makes the first column an index
+        engine="c",
+        skiprows=skipped,  # blank and # comment lines before the header
+        encoding="utf-8-sig",
+    )
+    cols = _Columns(pos_c, tau_c, vel_c if has_vel else [], time_c, path, skipped)
     try:
-        frame = pd.read_csv(
-            source,
-            sep=delim,
-            compression="gzip" if compressed else None,
-            # Header names are matched stripped (``time, pos.j1`` works) without the cost of
-            # skipinitialspace on every field; the number parser skips leading blanks itself.
-            usecols=None if whole else (lambda c: c.strip() in wanted_set),
-            index_col=False,  # a trailing delimiter never makes the first column an index
-            engine="c",
-            skiprows=skipped,  # blank and # comment lines before the header
-            encoding="utf-8-sig",
-            low_memory=False,  # one dtype per column, no DtypeWarning on mixed chunks
-        )
+        if _text_size(source, compressed) >= CHUNKED_BYTES:
+            # A long log: parsed in chunks of rows into its arrays (the frame of the whole
+            # text would be several times their size); the same numbers as one parse.
+            try:
+                cols.chunked(pd, source, options)
+            except _MixedTime:  # an integer time column in some chunks only: one parse
+                if isinstance(source, io.BytesIO):
+                    source.seek(0)
+                cols = _Columns(pos_c, tau_c, vel_c if has_vel else [], time_c, path, skipped)
+                cols.add(pd, pd.read_csv(source, low_memory=False, **options))
+        else:
+            # one dtype per column, no DtypeWarning on mixed chunks
+            cols.add(pd, pd.read_csv(source, low_memory=False, **options))
     except (*GZIP_ERRORS, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise BadLog(f"{path}: not a readable CSV log ({first})") from err
-    frame.columns = [str(c).strip() for c in frame.columns]
-
-    numeric = {c for c in frame.columns if pd.api.types.is_numeric_dtype(frame[c])}
-
-    def block(cols: list[str]) -> np.ndarray:
-        if all(c in numeric for c in cols):  # the common case: one conversion, no loop
-            return frame[cols].to_numpy(dtype=float)
-        out = np.empty((len(frame), len(cols)))
-        for i, c in enumerate(cols):
-            col = frame[c]
-            if not pd.api.types.is_numeric_dtype(col):
-                conv = pd.to_numeric(col, errors="coerce")
-                bad = conv.isna() & col.notna() & (col.astype(str).str.strip() != "")
-                if bad.any():
-                    row = int(np.flatnonzero(bad.to_numpy())[0])
-                    raise BadLog(
-                        f"{path}: row {row + 2 + skipped}, column {c!r}: {shown(col.iloc[row])} "
-                        "is not a number"
-                    )
-                col = conv
-            out[:, i] = col.to_numpy(dtype=float)
-        return out
-
-    pos = block(pos_c)
-    tau = block(tau_c)
-    vel = block(vel_c) if has_vel else None
+    pos, tau, vel, rows = cols.pos, cols.tau, cols.vel, cols.rows
+    assert pos is not None and tau is not None
     warnings: list[str] = []
     unit_how = None
     if time_c is not None:
-        as_float = None if pd.api.types.is_integer_dtype(frame[time_c]) else block([time_c])[:, 0]
         t, t0, unit, unit_how = _time_column(
-            frame, time_c, as_float, cmap, time_unit, sample_time, path
+            cols.time_int, time_c, cols.time_float, cmap, time_unit, sample_time, path
         )
         if unit_how == "a sample index":
             warnings.append(
@@ -369,7 +487,7 @@ def read_csv_samples(
             )
     else:
         assert sample_time is not None
-        t = np.arange(len(frame)) * float(sample_time)
+        t = np.arange(rows) * float(sample_time)
         t0 = 0.0
         unit = None
         warnings.append(f"no time column: samples taken as {sample_time:g} s apart")
@@ -386,7 +504,7 @@ def read_csv_samples(
 
 
 def _time_column(
-    frame: Any,
+    ints: np.ndarray | None,
     col: str,
     as_float: np.ndarray | None,
     cmap: ColumnMap,
@@ -395,7 +513,7 @@ def _time_column(
     path: str,
 ) -> tuple[np.ndarray, float, str | None, str]:
     """Times (s after the first), the first time (s), the unit and how it was decided.
-    ``as_float``: the column as numbers, or None for an integer column (read as int64)."""
+    ``as_float``: the column as numbers, or None for an integer column (``ints``, int64)."""
     named = cmap.time_unit
     if option != "auto":
         if named is not None and named != option:
@@ -405,7 +523,8 @@ def _time_column(
         named = option
     base: float
     if as_float is None:
-        raw_i = frame[col].to_numpy(dtype=np.int64)
+        assert ints is not None
+        raw_i = ints
         base = int(raw_i.min()) if raw_i.size else 0
         values = (raw_i - base).astype(float)  # exact differences of epoch integers
         whole = True
