@@ -1,0 +1,218 @@
+"""Block-wise detection (issue 15, item 2): a log longer than ``block_size`` rows is observed,
+monitored and detected block by block (``tdofdi_cli.blocks``), and gives what the whole-log
+path gives: the same statistics bit for bit, the same report, the same residual files.
+
+Logs are written to disk and read back as users' logs are, with the block edges (every 8192
+rows here, the smallest block) placed at gaps, at fault onsets, inside events, under
+timestamp jitter, on a sub-sampled logger's log, among repeated samples, and with a fault
+that lasts to the end of the log. Memory is the benchmark's to show
+(``python benchmarks/end_to_end.py --only rss``), not a test's.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tdofdi_cli.blocks import BlockPath
+from tdofdi_cli.channels import ANCHOR, statistics
+from tdofdi_cli.export import write_residuals_csv
+from tdofdi_cli.logs.types import JointLog
+from tdofdi_cli.model import NominalModel
+from tdofdi_cli.pipeline import Analysis
+from tdofdi_cli.settings import Settings
+
+from .conftest import write_csv
+
+EDGE = ANCHOR  # the smallest block: edges at 8192, 16384, 24576 rows
+ROWS = 3 * EDGE + 5000
+
+
+@pytest.fixture(scope="module")
+def model() -> NominalModel:
+    return NominalModel.load()
+
+
+def kinematic_log(
+    model: NominalModel, grid: np.ndarray, T: float = 1e-3, seed: int = 0, start: float = 0.0
+) -> JointLog:
+    """Sum-of-sines motion sampled at grid points ``grid`` of period T, quantised to 1 µrad;
+    the command u = diag(M̂) q̈ + g(q) plus 0.05 N m noise: healthy for the default observer."""
+    rng = np.random.default_rng(seed)
+    n = model.n
+    t = grid * T
+    freqs = rng.uniform(0.05, 0.4, (2, n))
+    amps = rng.uniform(0.2, 0.5, (2, n))
+    phase = rng.uniform(0, 2 * np.pi, (2, n))
+    q = np.zeros((len(t), n))
+    qdd = np.zeros((len(t), n))
+    for a, f, p in zip(amps, freqs, phase):
+        w = 2 * np.pi * f
+        q += a * np.sin(np.outer(t, w) + p)
+        qdd -= a * w**2 * np.sin(np.outer(t, w) + p)
+    q = np.round(q / 1e-6) * 1e-6
+    terms = model.batch_terms(q, None, "gravity", "diagonal")
+    u = terms.inertia * qdd + terms.bias + rng.normal(0.0, 0.05, q.shape)
+    return JointLog("<test>", "memory", model.joints, t, start, q, u, T, grid.astype(np.int64))
+
+
+def _thresholds(model: NominalModel, tmp: Path, T: float, every: int = 1):
+    healthy = kinematic_log(model, np.arange(20000) * every, T, seed=11)
+    path = write_csv(tmp / f"healthy-{T}-{every}.csv", healthy)
+    return Analysis(Settings()).calibrate([str(path)])
+
+
+def _gaps_at_edges() -> np.ndarray:
+    """Grid points of a log whose row EDGE is the first after a 40-period gap, whose row
+    2 EDGE - 1 is the last before a 7-period gap, and whose row 3 EDGE follows a skipped
+    sample."""
+    g = list(range(EDGE))
+    g += list(range(EDGE + 40, EDGE + 40 + EDGE - 1))
+    nxt = g[-1] + 8
+    g += list(range(nxt, nxt + EDGE + 1))
+    nxt = g[-1] + 2
+    g += list(range(nxt, nxt + ROWS - len(g)))
+    return np.array(g)
+
+
+def _case(model: NominalModel, name: str) -> tuple[JointLog, float, int]:
+    """(log, controller period, logged every k periods) of one test case."""
+    T, every = 1e-3, 1
+    grid = np.arange(ROWS)
+    if name == "sub-sampled":  # a 2 ms controller logged every 5 periods
+        T, every = 2e-3, 5
+        grid = np.arange(ROWS) * 5
+    if name == "gaps at edges":
+        grid = _gaps_at_edges()
+    log = kinematic_log(model, grid, T, start=1.7e9 if name == "jitter" else 0.0)
+    q, u = log.position, log.torque
+    if name in ("onsets at edges", "gaps at edges", "sub-sampled", "jitter"):
+        u[EDGE:, 1] += 12.0  # an actuator fault from the first row of block 2 to the end
+        q[2 * EDGE - 1 :, 4] += 2e-4  # a sensor bias on the last row of block 2
+        k = 3 * EDGE + 100  # a drift in block 4, lasting to the end
+        q[k:, 2] += 0.05 * (log.time[k:] - log.time[k])
+    if name == "events across edges":
+        for a in (EDGE - 60, 2 * EDGE - 5, 3 * EDGE - 150):  # pulses that straddle edges
+            u[a : a + 200, 1] -= 8.0
+    return log, T, every
+
+
+CASES = ["gaps at edges", "onsets at edges", "events across edges", "jitter", "sub-sampled"]
+
+
+def _written(model: NominalModel, tmp: Path, name: str) -> tuple[Path, float, int]:
+    log, T, every = _case(model, name)
+    if name == "jitter":  # stamps within ±0.2 periods of their grid points
+        rng = np.random.default_rng(5)
+        log = replace(log, time=log.time + rng.uniform(-0.2, 0.2, log.samples) * T)
+    path = tmp / (name.replace(" ", "-") + ".csv")
+    return write_csv(path, log), T, every
+
+
+def _both(settings: Settings, th, path: Path):
+    whole = Analysis(settings, thresholds=th).detect(str(path), whole=True, raise_errors=True)
+    small = replace(settings, block_size=EDGE)
+    blocks = Analysis(small, thresholds=th).detect(str(path), raise_errors=True)
+    return whole, blocks
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_block_path_gives_the_whole_logs_report_and_numbers(model, tmp_path, name):
+    path, T, every = _written(model, tmp_path, name)
+    th = _thresholds(model, tmp_path, T, every)
+    whole, blocks = _both(Settings(), th, path)
+    assert blocks.residuals is None and blocks.blocks is not None  # the block path ran
+    assert whole.residuals is not None and whole.log is not None
+    assert whole.log.samples > 3 * EDGE
+    assert json.dumps(blocks.report, sort_keys=True) == json.dumps(whole.report, sort_keys=True)
+    if name != "events across edges":
+        assert whole.report["status"] == "fault"
+    assert whole.report["faults"] or whole.report["alarms"]
+    # the statistics of every block, bit for bit those of the whole log
+    stats = statistics(whole.residuals, groups=len(th.components) // model.n)
+    pieces = list(blocks.blocks.blocks())
+    assert [p.start for p in pieces] == list(range(0, whole.log.samples, EDGE))
+    got = np.vstack([p.stats for p in pieces])
+    assert np.array_equal(got, stats, equal_nan=True)
+    pred = np.vstack([p.residuals.prediction for p in pieces])
+    assert np.array_equal(pred, whole.residuals.prediction, equal_nan=True)
+
+
+def test_the_residual_csv_is_the_same_text_block_by_block(model, tmp_path):
+    path, _, _ = _written(model, tmp_path, "gaps at edges")
+    analysis = Analysis(replace(Settings(), block_size=EDGE))
+    jlog = analysis.read(str(path))
+    pieces = analysis.residual_pieces(jlog)
+    assert not isinstance(pieces, list)  # a generator: one block after the other
+    import io
+
+    a, b = io.StringIO(), io.StringIO()
+    write_residuals_csv(pieces, a)
+    write_residuals_csv(analysis.residuals(jlog), b)
+    assert a.getvalue() == b.getvalue()
+    assert a.getvalue().count("\n") == jlog.samples + 1
+
+
+def test_repeated_samples_at_block_edges(model, tmp_path):
+    """Rows logged twice (the same stamp and values) around the edges: the reader drops
+    them, and the edges fall on the rows that remain."""
+    log, T, _ = _case(model, "onsets at edges")
+    rows = np.arange(log.samples)
+    twice = np.sort(np.r_[rows, [EDGE - 1, EDGE, 2 * EDGE - 2, 2 * EDGE + 3, 2 * EDGE + 3]])
+    dup = replace(log, time=log.time[twice], position=log.position[twice], torque=log.torque[twice])
+    path = write_csv(tmp_path / "repeated.csv", dup)
+    th = _thresholds(model, tmp_path, T)
+    whole, blocks = _both(Settings(), th, path)
+    assert blocks.blocks is not None
+    assert "repeat" in " ".join(whole.report["warnings"])
+    assert json.dumps(blocks.report, sort_keys=True) == json.dumps(whole.report, sort_keys=True)
+    assert whole.report["status"] == "fault"
+
+
+def test_long_logs_take_the_block_path_by_default_and_short_ones_the_whole(model):
+    log = kinematic_log(model, np.arange(2 * EDGE))
+    default = Analysis(Settings())
+    assert default.block_path(log) is None  # shorter than the default block size
+    small = Analysis(replace(Settings(), block_size=EDGE))
+    path = small.block_path(log)
+    assert isinstance(path, BlockPath) and path.block == EDGE
+    reference = Analysis(replace(Settings(), block_size=EDGE, implementation="reference"))
+    assert reference.block_path(log) is None  # eq. (19) sample by sample: the whole log
+
+
+def test_detect_and_residuals_commands_with_a_small_block_size(model, tmp_path):
+    """Through the command line: a settings file with ``block_size = 8192`` against the
+    default (the whole-log path for this log): the same report on stdout, the same residual
+    MCAP and CSV files."""
+    from click.testing import CliRunner
+
+    from tdofdi_cli.cli.main import cli
+
+    path, _, _ = _written(model, tmp_path, "onsets at edges")
+    healthy = write_csv(tmp_path / "healthy.csv", kinematic_log(model, np.arange(20000), seed=3))
+    th = tmp_path / "th.json"
+    runner = CliRunner()
+    r = runner.invoke(cli, ["-q", "calibrate", str(healthy), "-o", str(th)], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    small = tmp_path / "small.toml"
+    small.write_text(f"block_size = {EDGE}\n")
+    plain = tmp_path / "plain.toml"
+    plain.write_text("")
+    out = {}
+    for name, config in (("small", small), ("plain", plain)):
+        mcap, csv = tmp_path / f"{name}.mcap", tmp_path / f"{name}.csv"
+        det = [*("detect", "--config", str(config), "--thresholds", str(th), "--format", "json")]
+        r = runner.invoke(cli, [*det, str(path), "--residuals-out", str(mcap)])
+        assert r.exit_code == 1, r.output  # a fault
+        res = ["residuals", "--config", str(config), str(path), "-o", str(csv)]
+        r2 = runner.invoke(cli, res, catch_exceptions=False)
+        assert r2.exit_code == 0, r2.output
+        out[name] = (r.stdout, mcap.read_bytes(), csv.read_bytes())
+    assert out["small"][0] == out["plain"][0]
+    assert json.loads(out["small"][0])[0]["faults"]
+    assert out["small"][1] == out["plain"][1]
+    assert out["small"][2] == out["plain"][2]
