@@ -47,6 +47,8 @@ from tdofdi_cli.channels import (
     slow_lengths,
     statistics,
 )
+from tdofdi_cli.envelope import Envelope
+from tdofdi_cli.logs.stream import StreamedLog
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
@@ -123,6 +125,8 @@ class BlockPath:
         self.groups = groups
         self.log_step = log.log_step
         self.history = history(config, log.sample_time, self.log_step)
+        self.envelope: Envelope | None = None  # gathered while the blocks are computed
+        self.held = False  # a streamed log's rows read into its arrays (event windows)
 
     def compute(self, start: int, stop: int) -> Block:
         """Rows [start, stop), start a multiple of :data:`ANCHOR`, from rows [start - H,
@@ -131,8 +135,11 @@ class BlockPath:
         lo = max(0, start - self.history)
         n = self.model.n
         spare = (self.groups - 2) * n if self.groups >= 3 else 0
+        streamed = isinstance(self.log, StreamedLog) and not self.held
+        rows = self.log.rows(lo, stop) if isinstance(self.log, StreamedLog) and streamed else None
+        part = rows_of(self.log, lo, stop) if rows is None else rows
         res = compute_residuals(
-            rows_of(self.log, lo, stop),
+            part,
             self.model,
             self.config,
             prediction=True,
@@ -142,6 +149,9 @@ class BlockPath:
         res.row0 = lo
         stats = statistics(res, share=True, groups=self.groups) if self.groups >= 3 else res.values
         k = start - lo
+        if self.envelope is not None:  # the envelope's pieces of these rows
+            for p in range(start, stop, ANCHOR):
+                self.envelope.piece(p, part.position, part.torque, lo)
         assert res.prediction is not None
         piece = Residuals(
             joints=res.joints,
@@ -180,12 +190,15 @@ def detect_blocks(
     ``on_block``: called with every block as it is screened (a residual export that
     streams). Returns the report and the residuals and statistics that hold the event
     windows (rows elsewhere are zeros, never read)."""
-    from tdofdi_cli.detect import envelope_warnings, report_events
+    from tdofdi_cli.detect import PRE, _segment_start, envelope_warnings, report_events
 
     log, n, groups = path.log, path.model.n, path.groups
     width = groups * n if groups >= 3 else 2 * n
     peak = np.zeros(width)
     hits: list[np.ndarray] = []
+    window = filter_length(log.log_step)
+    path.envelope = Envelope(log.grid, log.sample_time, window, n)
+    path.held = False
     for blk in path.blocks():
         over, top = crossings(blk.stats, th.lower, th.upper)
         np.maximum(peak, top, out=peak)
@@ -195,6 +208,8 @@ def detect_blocks(
         if on_block is not None:
             on_block(blk)
         del over
+    envelope = envelope_warnings(log, th, path.envelope.result())
+    path.envelope = None
     idx = np.concatenate(hits) if hits else np.zeros(0, dtype=np.int64)
     events = _events(idx, log.time, quiet_seconds(path.log_step))
 
@@ -204,7 +219,18 @@ def detect_blocks(
     pred = np.zeros((N, n))
     over_all = np.zeros((N, width), dtype=bool)
     back, fwd = event_margins(path.config, log.sample_time, path.log_step)
-    for lo, hi in _merged([(max(0, a - back), min(N, b + fwd + 1)) for a, b in events]):
+    windows = _merged([(max(0, a - back), min(N, b + fwd + 1)) for a, b in events])
+    if isinstance(log, StreamedLog):  # the rows detection reads, from the file, in one pass
+        ranges = []
+        for lo, hi in windows:
+            ranges.append((max(0, lo - lo % ANCHOR - path.history), hi))
+            # the readings before the run that holds the window's start (a jump's reference)
+            run = _segment_start(log.grid, lo)
+            ranges.append((int(np.searchsorted(log.grid, log.grid[run] - 3 * PRE)), run))
+        for lo, hi in _merged([r for r in ranges if r[1] > r[0]]):
+            log.fill(lo, hi)
+        path.held = True  # the windows' blocks from the rows now held
+    for lo, hi in windows:
         for blk in path.blocks(lo, hi):
             at = slice(blk.start, blk.stop)
             values[at, : 2 * n] = blk.residuals.values
@@ -213,6 +239,7 @@ def detect_blocks(
             assert blk.residuals.prediction is not None
             pred[at] = blk.residuals.prediction
             over_all[at] = crossings(blk.stats, th.lower, th.upper)[0]
+    path.held = False
     res = Residuals(
         joints=path.model.joints,
         time=log.time,
@@ -235,7 +262,7 @@ def detect_blocks(
         over_all,
         peak,
         events,
-        envelope=envelope_warnings(log, th),
+        envelope=envelope,
     )
     return report, res, values
 

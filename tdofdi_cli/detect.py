@@ -455,13 +455,16 @@ def report_events(
     return annotate(report, log, res, model, config.inertia)
 
 
-def envelope_warnings(log: JointLog, th: Thresholds) -> list[str]:
+def envelope_warnings(
+    log: JointLog, th: Thresholds, envelope: dict[str, list[float]] | None = None
+) -> list[str]:
     """Per joint, where the log goes beyond the speeds, accelerations and torques the
-    calibration logs covered (none when the thresholds record no envelope)."""
+    calibration logs covered (none when the thresholds record no envelope); ``envelope``:
+    the log's, when gathered already (:mod:`tdofdi_cli.blocks`)."""
     calibrated = th.statistics.get("envelope") if isinstance(th.statistics, dict) else None
     if not calibrated or log.samples < 3:
         return []
-    return outside(log_envelope(log), calibrated, log.joints)
+    return outside(log_envelope(log) if envelope is None else envelope, calibrated, log.joints)
 
 
 def _seconds(t: float) -> float:

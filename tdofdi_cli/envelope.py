@@ -52,48 +52,69 @@ def envelope(
 ) -> dict[str, list[float]]:
     """Per joint, the largest smoothed |q̇| (rad/s), |q̈| (rad/s²) and |u| (N m) of one log.
 
-    Piece by piece (pieces of :data:`channels.ANCHOR` rows of the log, each read with the
-    2m + 1 rows before it): the temporaries stay bounded for any length of log, and the
-    numbers are those of the rows, however the log is held (:mod:`tdofdi_cli.blocks`)."""
-    n = position.shape[1]
-    speed, accel = np.zeros(n), np.zeros(n)
-    m = max(1, int(window))
-    for a, b in _runs(np.asarray(grid)):
-        if b - a < 2 * m + 1:
-            continue
-        dt = float(np.median(np.diff(grid[a:b]))) * sample_time  # a window: m typical steps
-        for p in range(a - a % ANCHOR, b, ANCHOR):
-            lo, hi = max(a, p - 2 * m - 1), min(b, p + ANCHOR)
+    Piece by piece (:class:`Envelope`): the temporaries stay bounded for any length of log,
+    and the numbers are those of the rows, however the log is held (:mod:`tdofdi_cli.blocks`
+    computes the same pieces block by block)."""
+    env = Envelope(grid, sample_time, window, position.shape[1])
+    for p in range(0, len(grid), ANCHOR):
+        env.piece(p, position, torque, 0)
+    return env.result()
+
+
+class Envelope:
+    """The envelope of a log gathered piece by piece: pieces of :data:`channels.ANCHOR` rows
+    of the log, each read with the 2m + 1 rows before it (the speeds of a piece are means
+    over windows that end in it)."""
+
+    def __init__(self, grid: np.ndarray, sample_time: float, window: int, n: int) -> None:
+        self.grid, self.sample_time = np.asarray(grid), sample_time
+        self.m = max(1, int(window))
+        self.runs = [(a, b) for a, b in _runs(self.grid) if b - a >= 2 * self.m + 1]
+        self.starts = np.array([a for a, _ in self.runs], dtype=np.int64)
+        self.dt: dict[int, float] = {}
+        self.speed, self.accel, self.tau = np.zeros(n), np.zeros(n), np.zeros(n)
+
+    def piece(self, p: int, position: np.ndarray, torque: np.ndarray, row0: int) -> None:
+        """Rows [p, p + ANCHOR) of the log (p a multiple of ANCHOR), from ``position`` and
+        ``torque`` holding the log's rows from ``row0`` on (at least from p - 2m - 1)."""
+        m, grid, T = self.m, self.grid, self.sample_time
+        end = min(len(grid), p + ANCHOR)
+        first = max(0, int(np.searchsorted(self.starts, p, side="right")) - 1)
+        for a, b in self.runs[first:]:
+            if a >= end:
+                break
+            if b <= p:
+                continue
+            if a not in self.dt:  # a window: m typical steps of the run
+                self.dt[a] = float(np.median(np.diff(grid[a:b]))) * T
+            dt = self.dt[a]
+            lo, hi = max(a, p - 2 * m - 1), min(b, end)
             if hi - lo < 2 * m + 1:
                 continue
-            q = position[lo:hi]
-            steps = np.diff(grid[lo:hi]).astype(float)[:, None] * sample_time
+            q = position[lo - row0 : hi - row0]
+            steps = np.diff(grid[lo:hi]).astype(float)[:, None] * T
             v = np.diff(q, axis=0) / steps  # rows lo+1 .. hi-1
             vm = _window_mean(v, m)  # windows ending at rows lo+m .. hi-1
             acc = (vm[m:] - vm[:-m]) / (m * dt)  # ending at rows lo+2m .. hi-1
-            # only the windows ending in this piece (the first piece of a run: all)
+            # only the windows ending in this piece (a run's first piece: all of them)
             own = max(p, a) - lo
             vm_own = vm[max(0, own - m) :] if lo > a else vm
             acc_own = acc[max(0, own - 2 * m) :] if lo > a else acc
             if len(vm_own):
-                speed = np.maximum(speed, np.abs(vm_own).max(axis=0))
+                self.speed = np.maximum(self.speed, np.abs(vm_own).max(axis=0))
             if len(acc_own):
-                accel = np.maximum(accel, np.abs(acc_own).max(axis=0))
-    tau = np.zeros(n)
-    seen = False
-    for p in range(0, len(torque), ANCHOR):
-        part = torque[p : p + ANCHOR]
+                self.accel = np.maximum(self.accel, np.abs(acc_own).max(axis=0))
+        part = torque[p - row0 : end - row0]
         ok = np.isfinite(part).all(axis=1)
         if ok.any():
-            tau = np.maximum(tau, np.abs(part[ok]).max(axis=0))
-            seen = True
-    if not seen:
-        tau = np.zeros(n)
-    return {
-        "speed": [float(x) for x in speed],
-        "acceleration": [float(x) for x in accel],
-        "torque": [float(x) for x in tau],
-    }
+            self.tau = np.maximum(self.tau, np.abs(part[ok]).max(axis=0))
+
+    def result(self) -> dict[str, list[float]]:
+        return {
+            "speed": [float(x) for x in self.speed],
+            "acceleration": [float(x) for x in self.accel],
+            "torque": [float(x) for x in self.tau],
+        }
 
 
 def log_envelope(log: JointLog) -> dict[str, list[float]]:

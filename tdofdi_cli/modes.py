@@ -159,9 +159,9 @@ def _sensor(
     q = log.position[:, j]
     first, last = _run_bounds(res.grid, k0)
     if k0 + FREEZE_SAMPLES < len(q) and np.all(q[k0 : k0 + FREEZE_SAMPLES] == q[k0]):
-        moved = np.flatnonzero(q[k0 : stop + 1] != q[k0])
-        if moved.size:  # the reading moves again: its jump is the error it had reached
-            end = int(k0 + moved[0])
+        end_at = log.first_change(j, k0, stop)
+        if end_at is not None:  # the reading moves again: its jump is the error it had reached
+            end = int(end_at)
             return Mode("freeze", float(q[k0] - q[end]), {"frozen_at": float(q[k0])}, end=end)
         if k0 - first < CLEAN_START:
             return Mode("freeze", fallback, {"frozen_at": float(q[k0])})

@@ -26,6 +26,7 @@ from tdofdi_cli.blocks import BlockPath
 from tdofdi_cli.channels import GROUPS
 from tdofdi_cli.errors import BadOptions, TdofdiError, ThresholdsMismatch
 from tdofdi_cli.logs import JointLog, read_log
+from tdofdi_cli.logs.stream import StreamedLog
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
@@ -54,7 +55,8 @@ class LogResult:
         if self.residuals is not None or self.blocks is None:
             return self.residuals
         b = self.blocks
-        res = compute_residuals(b.log, b.model, b.config, prediction=True)
+        whole = b.log.materialize() if isinstance(b.log, StreamedLog) else b.log
+        res = compute_residuals(whole, b.model, b.config, prediction=True)
         self.residuals = res
         return res
 
@@ -187,8 +189,11 @@ class Analysis:
                 self._mismatch = str(err)
 
     # -- logs and residuals ------------------------------------------------------------------
-    def read(self, path: str) -> JointLog:
-        """The log at ``path`` (``-``: a CSV log on stdin) for the model's joints."""
+    def read(self, path: str, stream: bool = False) -> JointLog:
+        """The log at ``path`` (``-``: a CSV log on stdin) for the model's joints.
+
+        ``stream``: a long CSV file may be read for its time base only, its values then
+        block by block (``logs.stream.StreamedLog``; when the block-wise path applies)."""
         s = self.settings
         # Thresholds fix the controller period: the log is read with it (a fault in the
         # positions never moves the time base) and only checked to be consistent with it.
@@ -206,6 +211,7 @@ class Analysis:
             torque_pairing=s.torque_pairing,
             columns=s.columns,
             time_unit=s.time_unit,
+            stream=stream and self.streams(),
         )
         log.info(
             "%s: %s, %d samples, T = %.6g s", path, jlog.format, jlog.samples, jlog.sample_time
@@ -230,24 +236,30 @@ class Analysis:
             spare_columns=(len(GROUPS) - 2) * self.model.n,
         )
 
+    def streams(self) -> bool:
+        """Whether the block-wise path applies to this method (the time-delayed observer's
+        batch path)."""
+        return isinstance(self.config, ObserverConfig) and self.settings.implementation == "batch"
+
+    def whole(self, jlog: JointLog) -> JointLog:
+        """``jlog`` with all its values in memory (a streamed log read whole)."""
+        return jlog.materialize() if isinstance(jlog, StreamedLog) else jlog
+
     def block_path(self, jlog: JointLog, groups: int = 2) -> BlockPath | None:
         """The block-wise processing of a log longer than ``block_size`` rows, with the
         time-delayed observer's batch path (the others carry state no window bounds: they
         take the whole-log path); None for the whole-log path. ``groups``: the statistics
         monitored (2: the residuals alone)."""
-        s = self.settings
-        if not isinstance(self.config, ObserverConfig) or s.implementation != "batch":
+        if not self.streams() or jlog.samples <= self.settings.block_size:
             return None
-        if jlog.samples <= s.block_size:
-            return None
-        return BlockPath(jlog, self.model, self.config, s.block_size, groups)
+        return BlockPath(jlog, self.model, self.config, self.settings.block_size, groups)  # type: ignore[arg-type]
 
     def residual_pieces(self, jlog: JointLog) -> Iterable[Residuals]:
         """The residuals (31) of a log in pieces, in order: block after block for a long log
         (:meth:`block_path`), else the whole log as one piece. The same numbers either way."""
         path = self.block_path(jlog)
         if path is None:
-            return [self.residuals(jlog)]
+            return [self.residuals(self.whole(jlog))]
         return (blk.residuals for blk in path.blocks())
 
     # -- calibration -----------------------------------------------------------------------
@@ -323,7 +335,7 @@ class Analysis:
         try:
             if self._mismatch is not None:
                 raise ThresholdsMismatch(self._mismatch)
-            jlog = self.read(source) if isinstance(source, str) else source
+            jlog = self.read(source, stream=not whole) if isinstance(source, str) else source
             check_match(th, self.model, self.config, jlog.sample_time, jlog.log_step)
             groups = len(th.components) // self.model.n
             blocks = None if whole else self.block_path(jlog, groups)
@@ -331,6 +343,7 @@ class Analysis:
             if blocks is not None:
                 report = detect_blocks(blocks, th)[0]
             else:
+                jlog = self.whole(jlog)
                 res = self.residuals(jlog, detection=True)
                 report = detect(jlog, res, th, self.model, self.config)
         except TdofdiError as err:

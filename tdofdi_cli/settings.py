@@ -331,7 +331,7 @@ class Settings:
         "sample by sample (slow; for verification).",
     )
     block_size: int = setting(
-        262144,
+        65536,
         scope=OBSERVER,
         coerce=_block_size,
         metavar="ROWS",

@@ -216,3 +216,98 @@ def test_detect_and_residuals_commands_with_a_small_block_size(model, tmp_path):
     assert json.loads(out["small"][0])[0]["faults"]
     assert out["small"][1] == out["plain"][1]
     assert out["small"][2] == out["plain"][2]
+
+
+# -- long CSV files: the time base from one pass, the values block by block -----------------
+@pytest.fixture
+def streaming(monkeypatch):
+    """Every CSV file streams (as one of 64 MB and more does), in chunks of 5000 rows: chunk
+    edges fall everywhere, block edges too."""
+    from tdofdi_cli.logs import csvlog
+
+    monkeypatch.setattr(csvlog, "CHUNKED_BYTES", 0)
+    monkeypatch.setattr(csvlog, "CHUNK_ROWS", 5000)
+
+
+def _defective(log: JointLog, name: str) -> JointLog:
+    if name == "nan rows":  # empty fields around the first edge: dropped, gaps
+        q = log.position.copy()
+        q[[EDGE - 3, EDGE + 2, 2 * EDGE], 1] = np.nan
+        return replace(log, position=q)
+    if name == "implausible":
+        u = log.torque.copy()
+        u[[100, 2 * EDGE + 7], 3] = 1e300
+        return replace(log, torque=u)
+    if name == "out of order":  # two stamps swapped: sorted, which needs the values
+        rows = np.arange(log.samples)
+        rows[[EDGE + 10, EDGE + 11]] = rows[[EDGE + 11, EDGE + 10]]
+        return replace(
+            log, time=log.time[rows], position=log.position[rows], torque=log.torque[rows]
+        )
+    if name == "repeated":
+        twice = np.sort(np.r_[np.arange(log.samples), [EDGE - 1, EDGE, 2 * EDGE + 3]])
+        return replace(
+            log, time=log.time[twice], position=log.position[twice], torque=log.torque[twice]
+        )
+    if name == "repeated positions":  # the same readings with a new stamp: needs the values
+        q = log.position.copy()
+        q[EDGE + 5] = q[EDGE + 4]
+        return replace(log, position=q)
+    return log
+
+
+STREAMED = [*CASES, "nan rows", "implausible", "repeated", "gzip"]
+WHOLE = ["out of order", "repeated positions"]
+
+
+@pytest.mark.parametrize("name", STREAMED + WHOLE)
+def test_a_streamed_log_gives_the_whole_logs_report(model, tmp_path, streaming, name):
+    from tdofdi_cli.logs.stream import StreamedLog
+
+    base = name if name in CASES else "onsets at edges"
+    path, T, every = _written(model, tmp_path, base)
+    if name not in CASES:
+        log, T, every = _case(model, base)
+        path = write_csv(tmp_path / "defective.csv", _defective(log, name))
+    if name == "gzip":
+        import gzip
+
+        gz = tmp_path / "log.csv.gz"
+        gz.write_bytes(gzip.compress(path.read_bytes()))
+        path = gz
+    th = _thresholds(model, tmp_path, T, every)
+    whole, blocks = _both(Settings(), th, path)
+    assert isinstance(blocks.log, StreamedLog) == (name in STREAMED)
+    assert blocks.blocks is not None
+    assert json.dumps(blocks.report, sort_keys=True) == json.dumps(whole.report, sort_keys=True)
+    assert whole.report["status"] == "fault" or name == "events across edges"
+    if name in ("nan rows", "implausible", "repeated"):
+        assert len(whole.report["warnings"]) > len(json.loads(json.dumps([])))
+    # the residuals written from the streamed log: the whole log's text
+    import io
+
+    analysis = Analysis(replace(Settings(), block_size=EDGE))
+    a, b = io.StringIO(), io.StringIO()
+    write_residuals_csv(analysis.residual_pieces(analysis.read(str(path), stream=True)), a)
+    write_residuals_csv(Analysis(Settings()).residuals(analysis.read(str(path))), b)
+    assert a.getvalue() == b.getvalue()
+
+
+def test_a_frozen_readings_end_is_read_from_the_file_past_the_rows_held(model, tmp_path, streaming):
+    """A sensor frozen from block 2 to block 4: the streamed log finds where it moves again
+    (modes' freeze end) from the file, as the whole log does from its rows."""
+    log, _, _ = _case(model, "events across edges")
+    q = log.position.copy()
+    a, b = EDGE + 500, 3 * EDGE + 40
+    q[a:b, 4] = q[a, 4]
+    path = write_csv(tmp_path / "freeze.csv", replace(log, position=q))
+    analysis = Analysis(Settings())
+    streamed, whole = analysis.read(str(path), stream=True), analysis.read(str(path))
+    from tdofdi_cli.logs.stream import StreamedLog
+
+    assert isinstance(streamed, StreamedLog) and not isinstance(whole, StreamedLog)
+    for j, k, stop in ((4, a, log.samples - 1), (4, a + 3, b - 1), (4, a, b), (1, a, b), (4, 7, 9)):
+        assert streamed.first_change(j, k, stop) == whole.first_change(j, k, stop)
+    assert whole.first_change(4, a, log.samples - 1) == b
+    assert whole.first_change(4, a + 3, b - 1) is None
+    assert np.array_equal(streamed.materialize().position, whole.position)

@@ -40,7 +40,7 @@ def command(log: str, output: str | None, **kwargs: Any) -> None:
     settings = pop_settings(kwargs)
     refuse_overwriting_inputs({"-o": output}, settings, [log])
     analysis = Analysis(settings)
-    jlog = analysis.read(log)
+    jlog = analysis.read(log, stream=True)  # a long CSV: its values block by block
     for w in jlog.warnings:
         warn(f"{log}: {w}")
     # block after block for a long log (bounded memory), the same text either way

@@ -127,8 +127,14 @@ def read_log(
     torque_pairing: str = "next",
     columns: str | None = None,
     time_unit: str = "auto",
+    stream: bool = False,
 ) -> JointLog:
     """Read the log at ``path`` (``-``: a CSV log on stdin) for ``joints`` (model order).
+
+    ``stream``: a CSV file of ``csvlog.CHUNKED_BYTES`` or more is read for its time base only,
+    its values then block by block (:class:`.stream.StreamedLog`, :mod:`tdofdi_cli.blocks`),
+    where its time base allows (:mod:`.stream`); otherwise, and for every other log, the
+    whole log is read.
 
     Topic, time-source and pairing choices apply to MCAP and bags; ``columns`` (a column
     mapping, see :mod:`.csvlog`) to CSV. Warnings (what was picked, defects found, damage)
@@ -140,9 +146,18 @@ def read_log(
     joints = tuple(joints)
     fmt = sniff(path)
     if fmt == "csv":
-        from tdofdi_cli.logs.csvlog import read_csv_samples
+        from tdofdi_cli.logs.csvlog import CHUNKED_BYTES, read_csv_samples
         from tdofdi_cli.logs.defects import condition
         from tdofdi_cli.logs.plausible import screen
+        from tdofdi_cli.logs.source import is_stream
+
+        if stream and not is_stream(path) and os.path.getsize(path) >= CHUNKED_BYTES:
+            from tdofdi_cli.logs.stream import read_streamed
+
+            streamed = read_streamed(path, joints, sample_time, want_velocity, columns, time_unit)
+            if streamed is not None:
+                return streamed
+            _log.info("%s: read whole (its time base needs its values)", path)
 
         raw, layout = read_csv_samples(path, joints, sample_time, want_velocity, columns, time_unit)
         raw = screen(raw, path, joints)

@@ -39,6 +39,7 @@ import io
 import os
 import re
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -239,7 +240,7 @@ def _unit_for_step(step: float) -> str | None:
 # Text from this size on is parsed in chunks of CHUNK_ROWS rows (a long log's frame of every
 # field would be several times the arrays read from it: 1 GB for 2.4 M 6-joint rows).
 CHUNKED_BYTES = 64 * 2**20
-CHUNK_ROWS = 131072
+CHUNK_ROWS = 32768
 
 
 def _line_bound(path: str | io.BytesIO) -> int:
@@ -273,6 +274,7 @@ class _Columns:
         self.names = (pos_c, tau_c, vel_c)
         self.time_c, self.path, self.skipped = time_c, path, skipped
         self.rows = 0
+        self.converted = 0
         self.parts: list[tuple[np.ndarray | None, ...]] = []
         self.int_time: bool | None = None
         self.capacity: int | None = None
@@ -288,9 +290,17 @@ class _Columns:
         self.finish()
 
     def add(self, pd: Any, frame: Any, final: bool = True) -> None:
+        arrays = self.convert(pd, frame)
+        self.store(arrays, len(frame))
+        if final:
+            self.finish()
+
+    def convert(self, pd: Any, frame: Any) -> tuple[np.ndarray | None, ...]:
+        """The frame's (positions, torques, velocities, integer times, float times); counts
+        its rows (row numbers in messages are the log's)."""
         frame.columns = [str(c).strip() for c in frame.columns]
         numeric = {c for c in frame.columns if pd.api.types.is_numeric_dtype(frame[c])}
-        first_row = self.rows
+        first_row = self.converted
 
         def block(cols: list[str]) -> np.ndarray:
             if all(c in numeric for c in cols):  # the common case: one conversion, no loop
@@ -324,8 +334,10 @@ class _Columns:
                 if integer
                 else (None, block([self.time_c])[:, 0])
             )
-        arrays = (*part, *tail)
-        k = len(frame)
+        self.converted += len(frame)
+        return (*part, *tail)
+
+    def store(self, arrays: tuple[np.ndarray | None, ...], k: int) -> None:
         if self.capacity is not None and self.rows + k <= self.capacity:
             if self.filled is None:
                 self.filled = [
@@ -343,8 +355,6 @@ class _Columns:
                 self.filled, self.capacity = None, None
             self.parts.append(arrays)
         self.rows += k
-        if final:
-            self.finish()
 
     def finish(self) -> None:
         if self.filled is not None:
@@ -378,9 +388,155 @@ def read_csv_samples(
     """Read the columns the observer needs; returns the raw samples and the layout name.
 
     ``time_unit``: ``auto`` (recognised) or one of s, ms, us, ns (see the module docstring)."""
+    return csv_reader(path, joints, sample_time, want_velocity, columns, time_unit).read()
+
+
+@dataclass
+class CsvReader:
+    """A CSV log's layout, resolved from its header: :meth:`read` reads it whole,
+    :meth:`chunks` row chunk after row chunk (:mod:`.stream`, the block-wise path)."""
+
+    path: str
+    source: str | io.BytesIO
+    compressed: bool
+    options: dict[str, Any]
+    cmap: ColumnMap
+    pos_c: list[str]
+    tau_c: list[str]
+    vel_c: list[str]
+    has_vel: bool
+    time_c: str | None
+    skipped: int
+    sample_time: float | None
+    time_unit: str
+
+    def new_columns(self) -> _Columns:
+        vel = self.vel_c if self.has_vel else []
+        return _Columns(self.pos_c, self.tau_c, vel, self.time_c, self.path, self.skipped)
+
+    def read(self) -> tuple[RawSamples, str]:
+        import pandas as pd
+
+        path, source, compressed, options = self.path, self.source, self.compressed, self.options
+        if isinstance(source, io.BytesIO):
+            source.seek(0)
+        cols = self.new_columns()
+        pos_c, tau_c, vel_c, has_vel, time_c, skipped = (
+            self.pos_c,
+            self.tau_c,
+            self.vel_c,
+            self.has_vel,
+            self.time_c,
+            self.skipped,
+        )
+        try:
+            if _text_size(source, compressed) >= CHUNKED_BYTES:
+                # A long log: parsed in chunks of rows into its arrays (the frame of the whole
+                # text would be several times their size); the same numbers as one parse.
+                try:
+                    cols.chunked(pd, source, options)
+                except _MixedTime:  # an integer time column in some chunks only: one parse
+                    if isinstance(source, io.BytesIO):
+                        source.seek(0)
+                    cols = _Columns(pos_c, tau_c, vel_c if has_vel else [], time_c, path, skipped)
+                    cols.add(pd, pd.read_csv(source, low_memory=False, **options))
+            else:
+                # one dtype per column, no DtypeWarning on mixed chunks
+                cols.add(pd, pd.read_csv(source, low_memory=False, **options))
+        except (*GZIP_ERRORS, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise BadLog(f"{path}: not a readable CSV log ({first})") from err
+        assert cols.pos is not None and cols.tau is not None
+        t, t0, warnings, signals = self.times(cols.time_int, cols.time_float, cols.rows)
+        raw = RawSamples(
+            time=t,
+            t0=t0,
+            position=cols.pos,
+            torque=cols.tau,
+            velocity=cols.vel,
+            warnings=warnings,
+        )
+        raw.signals = signals
+        return raw, self.cmap.name
+
+    def chunks(self) -> Iterator[tuple[int, tuple[np.ndarray | None, ...]]]:
+        """(first row, (positions, torques, velocities or None, integer times or None, float
+        times or None)) of every chunk of CHUNK_ROWS rows, in order: the numbers
+        :meth:`read` gives (a chunk whose time column's kind differs from the others' raises
+        _MixedTime)."""
+        import pandas as pd
+
+        source = self.source
+        if isinstance(source, io.BytesIO):
+            source.seek(0)
+        cols = self.new_columns()
+        try:
+            with pd.read_csv(source, chunksize=CHUNK_ROWS, **self.options) as reader:
+                for chunk in reader:
+                    first = cols.converted
+                    yield first, cols.convert(pd, chunk)
+        except (*GZIP_ERRORS, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
+            text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise BadLog(f"{self.path}: not a readable CSV log ({text})") from err
+
+    def times(
+        self, time_int: np.ndarray | None, time_float: np.ndarray | None, rows: int
+    ) -> tuple[np.ndarray, float, list[str], dict[str, Any]]:
+        """Times (s after the first), the first time, the warnings and the signals of a log
+        whose time column was read as ``time_int`` or ``time_float`` (``rows`` rows)."""
+        path, time_c, cmap, sample_time = self.path, self.time_c, self.cmap, self.sample_time
+        time_unit, pos_c, tau_c, vel_c, has_vel = (
+            self.time_unit,
+            self.pos_c,
+            self.tau_c,
+            self.vel_c,
+            self.has_vel,
+        )
+        warnings: list[str] = []
+        unit_how = None
+        if time_c is not None:
+            t, t0, unit, unit_how = _time_column(
+                time_int, time_c, time_float, cmap, time_unit, sample_time, path
+            )
+            if unit_how == "a sample index":
+                warnings.append(
+                    f"column {time_c!r} counts samples (0, 1, 2, ...): samples taken as "
+                    f"{sample_time:g} s apart"
+                )
+            elif unit_how.startswith("steps of exactly 1"):
+                warnings.append(
+                    f"column {time_c!r} counts 0, 1, 2, ...: read as milliseconds (a 1 kHz log); "
+                    "if it counts samples at another rate, give --sample-time"
+                )
+        else:
+            assert sample_time is not None
+            t = np.arange(rows) * float(sample_time)
+            t0 = 0.0
+            unit = None
+            warnings.append(f"no time column: samples taken as {sample_time:g} s apart")
+        signals = {
+            "layout": cmap.name,
+            "time": time_c or "row number",
+            "time_unit": None if unit_how is None else f"{unit} ({unit_how})",
+            "position": f"columns {pos_c[0]} .. {pos_c[-1]}",
+            "torque": f"columns {tau_c[0]} .. {tau_c[-1]}",
+            "velocity": f"columns {vel_c[0]} .. {vel_c[-1]}" if has_vel else None,
+        }
+        return t, t0, warnings, signals
+
+
+def csv_reader(
+    path: str,
+    joints: tuple[str, ...],
+    sample_time: float | None = None,
+    want_velocity: bool = False,
+    columns: str | ColumnMap | None = None,
+    time_unit: str = "auto",
+) -> CsvReader:
+    """The layout of the CSV log at ``path`` for ``joints`` (BadLog, BadOptions when the
+    header does not give what the observer needs)."""
     if time_unit not in TIME_UNITS:
         raise BadOptions(f"--time-unit must be one of {', '.join(TIME_UNITS)}, not {time_unit!r}")
-    import pandas as pd
 
     try:
         source = csv_source(path)
@@ -449,58 +605,21 @@ def read_csv_samples(
         skiprows=skipped,  # blank and # comment lines before the header
         encoding="utf-8-sig",
     )
-    cols = _Columns(pos_c, tau_c, vel_c if has_vel else [], time_c, path, skipped)
-    try:
-        if _text_size(source, compressed) >= CHUNKED_BYTES:
-            # A long log: parsed in chunks of rows into its arrays (the frame of the whole
-            # text would be several times their size); the same numbers as one parse.
-            try:
-                cols.chunked(pd, source, options)
-            except _MixedTime:  # an integer time column in some chunks only: one parse
-                if isinstance(source, io.BytesIO):
-                    source.seek(0)
-                cols = _Columns(pos_c, tau_c, vel_c if has_vel else [], time_c, path, skipped)
-                cols.add(pd, pd.read_csv(source, low_memory=False, **options))
-        else:
-            # one dtype per column, no DtypeWarning on mixed chunks
-            cols.add(pd, pd.read_csv(source, low_memory=False, **options))
-    except (*GZIP_ERRORS, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise BadLog(f"{path}: not a readable CSV log ({first})") from err
-    pos, tau, vel, rows = cols.pos, cols.tau, cols.vel, cols.rows
-    assert pos is not None and tau is not None
-    warnings: list[str] = []
-    unit_how = None
-    if time_c is not None:
-        t, t0, unit, unit_how = _time_column(
-            cols.time_int, time_c, cols.time_float, cmap, time_unit, sample_time, path
-        )
-        if unit_how == "a sample index":
-            warnings.append(
-                f"column {time_c!r} counts samples (0, 1, 2, ...): samples taken as "
-                f"{sample_time:g} s apart"
-            )
-        elif unit_how.startswith("steps of exactly 1"):
-            warnings.append(
-                f"column {time_c!r} counts 0, 1, 2, ...: read as milliseconds (a 1 kHz log); "
-                "if it counts samples at another rate, give --sample-time"
-            )
-    else:
-        assert sample_time is not None
-        t = np.arange(rows) * float(sample_time)
-        t0 = 0.0
-        unit = None
-        warnings.append(f"no time column: samples taken as {sample_time:g} s apart")
-    raw = RawSamples(time=t, t0=t0, position=pos, torque=tau, velocity=vel, warnings=warnings)
-    raw.signals = {
-        "layout": cmap.name,
-        "time": time_c or "row number",
-        "time_unit": None if unit_how is None else f"{unit} ({unit_how})",
-        "position": f"columns {pos_c[0]} .. {pos_c[-1]}",
-        "torque": f"columns {tau_c[0]} .. {tau_c[-1]}",
-        "velocity": f"columns {vel_c[0]} .. {vel_c[-1]}" if has_vel else None,
-    }
-    return raw, cmap.name
+    return CsvReader(
+        path=path,
+        source=source,
+        compressed=compressed,
+        options=options,
+        cmap=cmap,
+        pos_c=pos_c,
+        tau_c=tau_c,
+        vel_c=vel_c,
+        has_vel=has_vel,
+        time_c=time_c,
+        skipped=skipped,
+        sample_time=sample_time,
+        time_unit=time_unit,
+    )
 
 
 def _time_column(

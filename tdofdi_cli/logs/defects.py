@@ -73,6 +73,11 @@ _VOTE_RELATIVE = 0.05
 _PATTERN_SHARE = 0.05
 
 
+class NeedsValues(Exception):
+    """:func:`condition` given stand-ins for the values (``stand_in``) reached a decision
+    that needs them (:mod:`.stream`)."""
+
+
 @dataclass
 class RawSamples:
     """Position samples as read, before any defect handling.
@@ -240,6 +245,7 @@ def _place(
     moving_step: float,
     warnings: list[str],
     path: str,
+    stand_in: bool = False,
 ) -> tuple[float, np.ndarray, str, bool, GridFit | None]:
     """Sample time and grid index of every row: (T, grid, placement, velocities unusable, fit)."""
     if sample_time is None:
@@ -270,6 +276,8 @@ def _place(
                 f"not a whole number of the controller period of {T * 1e3:.6g} ms it is read "
                 "with (--sample-time, or the thresholds)"
             )
+    if stand_in:  # the log's velocities would place the samples: they are not here
+        raise NeedsValues
     steps = np.maximum(np.rint(np.diff(t) / T), 1).astype(np.int64)
     placement, v_unusable = "timestamps", False
     if v is not None:
@@ -310,8 +318,12 @@ def condition(
     joints: tuple[str, ...],
     sample_time: float | None = None,
     want_velocity: bool = False,
+    stand_in: bool = False,
 ) -> JointLog:
-    """Handle the defects of ``raw`` (see the module docstring) and build the JointLog."""
+    """Handle the defects of ``raw`` (see the module docstring) and build the JointLog.
+
+    ``stand_in``: ``raw`` holds stand-ins for the values of a log that has velocities
+    (:mod:`.stream`); NeedsValues where they would place the samples."""
     warnings = list(raw.warnings)
     defects: dict[str, Any] = dict(raw.defects)
     t = np.asarray(raw.time, dtype=float)
@@ -395,17 +407,24 @@ def condition(
         )
 
     # 4-5. Sample time and grid placement (see the module docstring).
-    T, g, placement, v_unusable, fit = _place(t, q, v, sample_time, moving_step, warnings, path)
+    T, g, placement, v_unusable, fit = _place(
+        t, q, v, sample_time, moving_step, warnings, path, stand_in
+    )
     clean = clean_clock(t, T)
     # Known breaks (NaN rows, samples without command) and collisions.
     need = np.where(gap_after[:-1], 2, 1)
     steps = np.maximum(np.diff(g), need)
+    del need
     g = np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
+    fitted = fit is not None
+    # (temporaries freed as soon as they are used: a long log's time base is several
+    # log-sized arrays at once otherwise)
     if fit is not None:
         jitter = fit.residual - np.median(fit.residual)
     else:
         jitter = t - g * T
-        jitter = jitter - np.median(jitter)
+        jitter -= np.median(jitter)
+    del fit
     pattern, max_step = logging_pattern(steps)
 
     # 7. Report.
@@ -418,6 +437,7 @@ def condition(
         "max_abs_ms": _ms(np.max(np.abs(jitter))),
         "clean_clock": clean,
     }
+    del dt, jitter
     defects["jitter"] = jit
     defects["placement"] = placement
     defects["logging"] = {
@@ -449,7 +469,7 @@ def condition(
             f"{T * 1e3:.4g} ms (a sub-sampled logger, mean step {np.mean(steps):.3g} periods): "
             "the observer steps by each sample's own interval"
         )
-    if fit is not None:
+    if fitted:
         if not clean:
             warnings.append(
                 f"timestamp jitter: steps from {jit['step_min_ms']:.3g} ms to "

@@ -22,43 +22,84 @@ LIMITS = {"position": (1e4, "rad"), "torque": (1e7, "N m"), "velocity": (1e6, "r
 def screen(raw: RawSamples, path: str, joints: tuple[str, ...]) -> RawSamples:
     """Infinite or implausible position, torque and velocity fields of ``raw`` set to NaN, with
     a warning; BadLog when a joint has no finite plausible value in any row."""
-    found: list[str] = []
-    rows = np.zeros(len(raw.time), dtype=bool)
-    for name, (limit, unit) in LIMITS.items():
-        values = getattr(raw, name)
-        if values is None or values.size == 0:
-            continue
-        infinite = np.isinf(values)
-        huge = np.isfinite(values) & (np.abs(values) > limit)
-        bad = infinite | huge
-        if not bad.any():
-            continue
-        dead = bad.all(axis=0) & (values.shape[0] > 0)
-        if dead.any():
-            j = int(np.flatnonzero(dead)[0])
-            example = values[0, j]
-            raise BadLog(
-                f"{path}: the {name} of {joints[j]} is {example:.6g} {unit} in every row: not a "
-                f"plausible {name} (|value| below {limit:g} {unit} expected; wrong unit or column?)"
-            )
-        for label, mask in (("infinite", infinite), (f"beyond {limit:g} {unit}", huge)):
-            if mask.any():
-                r, j = (int(x[0]) for x in np.nonzero(mask))
-                found.append(
-                    f"{int(mask.any(axis=1).sum())} rows with an {label} {name} "
-                    f"(first: {joints[j]}, {values[r, j]:.6g} {unit})"
-                    if label == "infinite"
-                    else f"{int(mask.any(axis=1).sum())} rows with a {name} {label} "
-                    f"(first: {joints[j]}, {values[r, j]:.6g})"
-                )
-        rows |= bad.any(axis=1)
-        values[bad] = np.nan
-    if infinite_time := int(np.isinf(raw.time).sum()):
-        found.append(f"{infinite_time} rows with an infinite time")
-        raw.time[np.isinf(raw.time)] = np.nan
-    if found:
-        raw.warnings.append(
-            "implausible values: " + "; ".join(found) + " (treated as missing: rows dropped)"
-        )
-        raw.defects["implausible_rows"] = int(rows.sum())
+    tally = Tally()
+    tally.chunk(raw.time, {name: getattr(raw, name) for name in LIMITS})
+    tally.finish(raw, path, joints)
     return raw
+
+
+class Tally:
+    """:func:`screen` over a log read chunk after chunk: each chunk's fields marked missing
+    as they come, the warning and the refusal decided on the whole log (:meth:`finish`)."""
+
+    def __init__(self) -> None:
+        self.first: dict[tuple[str, str], tuple[int, float]] = {}  # (name, label): (j, value)
+        self.rows_with: dict[tuple[str, str], int] = {}
+        self.all_bad: dict[str, np.ndarray] = {}
+        self.first_row: dict[str, np.ndarray] = {}
+        self.bad_rows = 0
+        self.infinite_time = 0
+
+    def chunk(self, time: np.ndarray, values: dict[str, np.ndarray | None]) -> None:
+        """Mark the chunk's implausible fields (NaN, in place) and count them."""
+        rows = np.zeros(len(time), dtype=bool)
+        for name, (limit, _) in LIMITS.items():
+            v = values.get(name)
+            if v is None or v.size == 0:
+                continue
+            if name not in self.first_row:
+                self.first_row[name] = v[0].copy()
+            infinite = np.isinf(v)
+            huge = np.isfinite(v) & (np.abs(v) > limit)
+            bad = infinite | huge
+            dead = bad.all(axis=0)
+            self.all_bad[name] = dead if name not in self.all_bad else self.all_bad[name] & dead
+            if not bad.any():
+                continue
+            for label, mask in (("infinite", infinite), ("huge", huge)):
+                if mask.any():
+                    key = (name, label)
+                    if key not in self.first:
+                        r, j = (int(x[0]) for x in np.nonzero(mask))
+                        self.first[key] = (j, float(v[r, j]))
+                    self.rows_with[key] = self.rows_with.get(key, 0) + int(mask.any(axis=1).sum())
+            rows |= bad.any(axis=1)
+            v[bad] = np.nan
+        self.bad_rows += int(rows.sum())
+        inf_t = np.isinf(time)
+        if inf_t.any():
+            self.infinite_time += int(inf_t.sum())
+            time[inf_t] = np.nan
+
+    def finish(self, raw: RawSamples, path: str, joints: tuple[str, ...]) -> None:
+        """The refusal (a joint without any plausible value) or the warning, onto ``raw``."""
+        found: list[str] = []
+        for name, (limit, unit) in LIMITS.items():
+            dead = self.all_bad.get(name)
+            if dead is not None and dead.any():
+                j = int(np.flatnonzero(dead)[0])
+                example = self.first_row[name][j]
+                raise BadLog(
+                    f"{path}: the {name} of {joints[j]} is {example:.6g} {unit} in every row: "
+                    f"not a plausible {name} (|value| below {limit:g} {unit} expected; wrong "
+                    "unit or column?)"
+                )
+            for label in ("infinite", "huge"):
+                key = (name, label)
+                if key not in self.first:
+                    continue
+                j, value = self.first[key]
+                count = self.rows_with[key]
+                found.append(
+                    f"{count} rows with an infinite {name} (first: {joints[j]}, {value:.6g} {unit})"
+                    if label == "infinite"
+                    else f"{count} rows with a {name} beyond {limit:g} {unit} "
+                    f"(first: {joints[j]}, {value:.6g})"
+                )
+        if self.infinite_time:
+            found.append(f"{self.infinite_time} rows with an infinite time")
+        if found:
+            raw.warnings.append(
+                "implausible values: " + "; ".join(found) + " (treated as missing: rows dropped)"
+            )
+            raw.defects["implausible_rows"] = self.bad_rows

@@ -120,11 +120,18 @@ def fit_phase_grid(t_rel: np.ndarray, T0: float, fixed: bool = False) -> GridFit
         # T from s samples is good to about σ √12 / s^1.5: doubling the span keeps the
         # extrapolated grid within a few hundredths of a period; past 4096 samples faster.
         span = min(n, span * (2 if span < 4096 else 16))
-    k = np.rint((t_rel - phase) / T)
+    # in place, the same numbers: a long log's fit holds few log-sized arrays at once
+    k = t_rel - phase
+    k /= T
+    np.rint(k, out=k)
     shift = k[0]
-    grid = (k - shift).astype(np.int64)
+    k -= shift
+    grid = k.astype(np.int64)
+    del k
     phase += shift * T
-    return GridFit(T, phase, grid, t_rel - phase - grid * T)
+    residual = t_rel - phase
+    residual -= grid * T
+    return GridFit(T, phase, grid, residual)
 
 
 def stamp_resolution(t_rel: np.ndarray, probe: int = 20000) -> float:

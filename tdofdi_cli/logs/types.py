@@ -74,6 +74,13 @@ class JointLog:
         d = d[(d >= 1) & (d <= self.max_step)]
         return float(np.median(d)) * self.sample_time if d.size else self.sample_time
 
+    def first_change(self, j: int, k: int, stop: int) -> int | None:
+        """The first sample in [k, stop] whose reading of joint j differs from sample k's
+        (a frozen reading's end), or None."""
+        q = self.position[:, j]
+        moved = np.flatnonzero(q[k : stop + 1] != q[k])
+        return int(k + moved[0]) if moved.size else None
+
     def segments(self) -> list[tuple[int, int]]:
         """[start, stop) index ranges the observer runs through without a restart."""
         if self.samples == 0:

@@ -1,0 +1,347 @@
+"""A long CSV log read twice: once for its time base, then block by block.
+
+:func:`read_log` with ``stream=True`` (detection and residuals, :mod:`tdofdi_cli.blocks`)
+reads a CSV file of :data:`csvlog.CHUNKED_BYTES` or more this way:
+
+1. **Time base** (:func:`plan_csv`): the file is parsed chunk after chunk; each chunk's
+   implausible fields are marked (:class:`plausible.Tally`, the warning and refusal of
+   :func:`plausible.screen` decided on the whole log) and only the time column and, per row,
+   whether the row is usable are kept (16 bytes a row). Then :func:`defects.condition` runs on
+   the whole log with stand-ins for the values: the row's number as its only "position"
+   (NaN where the row is not usable), so that every log-wide decision (NaN rows, repeated
+   stamps, sample time, grid fit, jitter, logging pattern, skips, gaps, warnings, counts) is
+   the very computation of the whole-log path, and the stand-ins that remain are the rows
+   kept. What a stand-in cannot decide, :func:`plan_csv` refuses, and the log is read whole
+   instead (the same report, memory that grows with the log): out-of-order stamps (sorting
+   moves rows across the file), short runs of repeated positions (whether the arm moved
+   needs the readings), and a log whose stamps fit no grid and that has velocities (they
+   place the samples then).
+2. **Values** (:class:`StreamedLog`): the file is parsed again, chunk after chunk, and the kept
+   rows' positions, torques (and velocities) are handed out as blocks of rows
+   (:meth:`StreamedLog.rows`); detection's event windows are read into arrays of the log's
+   shape that hold those rows only (:meth:`StreamedLog.fill`).
+
+What stays per sample: the time and the grid index of each kept row (16 bytes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tdofdi_cli.logs.csvlog import CsvReader, _MixedTime
+from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, _faulty_joints
+from tdofdi_cli.logs.types import JointLog
+
+
+class Unstreamable(Exception):
+    """The log needs its values for a log-wide decision: read it whole."""
+
+
+@dataclass
+class StreamedLog(JointLog):
+    """A JointLog whose ``position``, ``torque`` (and ``velocity``) are arrays of the log's
+    shape that hold only the rows read into them (:meth:`fill`; np.zeros elsewhere: pages
+    never written take no memory); :meth:`rows` reads any rows from the file."""
+
+    reader: CsvReader | None = None
+    dropped: np.ndarray | None = None  # raw rows not kept (NaN rows, repeated stamps)
+    want_velocity: bool = False
+    _cursor: _Cursor | None = None
+
+    def rows(self, lo: int, hi: int) -> JointLog:
+        """Rows [lo, hi) as a plain JointLog (grid and time as in the whole log)."""
+        q, u, v = self.cursor().get(lo, hi)
+        return replace_rows(self, lo, hi, q, u, v)
+
+    def fill(self, lo: int, hi: int) -> None:
+        """Read rows [lo, hi) into ``position``, ``torque`` (and ``velocity``)."""
+        lo, hi = max(0, lo), min(self.samples, hi)
+        step = 65536
+        for a in range(lo, hi, step):
+            b = min(hi, a + step)
+            q, u, v = self.cursor().get(a, b)
+            self.position[a:b], self.torque[a:b] = q, u
+            if self.velocity is not None and v is not None:
+                self.velocity[a:b] = v
+
+    def first_change(self, j: int, k: int, stop: int) -> int | None:
+        """The first row in [k, stop] whose reading of joint j differs from row k's (read
+        from the file past the rows held)."""
+        ref = None
+        step = 65536
+        for a in range(k, min(stop + 1, self.samples), step):
+            b = min(stop + 1, self.samples, a + step)
+            q = self.cursor().get(a, b)[0][:, j]
+            if ref is None:
+                ref = q[0]
+            moved = np.flatnonzero(q != ref)
+            if moved.size:
+                return a + int(moved[0])
+        return None
+
+    def cursor(self) -> _Cursor:
+        if self._cursor is None:
+            self._cursor = _Cursor(self)
+        return self._cursor
+
+    def materialize(self) -> JointLog:
+        """The whole log in memory (a figure, calibration: what needs every row at once)."""
+        q, u, v = self.cursor().get(0, self.samples)
+        return replace_rows(self, 0, self.samples, q, u, v, keep_meta=True)
+
+
+def replace_rows(
+    log: JointLog,
+    lo: int,
+    hi: int,
+    q: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray | None,
+    keep_meta: bool = False,
+) -> JointLog:
+    """A plain JointLog of rows [lo, hi) of ``log`` with these values."""
+    return JointLog(
+        path=log.path,
+        format=log.format,
+        joints=log.joints,
+        time=log.time[lo:hi],
+        start_time=log.start_time,
+        position=q,
+        torque=u,
+        sample_time=log.sample_time,
+        grid=log.grid[lo:hi],
+        max_step=log.max_step,
+        velocity=v,
+        warnings=list(log.warnings) if keep_meta else [],
+        defects=dict(log.defects) if keep_meta else {},
+        signals=dict(log.signals) if keep_meta else {},
+    )
+
+
+class _Cursor:
+    """The kept rows of a streamed log, read in order from the file; a request for rows
+    before those held starts the file again."""
+
+    def __init__(self, log: StreamedLog) -> None:
+        self.log = log
+        self.chunks: list[tuple[int, np.ndarray, np.ndarray, np.ndarray | None]] = []
+        self.source: Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray | None]] | None = None
+        self.next_row = 0  # kept rows read so far
+
+    def _restart(self) -> None:
+        self.chunks, self.next_row = [], 0
+        self.source = _kept_chunks(self.log)
+
+    def get(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        if (
+            self.source is None
+            or (self.chunks and lo < self.chunks[0][0])
+            or (not self.chunks and lo < self.next_row)
+        ):
+            self._restart()
+        assert self.source is not None
+        while self.next_row < hi:
+            k0, q, u, v = next(self.source)
+            self.chunks.append((k0, q, u, v))
+            self.next_row = k0 + len(q)
+        # forget the chunks wholly before lo (requests come in order)
+        while self.chunks and self.chunks[0][0] + len(self.chunks[0][1]) <= lo:
+            self.chunks.pop(0)
+        parts = [c for c in self.chunks if c[0] < hi]
+        first = parts[0][0]
+        q = np.concatenate([c[1] for c in parts])[lo - first : hi - first]
+        u = np.concatenate([c[2] for c in parts])[lo - first : hi - first]
+        v = None
+        if parts[0][3] is not None:
+            v = np.concatenate([c[3] for c in parts])[lo - first : hi - first]
+        return q, u, v
+
+
+def _kept_chunks(
+    log: StreamedLog,
+) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray | None]]:
+    """(first kept row, positions, torques, velocities) of the kept rows, chunk by chunk."""
+    assert log.reader is not None and log.dropped is not None
+    kept = 0
+    for r0, arrays in log.reader.chunks():
+        q, u, v = arrays[0], arrays[1], arrays[2]
+        assert q is not None and u is not None
+        n = len(q)
+        a, b = np.searchsorted(log.dropped, [r0, r0 + n])
+        keep = np.ones(n, dtype=bool)
+        keep[log.dropped[a:b] - r0] = False
+        q, u = q[keep], u[keep]
+        v = v[keep] if (v is not None and log.want_velocity) else None
+        yield kept, q, u, v
+        kept += len(q)
+
+
+def plan_csv(
+    reader: CsvReader,
+    path: str,
+    joints: tuple[str, ...],
+    sample_time: float | None,
+    want_velocity: bool,
+) -> StreamedLog:
+    """The time base of a CSV log from one pass over its file (see the module docstring);
+    Unstreamable when it needs the values."""
+    from tdofdi_cli.logs.defects import condition
+    from tdofdi_cli.logs.plausible import Tally
+
+    n = len(joints)
+    tally = Tally()
+    ints: list[np.ndarray] = []
+    floats: list[np.ndarray] = []
+    usable: list[np.ndarray] = []
+    runs = _RepeatRuns(n)
+    has_vel = False
+    try:
+        for _, arrays in reader.chunks():
+            q, u, v, ti, tf = arrays
+            assert q is not None and u is not None
+            has_vel = v is not None
+            # the time column as the screen sees it: finite, or NaN where infinite
+            tt = tf if tf is not None else np.zeros(len(q))
+            tally.chunk(tt, {"position": q, "torque": u, "velocity": v})
+            ok = np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1) & np.isfinite(tt)
+            if want_velocity and v is not None:
+                ok &= np.isfinite(v).all(axis=1)
+            usable.append(ok)
+            runs.chunk(q[ok])
+            if ti is not None:
+                ints.append(ti)
+            if tf is not None:
+                floats.append(tf)
+    except _MixedTime as err:
+        raise Unstreamable("the time column is integer in some chunks only") from err
+    runs.finish()
+    rows = sum(len(x) for x in usable)
+    good = np.concatenate(usable) if usable else np.zeros(0, dtype=bool)
+    del usable
+    ti_all = np.concatenate(ints) if ints else None
+    tf_all = np.concatenate(floats) if floats else None
+    del ints, floats
+    t, t0, warnings, signals = reader.times(ti_all, tf_all, rows)
+    del ti_all, tf_all
+    tg = t[good]
+    if tg.size > 1 and bool(np.any(np.diff(tg) < 0)):
+        raise Unstreamable("out-of-order timestamps")
+    # A short run of repeated rows is dropped only where the arm moved, which needs the
+    # readings; a run of rows that repeat their stamp too is the stamps' business alone.
+    for a, b in runs.short:
+        if not np.all(tg[a:b] == tg[a - 1 : b - 1]):
+            raise Unstreamable("short runs of repeated positions")
+    del tg
+    stand_in = np.arange(rows, dtype=float)
+    stand_in[~good] = np.nan
+    raw = RawSamples(
+        time=t,
+        t0=t0,
+        position=stand_in[:, None],
+        torque=np.broadcast_to(np.zeros(1), (rows, 1)),
+        velocity=None,
+        warnings=warnings,
+    )
+    raw.signals = signals
+    tally.finish(raw, path, joints)
+    try:
+        plan = condition(raw, path, reader.cmap.name, joints, sample_time, False, stand_in=has_vel)
+    except NeedsValues as err:
+        raise Unstreamable("placed from its velocities") from err
+    del raw, stand_in, t, good
+    kept = plan.position[:, 0].astype(np.int64)
+    mask = np.ones(rows, dtype=bool)
+    mask[kept] = False
+    dropped = np.flatnonzero(mask)
+    del mask, kept
+    N = plan.samples
+    return StreamedLog(
+        path=plan.path,
+        format=plan.format,
+        joints=plan.joints,
+        time=plan.time,
+        start_time=plan.start_time,
+        position=np.zeros((N, n)),
+        torque=np.zeros((N, n)),
+        sample_time=plan.sample_time,
+        grid=plan.grid,
+        max_step=plan.max_step,
+        velocity=np.zeros((N, n)) if (want_velocity and has_vel) else None,
+        warnings=plan.warnings,
+        defects=plan.defects,
+        signals=plan.signals,
+        reader=reader,
+        dropped=dropped,
+        want_velocity=want_velocity,
+    )
+
+
+class _RepeatRuns:
+    """The short runs (at most MAX_REPEAT_RUN rows) of rows that repeat the row before (all
+    joints but the faulty ones read the same: ``defects._repeat_mask``'s rule), over a log's
+    usable rows chunk after chunk, as [start, stop) in usable-row numbers."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.last: np.ndarray | None = None
+        self.rows = 0  # usable rows seen
+        self.run_start: int | None = None  # the open run's first row
+        self.short: list[tuple[int, int]] = []
+
+    def chunk(self, q: np.ndarray) -> None:
+        if len(q) == 0:
+            return
+        full = q if self.last is None else np.vstack([self.last[None], q])
+        same = (full[1:] == full[:-1]).sum(axis=1) >= self.n - _faulty_joints(self.n)
+        if self.last is None:
+            same = np.concatenate([[False], same])
+        self.last = q[-1].copy()
+        base = self.rows
+        self.rows += len(q)
+        d = np.diff(np.concatenate([[0], same.astype(np.int8), [0]]))
+        starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+        if self.run_start is not None and not (same.size and same[0]):
+            self._close(self.run_start, base)  # the open run ended at the chunk's edge
+            self.run_start = None
+        for a, b in zip(starts, stops):
+            a_abs = base + int(a)
+            if a == 0 and self.run_start is not None:
+                a_abs = self.run_start  # the open run goes on
+            self.run_start = None
+            if b == len(same):
+                self.run_start = a_abs  # open at the chunk's end
+            else:
+                self._close(a_abs, base + int(b))
+
+    def _close(self, a: int, b: int) -> None:
+        if b - a <= MAX_REPEAT_RUN:
+            self.short.append((a, b))
+            if len(self.short) > 100000:
+                raise Unstreamable("many short runs of repeated positions")
+
+    def finish(self) -> None:
+        if self.run_start is not None:
+            self._close(self.run_start, self.rows)
+            self.run_start = None
+
+
+def read_streamed(
+    path: str,
+    joints: tuple[str, ...],
+    sample_time: float | None,
+    want_velocity: bool,
+    columns: Any,
+    time_unit: str,
+) -> StreamedLog | None:
+    """The streamed log of a long CSV file, or None when it must be read whole."""
+    from tdofdi_cli.logs.csvlog import csv_reader
+
+    reader = csv_reader(path, joints, sample_time, want_velocity, columns, time_unit)
+    try:
+        return plan_csv(reader, path, joints, sample_time, want_velocity)
+    except Unstreamable:
+        return None
