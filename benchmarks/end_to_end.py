@@ -16,8 +16,11 @@ Sections (``--only a,b``; all by default):
 - ``events``: ``tdofdi detect`` on the ``csv`` section's log with a recurring actuator fault
   (a 5 N m pulse of 0.2 s on joint 2 every 10 s: about 120 events) beside the same log
   healthy and ``pandas.read_csv``: what the events cost.
-- ``rss``: peak RSS of ``tdofdi detect`` on 6-joint CSV logs of 1x, 4x and 16x
-  ``--rss-samples`` samples (target: within 30 % of each other, under 600 MB).
+- ``rss``: peak RSS of ``tdofdi detect`` and of ``tdofdi residuals`` on 6-joint CSV logs of
+  1x, 4x and 16x ``--rss-samples`` samples (target: within 30 % of each other, under 600 MB),
+  each beside pandas.read_csv of the same file; the same for detect on the 4x log with a
+  recurring fault (about 240 events: the event windows). The files of 64 MB and more stream
+  (issue 15, item 2: ``tdofdi_cli.blocks``, ``logs/stream.py``).
 - ``dask``: ``tdofdi detect --scheduler ADDRESS`` over the ``jobs`` section's logs on a local
   Dask cluster (``distributed.LocalCluster``, one thread per worker) of 1 and 2 workers,
   beside ``--jobs 1`` and ``--jobs 2`` (needs ``pip install tdofdi[dask]``).
@@ -261,25 +264,43 @@ def main() -> None:
         if "rss" in only:
             base = args.rss_samples
             print(f"rss: peak RSS of tdofdi detect on 6-joint CSV logs, 1x/4x/16x {base} samples")
-            peaks = []
+            peaks, res_peaks = [], []
             for x in (1, 4, 16):
                 path = write(synthetic_log(model, base * x), d / f"rss{x}.csv")
                 t_ours, rss = peak_rss([*detect, str(path)], env=ENV)
+                out = d / f"rss{x}.res.csv"
+                t_res, rss_res = peak_rss(
+                    [*TDOFDI, "residuals", str(path), "-o", str(out)], env=ENV
+                )
+                out.unlink()
                 t_base, rss_base = peak_rss(
                     [sys.executable, "-c", f"import pandas; pandas.read_csv({str(path)!r})"]
                 )
                 peaks.append(rss)
+                res_peaks.append(rss_res)
                 print(
                     f"  {x:2d}x {base * x:9d} samples ({path.stat().st_size / 1e6:5.0f} MB): "
-                    f"detect {t_ours:6.2f} s, peak {rss:6.0f} MiB;  "
-                    f"pandas.read_csv {t_base:6.2f} s, peak {rss_base:6.0f} MiB"
+                    f"detect {t_ours:6.2f} s, peak {rss:6.0f} MiB;  residuals {t_res:6.2f} s, "
+                    f"peak {rss_res:6.0f} MiB;  pandas.read_csv {t_base:6.2f} s, peak "
+                    f"{rss_base:6.0f} MiB"
                 )
+                if x == 4:
+                    faulty = write(
+                        with_torque_pulses(synthetic_log(model, base * x), every=5.0),
+                        d / "rss-events.csv",
+                    )
+                    t_ev, rss_ev = peak_rss([*detect, str(faulty)], env=ENV)
+                    print(
+                        f"      with a recurring fault: detect {t_ev:6.2f} s, peak "
+                        f"{rss_ev:6.0f} MiB"
+                    )
+                    faulty.unlink()
                 path.unlink()
-            print(
-                f"  peak 4x / 1x {peaks[1] / peaks[0]:.2f}, 16x / 4x {peaks[2] / peaks[1]:.2f} "
-                "(target <= 1.3); largest peak "
-                f"{peaks[2] * 2**20 / 1e6:.0f} MB (target < 600)"
-            )
+            for what, p in (("detect", peaks), ("residuals", res_peaks)):
+                print(
+                    f"  {what}: peak 4x / 1x {p[1] / p[0]:.2f}, 16x / 4x {p[2] / p[1]:.2f} "
+                    f"(target <= 1.3); largest peak {p[2] * 2**20 / 1e6:.0f} MB (target < 600)"
+                )
         if "dask" in only:
             dask_section(detect, logs, k, rep)
 

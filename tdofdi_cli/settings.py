@@ -336,10 +336,10 @@ class Settings:
         coerce=_block_size,
         metavar="ROWS",
         what="a whole number of rows >= 8192",
-        help="Samples per block of the block-wise path: a log longer than this is observed "
-        "and detected block by block, with the observer's and the channels' state carried "
-        "across block edges, so that memory depends on the block, not on the log's length; "
-        "the results are those of the whole log. Rounded up to a multiple of 8192.",
+        help="Samples per block (detect, residuals): a log longer than this is observed and "
+        "detected block by block, with the observer's and the channels' state carried across "
+        "block edges, so that memory depends on the block, not on the log's length; the "
+        "results are those of the whole log. Rounded up to a multiple of 8192.",
     )
     sample_time: float | None = setting(
         None,
