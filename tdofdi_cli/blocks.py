@@ -17,16 +17,18 @@ blocks of rows [s, e), s a multiple of the block size:
   on the same numbers). Then each event's window, its rows plus :func:`event_margins` before
   and after (every row the isolation, the onset placement and the mode read), is computed
   again the same way, and :func:`tdofdi_cli.detect.report_events` runs on arrays that hold
-  those windows only (allocated with ``np.zeros``: pages never written take no memory).
+  those windows only (:func:`lazy_zeros`: pages never written take no memory).
   An event of any length, up to the log's end, keeps its alarms and its window.
 - **Residual export** (:func:`residual_pieces`): the same blocks, written one after the
   other (``tdofdi residuals``, ``detect --residuals-out``).
 
-What is held for the whole log: the conditioned log itself (:class:`JointLog`: positions,
-torques, grid and time, about 16 n + 16 bytes a sample), the rows that cross, and the event
-windows. The momentum observer (a recursive filter), ``--implementation reference`` (eq. 19
-sample by sample) and ``--plot`` (a figure of the whole log) take the whole-log path;
-the report is the same either way.
+What is held for the whole log: the time and grid index of every sample (16 bytes), the
+rows that cross and the event windows (about 0.4 MB an event at 1 kHz with 6 joints), when
+the log streams (a long CSV file, :mod:`tdofdi_cli.logs.stream`); otherwise the log itself
+(:class:`JointLog`: positions, torques, grid and time, 16 n + 16 bytes a sample) too. The
+momentum observer (a recursive filter), ``--implementation reference`` (eq. 19 sample by
+sample) and ``--plot`` (a figure of the whole log) take the whole-log path; the report is
+the same either way.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ from tdofdi_cli.channels import (
 )
 from tdofdi_cli.envelope import Envelope
 from tdofdi_cli.logs.stream import StreamedLog
-from tdofdi_cli.logs.types import JointLog
+from tdofdi_cli.logs.types import JointLog, lazy_zeros
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
 
@@ -126,7 +128,6 @@ class BlockPath:
         self.log_step = log.log_step
         self.history = history(config, log.sample_time, self.log_step)
         self.envelope: Envelope | None = None  # gathered while the blocks are computed
-        self.held = False  # a streamed log's rows read into its arrays (event windows)
 
     def compute(self, start: int, stop: int) -> Block:
         """Rows [start, stop), start a multiple of :data:`ANCHOR`, from rows [start - H,
@@ -135,8 +136,7 @@ class BlockPath:
         lo = max(0, start - self.history)
         n = self.model.n
         spare = (self.groups - 2) * n if self.groups >= 3 else 0
-        streamed = isinstance(self.log, StreamedLog) and not self.held
-        rows = self.log.rows(lo, stop) if isinstance(self.log, StreamedLog) and streamed else None
+        rows = self.log.rows(lo, stop) if isinstance(self.log, StreamedLog) else None
         part = rows_of(self.log, lo, stop) if rows is None else rows
         res = compute_residuals(
             part,
@@ -198,7 +198,6 @@ def detect_blocks(
     hits: list[np.ndarray] = []
     window = filter_length(log.log_step)
     path.envelope = Envelope(log.grid, log.sample_time, window, n)
-    path.held = False
     for blk in path.blocks():
         over, top = crossings(blk.stats, th.lower, th.upper)
         np.maximum(peak, top, out=peak)
@@ -215,31 +214,34 @@ def detect_blocks(
 
     # Arrays of the whole log's shape holding the event windows only.
     N = log.samples
-    values = np.zeros((N, width))
-    pred = np.zeros((N, n))
-    over_all = np.zeros((N, width), dtype=bool)
+    values = lazy_zeros((N, width))
+    pred = lazy_zeros((N, n))
+    over_all = lazy_zeros((N, width), dtype=bool)
     back, fwd = event_margins(path.config, log.sample_time, path.log_step)
     windows = _merged([(max(0, a - back), min(N, b + fwd + 1)) for a, b in events])
-    if isinstance(log, StreamedLog):  # the rows detection reads, from the file, in one pass
-        ranges = []
-        for lo, hi in windows:
-            ranges.append((max(0, lo - lo % ANCHOR - path.history), hi))
-            # the readings before the run that holds the window's start (a jump's reference)
+    if isinstance(log, StreamedLog):
+        # the readings before the run that holds a window's start (a jump's reference): first,
+        # in one pass (they may lie before earlier windows)
+        refs = []
+        for lo, _ in windows:
             run = _segment_start(log.grid, lo)
-            ranges.append((int(np.searchsorted(log.grid, log.grid[run] - 3 * PRE)), run))
-        for lo, hi in _merged([r for r in ranges if r[1] > r[0]]):
+            refs.append((int(np.searchsorted(log.grid, log.grid[run] - 3 * PRE)), run))
+        for lo, hi in _merged([r for r in refs if r[1] > r[0]]):
             log.fill(lo, hi)
-        path.held = True  # the windows' blocks from the rows now held
+    # Each window's blocks (computed from the anchor before it), written for its own rows
+    # only: the arrays hold the windows, whatever the blocks around them.
     for lo, hi in windows:
         for blk in path.blocks(lo, hi):
-            at = slice(blk.start, blk.stop)
-            values[at, : 2 * n] = blk.residuals.values
+            a, b = max(lo, blk.start), min(hi, blk.stop)
+            at, k = slice(a, b), slice(a - blk.start, b - blk.start)
+            values[at, : 2 * n] = blk.residuals.values[k]
             if groups >= 3:
-                values[at, 2 * n :] = blk.stats[:, 2 * n :]
+                values[at, 2 * n :] = blk.stats[k, 2 * n :]
             assert blk.residuals.prediction is not None
-            pred[at] = blk.residuals.prediction
-            over_all[at] = crossings(blk.stats, th.lower, th.upper)[0]
-    path.held = False
+            pred[at] = blk.residuals.prediction[k]
+            over_all[at] = crossings(blk.stats[k], th.lower, th.upper)[0]
+        if isinstance(log, StreamedLog):  # the window's readings and commands
+            log.fill(lo, hi)
     res = Residuals(
         joints=path.model.joints,
         time=log.time,

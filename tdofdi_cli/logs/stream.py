@@ -34,7 +34,7 @@ import numpy as np
 
 from tdofdi_cli.logs.csvlog import CsvReader, _MixedTime
 from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, _faulty_joints
-from tdofdi_cli.logs.types import JointLog
+from tdofdi_cli.logs.types import JointLog, lazy_zeros
 
 
 class Unstreamable(Exception):
@@ -44,8 +44,9 @@ class Unstreamable(Exception):
 @dataclass
 class StreamedLog(JointLog):
     """A JointLog whose ``position``, ``torque`` (and ``velocity``) are arrays of the log's
-    shape that hold only the rows read into them (:meth:`fill`; np.zeros elsewhere: pages
-    never written take no memory); :meth:`rows` reads any rows from the file."""
+    shape that hold only the rows read into them (:meth:`fill`; zeros elsewhere, in pages
+    that take no memory until written: :func:`lazy_zeros`); :meth:`rows` reads any rows
+    from the file."""
 
     reader: CsvReader | None = None
     dropped: np.ndarray | None = None  # raw rows not kept (NaN rows, repeated stamps)
@@ -122,6 +123,10 @@ def replace_rows(
     )
 
 
+# Rows a cursor keeps before the rows last asked for: an anchor and a block's history.
+RETAIN = 8192 + 4096
+
+
 class _Cursor:
     """The kept rows of a streamed log, read in order from the file; a request for rows
     before those held starts the file again."""
@@ -148,10 +153,12 @@ class _Cursor:
             k0, q, u, v = next(self.source)
             self.chunks.append((k0, q, u, v))
             self.next_row = k0 + len(q)
-        # forget the chunks wholly before lo (requests come in order)
-        while self.chunks and self.chunks[0][0] + len(self.chunks[0][1]) <= lo:
+        # forget the chunks wholly before lo less a block's history and an anchor (requests
+        # come in order; an event window's blocks start at the anchor before it)
+        keep_from = lo - RETAIN
+        while self.chunks and self.chunks[0][0] + len(self.chunks[0][1]) <= keep_from:
             self.chunks.pop(0)
-        parts = [c for c in self.chunks if c[0] < hi]
+        parts = [c for c in self.chunks if c[0] < hi and c[0] + len(c[1]) > lo]
         first = parts[0][0]
         q = np.concatenate([c[1] for c in parts])[lo - first : hi - first]
         u = np.concatenate([c[2] for c in parts])[lo - first : hi - first]
@@ -265,12 +272,12 @@ def plan_csv(
         joints=plan.joints,
         time=plan.time,
         start_time=plan.start_time,
-        position=np.zeros((N, n)),
-        torque=np.zeros((N, n)),
+        position=lazy_zeros((N, n)),
+        torque=lazy_zeros((N, n)),
         sample_time=plan.sample_time,
         grid=plan.grid,
         max_step=plan.max_step,
-        velocity=np.zeros((N, n)) if (want_velocity and has_vel) else None,
+        velocity=lazy_zeros((N, n)) if (want_velocity and has_vel) else None,
         warnings=plan.warnings,
         defects=plan.defects,
         signals=plan.signals,

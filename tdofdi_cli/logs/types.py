@@ -89,3 +89,15 @@ class JointLog:
         breaks = np.flatnonzero((d < 1) | (d > self.max_step)) + 1
         edges = np.concatenate([[0], breaks, [self.samples]])
         return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def lazy_zeros(shape: tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:
+    """An array of zeros whose pages take memory only once written: an anonymous memory map
+    (``np.zeros`` may take a log-sized block from the heap and clear it, which makes it
+    resident). Arrays of a log's shape that hold some rows only (:mod:`tdofdi_cli.blocks`)."""
+    import mmap
+
+    dt = np.dtype(dtype)
+    count = int(np.prod(shape))
+    buf = mmap.mmap(-1, max(count * dt.itemsize, 1))
+    return np.frombuffer(buf, dtype=dt, count=count).reshape(shape)
