@@ -39,6 +39,7 @@ import io
 import os
 import re
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -236,6 +237,146 @@ def _unit_for_step(step: float) -> str | None:
     return best
 
 
+# Text from this size on is parsed in chunks of CHUNK_ROWS rows (a long log's frame of every
+# field would be several times the arrays read from it: 1 GB for 2.4 M 6-joint rows).
+CHUNKED_BYTES = 64 * 2**20
+CHUNK_ROWS = 32768
+
+
+def _line_bound(path: str | io.BytesIO) -> int:
+    """Lines in a plain text file (newlines + 1): at least its rows."""
+    if isinstance(path, io.BytesIO):
+        return path.getvalue().count(b"\n") + 1
+    count = 1
+    with open(path, "rb") as fh:
+        while block := fh.read(16 * 2**20):
+            count += block.count(b"\n")
+    return count
+
+
+class _MixedTime(Exception):
+    """An integer time column in some chunks and not in others (a missing stamp makes a
+    chunk's column float): parsed again in one piece, as a shorter log would be."""
+
+
+class _Columns:
+    """The arrays a CSV log gives, filled from one frame or chunk after chunk."""
+
+    def __init__(
+        self,
+        pos_c: list[str],
+        tau_c: list[str],
+        vel_c: list[str],
+        time_c: str | None,
+        path: str,
+        skipped: int,
+    ) -> None:
+        self.names = (pos_c, tau_c, vel_c)
+        self.time_c, self.path, self.skipped = time_c, path, skipped
+        self.rows = 0
+        self.converted = 0
+        self.parts: list[tuple[np.ndarray | None, ...]] = []
+        self.int_time: bool | None = None
+        self.capacity: int | None = None
+        self.filled: list[np.ndarray | None] | None = None
+
+    def chunked(self, pd: Any, source: str | io.BytesIO, options: dict[str, Any]) -> None:
+        # A plain file's lines bound its rows: the arrays are made once and filled in place
+        # (pages past the rows read are never touched, so they take no memory).
+        self.capacity = _line_bound(source) if options["compression"] is None else None
+        with pd.read_csv(source, chunksize=CHUNK_ROWS, **options) as reader:
+            for chunk in reader:
+                self.add(pd, chunk, final=False)
+        self.finish()
+
+    def add(self, pd: Any, frame: Any, final: bool = True) -> None:
+        arrays = self.convert(pd, frame)
+        self.store(arrays, len(frame))
+        if final:
+            self.finish()
+
+    def convert(self, pd: Any, frame: Any) -> tuple[np.ndarray | None, ...]:
+        """The frame's (positions, torques, velocities, integer times, float times); counts
+        its rows (row numbers in messages are the log's)."""
+        frame.columns = [str(c).strip() for c in frame.columns]
+        numeric = {c for c in frame.columns if pd.api.types.is_numeric_dtype(frame[c])}
+        first_row = self.converted
+
+        def block(cols: list[str]) -> np.ndarray:
+            if all(c in numeric for c in cols):  # the common case: one conversion, no loop
+                return frame[cols].to_numpy(dtype=float)
+            out = np.empty((len(frame), len(cols)))
+            for i, c in enumerate(cols):
+                col = frame[c]
+                if not pd.api.types.is_numeric_dtype(col):
+                    conv = pd.to_numeric(col, errors="coerce")
+                    bad = conv.isna() & col.notna() & (col.astype(str).str.strip() != "")
+                    if bad.any():
+                        row = first_row + int(np.flatnonzero(bad.to_numpy())[0])
+                        raise BadLog(
+                            f"{self.path}: row {row + 2 + self.skipped}, column {c!r}: "
+                            f"{shown(col.iloc[row - first_row])} is not a number"
+                        )
+                    col = conv
+                out[:, i] = col.to_numpy(dtype=float)
+            return out
+
+        pos_c, tau_c, vel_c = self.names
+        part = [block(pos_c), block(tau_c), block(vel_c) if vel_c else None]
+        tail: tuple[Any, ...] = (None, None)
+        if self.time_c is not None:
+            integer = bool(pd.api.types.is_integer_dtype(frame[self.time_c]))
+            if self.int_time is not None and integer != self.int_time:
+                raise _MixedTime
+            self.int_time = integer
+            tail = (
+                (frame[self.time_c].to_numpy(dtype=np.int64), None)
+                if integer
+                else (None, block([self.time_c])[:, 0])
+            )
+        self.converted += len(frame)
+        return (*part, *tail)
+
+    def store(self, arrays: tuple[np.ndarray | None, ...], k: int) -> None:
+        if self.capacity is not None and self.rows + k <= self.capacity:
+            if self.filled is None:
+                self.filled = [
+                    None if a is None else np.empty((self.capacity, *a.shape[1:]), a.dtype)
+                    for a in arrays
+                ]
+            for dst, a in zip(self.filled, arrays):
+                if (dst is None) != (a is None):
+                    raise _MixedTime
+                if dst is not None and a is not None:
+                    dst[self.rows : self.rows + k] = a
+        else:
+            if self.filled is not None:  # more rows than lines: never, but stay correct
+                self.parts.append(tuple(None if f is None else f[: self.rows] for f in self.filled))
+                self.filled, self.capacity = None, None
+            self.parts.append(arrays)
+        self.rows += k
+
+    def finish(self) -> None:
+        if self.filled is not None:
+            self.parts = [tuple(None if f is None else f[: self.rows] for f in self.filled)]
+            self.filled = None
+
+        def joined(i: int) -> np.ndarray | None:
+            got = [p[i] for p in self.parts]
+            if not got or got[0] is None:
+                return None
+            out = got[0] if len(got) == 1 else np.concatenate(got)  # type: ignore[arg-type]
+            self.parts = [(*p[:i], None, *p[i + 1 :]) for p in self.parts]  # freed as joined
+            return out
+
+        self.pos, self.tau, self.vel = joined(0), joined(1), joined(2)
+        self.time_int, self.time_float = joined(3), joined(4)
+        n = len(self.names[0])
+        if self.pos is None:  # no rows at all
+            self.pos, self.tau = np.empty((0, n)), np.empty((0, len(self.names[1])))
+        self.parts = []
+
+
 def read_csv_samples(
     path: str,
     joints: tuple[str, ...],
@@ -247,9 +388,155 @@ def read_csv_samples(
     """Read the columns the observer needs; returns the raw samples and the layout name.
 
     ``time_unit``: ``auto`` (recognised) or one of s, ms, us, ns (see the module docstring)."""
+    return csv_reader(path, joints, sample_time, want_velocity, columns, time_unit).read()
+
+
+@dataclass
+class CsvReader:
+    """A CSV log's layout, resolved from its header: :meth:`read` reads it whole,
+    :meth:`chunks` row chunk after row chunk (:mod:`.stream`, the block-wise path)."""
+
+    path: str
+    source: str | io.BytesIO
+    compressed: bool
+    options: dict[str, Any]
+    cmap: ColumnMap
+    pos_c: list[str]
+    tau_c: list[str]
+    vel_c: list[str]
+    has_vel: bool
+    time_c: str | None
+    skipped: int
+    sample_time: float | None
+    time_unit: str
+
+    def new_columns(self) -> _Columns:
+        vel = self.vel_c if self.has_vel else []
+        return _Columns(self.pos_c, self.tau_c, vel, self.time_c, self.path, self.skipped)
+
+    def read(self) -> tuple[RawSamples, str]:
+        import pandas as pd
+
+        path, source, compressed, options = self.path, self.source, self.compressed, self.options
+        if isinstance(source, io.BytesIO):
+            source.seek(0)
+        cols = self.new_columns()
+        pos_c, tau_c, vel_c, has_vel, time_c, skipped = (
+            self.pos_c,
+            self.tau_c,
+            self.vel_c,
+            self.has_vel,
+            self.time_c,
+            self.skipped,
+        )
+        try:
+            if _text_size(source, compressed) >= CHUNKED_BYTES:
+                # A long log: parsed in chunks of rows into its arrays (the frame of the whole
+                # text would be several times their size); the same numbers as one parse.
+                try:
+                    cols.chunked(pd, source, options)
+                except _MixedTime:  # an integer time column in some chunks only: one parse
+                    if isinstance(source, io.BytesIO):
+                        source.seek(0)
+                    cols = _Columns(pos_c, tau_c, vel_c if has_vel else [], time_c, path, skipped)
+                    cols.add(pd, pd.read_csv(source, low_memory=False, **options))
+            else:
+                # one dtype per column, no DtypeWarning on mixed chunks
+                cols.add(pd, pd.read_csv(source, low_memory=False, **options))
+        except (*GZIP_ERRORS, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise BadLog(f"{path}: not a readable CSV log ({first})") from err
+        assert cols.pos is not None and cols.tau is not None
+        t, t0, warnings, signals = self.times(cols.time_int, cols.time_float, cols.rows)
+        raw = RawSamples(
+            time=t,
+            t0=t0,
+            position=cols.pos,
+            torque=cols.tau,
+            velocity=cols.vel,
+            warnings=warnings,
+        )
+        raw.signals = signals
+        return raw, self.cmap.name
+
+    def chunks(self) -> Iterator[tuple[int, tuple[np.ndarray | None, ...]]]:
+        """(first row, (positions, torques, velocities or None, integer times or None, float
+        times or None)) of every chunk of CHUNK_ROWS rows, in order: the numbers
+        :meth:`read` gives (a chunk whose time column's kind differs from the others' raises
+        _MixedTime)."""
+        import pandas as pd
+
+        source = self.source
+        if isinstance(source, io.BytesIO):
+            source.seek(0)
+        cols = self.new_columns()
+        try:
+            with pd.read_csv(source, chunksize=CHUNK_ROWS, **self.options) as reader:
+                for chunk in reader:
+                    first = cols.converted
+                    yield first, cols.convert(pd, chunk)
+        except (*GZIP_ERRORS, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
+            text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise BadLog(f"{self.path}: not a readable CSV log ({text})") from err
+
+    def times(
+        self, time_int: np.ndarray | None, time_float: np.ndarray | None, rows: int
+    ) -> tuple[np.ndarray, float, list[str], dict[str, Any]]:
+        """Times (s after the first), the first time, the warnings and the signals of a log
+        whose time column was read as ``time_int`` or ``time_float`` (``rows`` rows)."""
+        path, time_c, cmap, sample_time = self.path, self.time_c, self.cmap, self.sample_time
+        time_unit, pos_c, tau_c, vel_c, has_vel = (
+            self.time_unit,
+            self.pos_c,
+            self.tau_c,
+            self.vel_c,
+            self.has_vel,
+        )
+        warnings: list[str] = []
+        unit_how = None
+        if time_c is not None:
+            t, t0, unit, unit_how = _time_column(
+                time_int, time_c, time_float, cmap, time_unit, sample_time, path
+            )
+            if unit_how == "a sample index":
+                warnings.append(
+                    f"column {time_c!r} counts samples (0, 1, 2, ...): samples taken as "
+                    f"{sample_time:g} s apart"
+                )
+            elif unit_how.startswith("steps of exactly 1"):
+                warnings.append(
+                    f"column {time_c!r} counts 0, 1, 2, ...: read as milliseconds (a 1 kHz log); "
+                    "if it counts samples at another rate, give --sample-time"
+                )
+        else:
+            assert sample_time is not None
+            t = np.arange(rows) * float(sample_time)
+            t0 = 0.0
+            unit = None
+            warnings.append(f"no time column: samples taken as {sample_time:g} s apart")
+        signals = {
+            "layout": cmap.name,
+            "time": time_c or "row number",
+            "time_unit": None if unit_how is None else f"{unit} ({unit_how})",
+            "position": f"columns {pos_c[0]} .. {pos_c[-1]}",
+            "torque": f"columns {tau_c[0]} .. {tau_c[-1]}",
+            "velocity": f"columns {vel_c[0]} .. {vel_c[-1]}" if has_vel else None,
+        }
+        return t, t0, warnings, signals
+
+
+def csv_reader(
+    path: str,
+    joints: tuple[str, ...],
+    sample_time: float | None = None,
+    want_velocity: bool = False,
+    columns: str | ColumnMap | None = None,
+    time_unit: str = "auto",
+) -> CsvReader:
+    """The layout of the CSV log at ``path`` for ``joints`` (BadLog, BadOptions when the
+    header does not give what the observer needs)."""
     if time_unit not in TIME_UNITS:
         raise BadOptions(f"--time-unit must be one of {', '.join(TIME_UNITS)}, not {time_unit!r}")
-    import pandas as pd
 
     try:
         source = csv_source(path)
@@ -307,86 +594,36 @@ def read_csv_samples(
     # usecols costs pandas' C parser a third more time but halves its peak memory: parse every
     # column when all are wanted and the text is small (1-hour 7-joint log: 0.9 vs 1.8 GB).
     whole = have <= wanted_set and _text_size(source, compressed) < _WHOLE_PARSE_BYTES
-    try:
-        frame = pd.read_csv(
-            source,
-            sep=delim,
-            compression="gzip" if compressed else None,
-            # Header names are matched stripped (``time, pos.j1`` works) without the cost of
-            # skipinitialspace on every field; the number parser skips leading blanks itself.
-            usecols=None if whole else (lambda c: c.strip() in wanted_set),
-            index_col=False,  # a trailing delimiter never makes the first column an index
-            engine="c",
-            skiprows=skipped,  # blank and # comment lines before the header
-            encoding="utf-8-sig",
-            low_memory=False,  # one dtype per column, no DtypeWarning on mixed chunks
-        )
-    except (*GZIP_ERRORS, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise BadLog(f"{path}: not a readable CSV log ({first})") from err
-    frame.columns = [str(c).strip() for c in frame.columns]
-
-    numeric = {c for c in frame.columns if pd.api.types.is_numeric_dtype(frame[c])}
-
-    def block(cols: list[str]) -> np.ndarray:
-        if all(c in numeric for c in cols):  # the common case: one conversion, no loop
-            return frame[cols].to_numpy(dtype=float)
-        out = np.empty((len(frame), len(cols)))
-        for i, c in enumerate(cols):
-            col = frame[c]
-            if not pd.api.types.is_numeric_dtype(col):
-                conv = pd.to_numeric(col, errors="coerce")
-                bad = conv.isna() & col.notna() & (col.astype(str).str.strip() != "")
-                if bad.any():
-                    row = int(np.flatnonzero(bad.to_numpy())[0])
-                    raise BadLog(
-                        f"{path}: row {row + 2 + skipped}, column {c!r}: {shown(col.iloc[row])} "
-                        "is not a number"
-                    )
-                col = conv
-            out[:, i] = col.to_numpy(dtype=float)
-        return out
-
-    pos = block(pos_c)
-    tau = block(tau_c)
-    vel = block(vel_c) if has_vel else None
-    warnings: list[str] = []
-    unit_how = None
-    if time_c is not None:
-        as_float = None if pd.api.types.is_integer_dtype(frame[time_c]) else block([time_c])[:, 0]
-        t, t0, unit, unit_how = _time_column(
-            frame, time_c, as_float, cmap, time_unit, sample_time, path
-        )
-        if unit_how == "a sample index":
-            warnings.append(
-                f"column {time_c!r} counts samples (0, 1, 2, ...): samples taken as "
-                f"{sample_time:g} s apart"
-            )
-        elif unit_how.startswith("steps of exactly 1"):
-            warnings.append(
-                f"column {time_c!r} counts 0, 1, 2, ...: read as milliseconds (a 1 kHz log); "
-                "if it counts samples at another rate, give --sample-time"
-            )
-    else:
-        assert sample_time is not None
-        t = np.arange(len(frame)) * float(sample_time)
-        t0 = 0.0
-        unit = None
-        warnings.append(f"no time column: samples taken as {sample_time:g} s apart")
-    raw = RawSamples(time=t, t0=t0, position=pos, torque=tau, velocity=vel, warnings=warnings)
-    raw.signals = {
-        "layout": cmap.name,
-        "time": time_c or "row number",
-        "time_unit": None if unit_how is None else f"{unit} ({unit_how})",
-        "position": f"columns {pos_c[0]} .. {pos_c[-1]}",
-        "torque": f"columns {tau_c[0]} .. {tau_c[-1]}",
-        "velocity": f"columns {vel_c[0]} .. {vel_c[-1]}" if has_vel else None,
-    }
-    return raw, cmap.name
+    options: dict[str, Any] = dict(
+        sep=delim,
+        compression="gzip" if compressed else None,
+        # Header names are matched stripped (``time, pos.j1`` works) without the cost of
+        # skipinitialspace on every field; the number parser skips leading blanks itself.
+        usecols=None if whole else (lambda c: c.strip() in wanted_set),
+        index_col=False,  # a trailing delimiter never makes the first column an index
+        engine="c",
+        skiprows=skipped,  # blank and # comment lines before the header
+        encoding="utf-8-sig",
+    )
+    return CsvReader(
+        path=path,
+        source=source,
+        compressed=compressed,
+        options=options,
+        cmap=cmap,
+        pos_c=pos_c,
+        tau_c=tau_c,
+        vel_c=vel_c,
+        has_vel=has_vel,
+        time_c=time_c,
+        skipped=skipped,
+        sample_time=sample_time,
+        time_unit=time_unit,
+    )
 
 
 def _time_column(
-    frame: Any,
+    ints: np.ndarray | None,
     col: str,
     as_float: np.ndarray | None,
     cmap: ColumnMap,
@@ -395,7 +632,7 @@ def _time_column(
     path: str,
 ) -> tuple[np.ndarray, float, str | None, str]:
     """Times (s after the first), the first time (s), the unit and how it was decided.
-    ``as_float``: the column as numbers, or None for an integer column (read as int64)."""
+    ``as_float``: the column as numbers, or None for an integer column (``ints``, int64)."""
     named = cmap.time_unit
     if option != "auto":
         if named is not None and named != option:
@@ -405,7 +642,8 @@ def _time_column(
         named = option
     base: float
     if as_float is None:
-        raw_i = frame[col].to_numpy(dtype=np.int64)
+        assert ints is not None
+        raw_i = ints
         base = int(raw_i.min()) if raw_i.size else 0
         values = (raw_i - base).astype(float)  # exact differences of epoch integers
         whole = True

@@ -74,6 +74,13 @@ class JointLog:
         d = d[(d >= 1) & (d <= self.max_step)]
         return float(np.median(d)) * self.sample_time if d.size else self.sample_time
 
+    def first_change(self, j: int, k: int, stop: int) -> int | None:
+        """The first sample in [k, stop] whose reading of joint j differs from sample k's
+        (a frozen reading's end), or None."""
+        q = self.position[:, j]
+        moved = np.flatnonzero(q[k : stop + 1] != q[k])
+        return int(k + moved[0]) if moved.size else None
+
     def segments(self) -> list[tuple[int, int]]:
         """[start, stop) index ranges the observer runs through without a restart."""
         if self.samples == 0:
@@ -82,3 +89,15 @@ class JointLog:
         breaks = np.flatnonzero((d < 1) | (d > self.max_step)) + 1
         edges = np.concatenate([[0], breaks, [self.samples]])
         return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def lazy_zeros(shape: tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:
+    """An array of zeros whose pages take memory only once written: an anonymous memory map
+    (``np.zeros`` may take a log-sized block from the heap and clear it, which makes it
+    resident). Arrays of a log's shape that hold some rows only (:mod:`tdofdi_cli.blocks`)."""
+    import mmap
+
+    dt = np.dtype(dtype)
+    count = int(np.prod(shape))
+    buf = mmap.mmap(-1, max(count * dt.itemsize, 1))
+    return np.frombuffer(buf, dtype=dt, count=count).reshape(shape)
