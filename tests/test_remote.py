@@ -6,10 +6,13 @@ the like, which the project does not install, so they are not tested here.)"""
 
 from __future__ import annotations
 
+import gc
 import json
+import tempfile
 from pathlib import Path
 
 import fsspec
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -101,3 +104,43 @@ def test_an_unreadable_url_is_one_line_and_exit_2(store, url, says):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"tdofdi: error: {url}: {says}")
     assert "Traceback" not in result.output
+
+
+def test_a_long_csv_log_named_by_url_is_read_block_by_block(tmp_path, monkeypatch):
+    """A long CSV log is read twice, for its time base and then block by block
+    (:mod:`tdofdi_cli.logs.stream`): from a URL, its local copy lives until the log is done
+    with, and the report is the local file's."""
+    import tdofdi_cli.logs.csvlog as csvlog
+    from tdofdi_cli.logs import read_log
+    from tdofdi_cli.logs.stream import StreamedLog
+    from tdofdi_cli.model import NominalModel
+
+    from .test_blocks import EDGE, kinematic_log
+
+    monkeypatch.setattr(csvlog, "CHUNKED_BYTES", 0)  # every CSV file is "long"
+    monkeypatch.setattr(csvlog, "CHUNK_ROWS", 5000)
+    model = NominalModel.load()
+    healthy = write_csv(tmp_path / "healthy.csv", kinematic_log(model, np.arange(20000), seed=11))
+    th = tmp_path / "th.json"
+    assert run("-q", "calibrate", str(healthy), "-o", str(th)).exit_code == 0
+    log = kinematic_log(model, np.arange(3 * EDGE + 500), seed=3)
+    log.torque[EDGE + 7 :, 1] += 12.0  # an actuator fault in the second block, to the end
+    long = write_csv(tmp_path / "long.csv", log)
+    fsspec.filesystem("memory").pipe("/fleet/long.csv", long.read_bytes())
+    url = "memory://fleet/long.csv"
+    streamed = read_log(url, model.joints, stream=True)
+    assert isinstance(streamed, StreamedLog) and streamed.path == url
+    assert np.array_equal(streamed.rows(EDGE, EDGE + 10).torque, log.torque[EDGE : EDGE + 10])
+    del streamed
+    settings = tmp_path / "tdofdi.toml"
+    settings.write_text(f"block_size = {EDGE}\n")
+    got = {}
+    for name in (str(long), url):
+        result = run("detect", "--config", str(settings), "--thresholds", str(th), name)
+        assert result.exit_code == 1, result.stderr
+        got[name] = json.loads(result.stdout.replace(name, "LOG"))
+    assert got[str(long)] == got[url]
+    first = got[url]["faults"][0]
+    assert (first["joint"], first["type"]) == ("joint2", "actuator")
+    gc.collect()
+    assert not list(Path(tempfile.gettempdir()).glob("tdofdi-url-*"))  # the copies are gone

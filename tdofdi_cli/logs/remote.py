@@ -9,9 +9,10 @@ accepted; each needs its own implementation installed (s3fs for ``s3://``, gcsfs
 The object is copied, block by block, to a temporary file next to the other temporary files
 and read from there by the same readers as a local file (memory stays that of a local read:
 MCAP and bag readers need random access, which an object store gives only at a request per
-read), then deleted. The log keeps its URL as its name, in reports, warnings and errors.
-A ROS 2 bag folder cannot be named by a URL: copy the folder, or name its ``.mcap`` or
-``.db3`` file.
+read), then deleted: at once, or for a long CSV log read block by block
+(:mod:`tdofdi_cli.logs.stream`) when the log is done with. The log keeps its URL as its
+name, in reports, warnings and errors. A ROS 2 bag folder cannot be named by a URL: copy the
+folder, or name its ``.mcap`` or ``.db3`` file.
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+import weakref
+from collections.abc import Callable
 from dataclasses import fields, is_dataclass, replace
 from typing import Any, TypeVar
 
@@ -47,9 +48,8 @@ def _suffix(url: str) -> str:
     return name[dot:] if dot > 0 else ""
 
 
-@contextmanager
-def local_copy(url: str) -> Iterator[str]:
-    """The path of a temporary local copy of the object at ``url``, deleted on exit.
+def local_copy(url: str) -> str:
+    """The path of a new temporary local copy of the object at ``url``; the caller deletes it.
 
     Errors are one-line :class:`BadLog` messages that name the URL: fsspec missing, a
     protocol with no implementation installed, no such object, no access."""
@@ -72,12 +72,17 @@ def local_copy(url: str) -> Iterator[str]:
             raise BadLog(f"{url}: cannot read this URL ({_first_line(err)})") from None
         except OSError as err:
             raise BadLog(f"{url}: cannot read ({err.strerror or _first_line(err)})") from None
-        yield tmp
-    finally:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
+    except BaseException:
+        _unlink(tmp)
+        raise
+    return tmp
+
+
+def _unlink(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
 
 
 def url_aware(reader: Callable[..., R]) -> Callable[..., R]:
@@ -89,15 +94,27 @@ def url_aware(reader: Callable[..., R]) -> Callable[..., R]:
     def read(path: str, *args: Any, **kwargs: Any) -> R:
         if not is_url(path):
             return reader(path, *args, **kwargs)
-        with local_copy(path) as tmp:
-            try:
-                out = reader(tmp, *args, **kwargs)
-            except BadLog as err:
-                raise BadLog(renamed(str(err), tmp, path)) from None
-        if is_dataclass(out) and not isinstance(out, type):
-            changed = {f.name: renamed(getattr(out, f.name), tmp, path) for f in fields(out)}
-            return replace(out, **changed)
-        return renamed(out, tmp, path)
+        tmp = local_copy(path)
+        try:
+            out = reader(tmp, *args, **kwargs)
+        except BadLog as err:
+            _unlink(tmp)
+            raise BadLog(renamed(str(err), tmp, path)) from None
+        except BaseException:
+            _unlink(tmp)
+            raise
+        if not (is_dataclass(out) and not isinstance(out, type)):
+            _unlink(tmp)
+            return renamed(out, tmp, path)
+        changed = {f.name: renamed(getattr(out, f.name), tmp, path) for f in fields(out)}
+        new = replace(out, **changed)
+        if getattr(out, "reader", None) is not None:
+            # A streamed log reads its values from the copy later, block by block
+            # (:class:`~tdofdi_cli.logs.stream.StreamedLog`): the copy lives as long as it.
+            weakref.finalize(new, _unlink, tmp)
+        else:
+            _unlink(tmp)
+        return new
 
     return read
 
