@@ -13,13 +13,16 @@ F_c Δv / v_ε, not 2 F_c).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 
 # v_ε, rad/s: the velocity over which the Coulomb term changes sign.
 FRICTION_VELOCITY = 0.01
 
 
-def smooth_sign(v: np.ndarray, velocity: float = FRICTION_VELOCITY) -> np.ndarray:
+def smooth_sign(v: np.ndarray, velocity: float | np.ndarray = FRICTION_VELOCITY) -> np.ndarray:
     """tanh(v / v_ε): the sign of v, smoothed over ``velocity`` rad/s."""
     return np.tanh(np.asarray(v, dtype=float) / velocity)
 
@@ -28,8 +31,163 @@ def joint_friction(
     v: np.ndarray,
     viscous: np.ndarray,
     coulomb: np.ndarray,
-    velocity: float = FRICTION_VELOCITY,
+    velocity: float | np.ndarray = FRICTION_VELOCITY,
 ) -> np.ndarray:
-    """τ_f(v) = B v + F_c tanh(v / v_ε), N m; ``v`` (n,) or (N, n), coefficients (n,)."""
+    """τ_f(v) = B v + F_c tanh(v / v_ε), N m; ``v`` (n,) or (N, n), coefficients (and v_ε,
+    one or one per joint) (n,)."""
     v = np.asarray(v, dtype=float)
     return viscous * v + coulomb * smooth_sign(v, velocity)
+
+
+# -- identification from fault-free logs (``--friction fit``) ------------------------------------
+# Candidate v_ε (rad/s) of the fitted law: the plant's smoothing, and wider ones for logs whose
+# velocity quantum (encoder step / log step) makes tanh(v / 0.01) flicker at rest.
+FIT_VELOCITIES = (0.01, 0.02, 0.05, 0.1)
+# A joint's Coulomb term is identified only where it moved both ways: at least this many
+# samples faster than FIT_MOVING rad/s in each direction (else the sign term is a constant,
+# which the time-delayed estimate (21) absorbs anyway, and cannot be told from an offset).
+FIT_MIN_SAMPLES = 20
+FIT_MOVING = 0.05
+
+
+@dataclass(frozen=True)
+class FrictionFit:
+    """Joint friction identified from fault-free logs, per joint (log order): viscous B
+    (N m s/rad), Coulomb F_c (N m), the smoothing v_ε (rad/s) of τ_f = B v + F_c tanh(v/v_ε);
+    ``identified``: whether the logs allowed the fit (else no friction on that joint);
+    ``rms_before``/``rms_after``: RMS of the demeaned torque prediction error e over the
+    calibration logs without friction in n̂ and with the fitted friction (N m)."""
+
+    viscous: tuple[float, ...]
+    coulomb: tuple[float, ...]
+    velocity: tuple[float, ...]
+    identified: tuple[bool, ...]
+    rms_before: tuple[float, ...] = ()
+    rms_after: tuple[float, ...] = ()
+
+    def to_dict(self) -> dict[str, list[float] | list[bool]]:
+        return {
+            "viscous": list(self.viscous),
+            "coulomb": list(self.coulomb),
+            "velocity": list(self.velocity),
+            "identified": list(self.identified),
+            "rms_before": list(self.rms_before),
+            "rms_after": list(self.rms_after),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FrictionFit:
+        n = len(data["viscous"])
+        return cls(
+            viscous=tuple(float(x) for x in data["viscous"]),
+            coulomb=tuple(float(x) for x in data["coulomb"]),
+            velocity=tuple(float(x) for x in data.get("velocity", [FRICTION_VELOCITY] * n)),
+            identified=tuple(bool(x) for x in data.get("identified", [True] * n)),
+            rms_before=tuple(float(x) for x in data.get("rms_before", [])),
+            rms_after=tuple(float(x) for x in data.get("rms_after", [])),
+        )
+
+    def coefficients(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(B, F_c, v_ε), (n,) each."""
+        return (
+            np.asarray(self.viscous, dtype=float),
+            np.asarray(self.coulomb, dtype=float),
+            np.asarray(self.velocity, dtype=float),
+        )
+
+
+def _nonnegative_lstsq(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
+    """min ||X c - y||² over c >= 0 for two columns: the unconstrained solution if it is
+    non-negative, else the best of the one-column fits clipped at zero. (c, squared error)."""
+    best: tuple[np.ndarray, float] | None = None
+    G = X.T @ X
+    b = X.T @ y
+    yy = float(y @ y)
+
+    def sse(c: np.ndarray) -> float:
+        return yy - 2.0 * float(c @ b) + float(c @ G @ c)
+
+    try:
+        c = np.linalg.solve(G, b)
+        if np.all(c >= 0):
+            return c, sse(c)
+    except np.linalg.LinAlgError:
+        pass
+    for i in range(2):
+        c = np.zeros(2)
+        if G[i, i] > 0:
+            c[i] = max(0.0, b[i] / G[i, i])
+        s = sse(c)
+        if best is None or s < best[1]:
+            best = (c, s)
+    assert best is not None
+    return best
+
+
+def _demeaned_rms(parts: list[np.ndarray]) -> float:
+    """RMS of the parts, each less its own mean."""
+    return float(np.sqrt(np.mean(np.concatenate([x - x.mean() for x in parts]) ** 2)))
+
+
+def identify_friction(
+    velocities: list[np.ndarray],
+    errors: list[np.ndarray],
+    viscous: np.ndarray,
+    coulomb: np.ndarray,
+) -> FrictionFit:
+    """B, F_c and v_ε per joint by least squares, B, F_c >= 0 (:class:`FrictionFit`).
+
+    ``velocities``: per log, (N, n), the velocity n̂ is evaluated at for each row's torque
+    prediction error (v(k-1) in eq. 21); ``errors``: per log, (N, n), that prediction error
+    e = T⁻¹ M̂ η̂_d,v with no friction in n̂, N m. Friction in n̂ adds τ̂_f(v) to e, so the fit
+    minimises Σ (e + B v + F_c tanh(v/v_ε) - c_log)² with a constant c_log per log (the
+    time-delayed estimate removes any constant: only the changes of e matter), v_ε from
+    :data:`FIT_VELOCITIES` (the least squared error). A joint that did not move both ways
+    (:data:`FIT_MIN_SAMPLES` samples beyond :data:`FIT_MOVING` rad/s each way) keeps
+    ``viscous`` and ``coulomb`` (``--friction fit`` gives zeros) and v_ε =
+    :data:`FRICTION_VELOCITY`."""
+    n = len(viscous)
+    B = np.asarray(viscous, dtype=float).copy()
+    Fc = np.asarray(coulomb, dtype=float).copy()
+    eps = np.full(n, FRICTION_VELOCITY)
+    ok = np.zeros(n, dtype=bool)
+    before, after = np.zeros(n), np.zeros(n)
+    for j in range(n):
+        vs, ys = [], []
+        for v, e in zip(velocities, errors):
+            rows = np.isfinite(v[:, j]) & np.isfinite(e[:, j])
+            if rows.sum() >= 2:
+                vs.append(v[rows, j])
+                ys.append(-e[rows, j])
+        if not vs:
+            continue
+        y = np.concatenate([x - x.mean() for x in ys])
+        before[j] = _demeaned_rms(ys)
+        vall = np.concatenate(vs)
+        moved = min((vall > FIT_MOVING).sum(), (vall < -FIT_MOVING).sum())
+        if moved < FIT_MIN_SAMPLES:
+            after[j] = _demeaned_rms([y - joint_friction(v, B[j], Fc[j]) for v, y in zip(vs, ys)])
+            continue
+        best: tuple[float, np.ndarray, float] | None = None
+        for ve in FIT_VELOCITIES:
+            X = np.concatenate(
+                [
+                    np.column_stack([vj - vj.mean(), s - s.mean()])
+                    for vj, s in ((vj, smooth_sign(vj, ve)) for vj in vs)
+                ]
+            )
+            c, s = _nonnegative_lstsq(X, y)
+            if best is None or s < best[2]:
+                best = (ve, c, s)
+        assert best is not None
+        eps[j], (B[j], Fc[j]) = best[0], best[1]
+        ok[j] = True
+        after[j] = float(np.sqrt(max(best[2], 0.0) / len(y)))
+    return FrictionFit(
+        viscous=tuple(float(x) for x in B),
+        coulomb=tuple(float(x) for x in Fc),
+        velocity=tuple(float(x) for x in eps),
+        identified=tuple(bool(x) for x in ok),
+        rms_before=tuple(float(x) for x in before),
+        rms_after=tuple(float(x) for x in after),
+    )

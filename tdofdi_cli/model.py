@@ -9,9 +9,12 @@ observer needs:
 - ``friction``: the URDF's joint friction τ_f(v) = B v + F_c tanh(v / v_ε)
   (``<dynamics damping friction>``, :mod:`tdofdi_cli.friction`, the simulator's definition).
 
-n̂ is the sum of the terms ``dynamics`` selects and, with ``friction="urdf"``, τ_f: the paper's
-n(q, q̇) includes the viscous F q̇ (eq. 1), real joints have Coulomb friction too; with
-``friction="none"`` (the paper's experiment) the paper's δ collects it. The batch evaluation
+n̂ is the sum of the terms ``dynamics`` selects and, with ``friction="urdf"`` or ``"fit"``,
+τ_f: the paper's n(q, q̇) includes the viscous F q̇ (eq. 1), real joints have Coulomb friction
+too; with ``friction="none"`` (the paper's experiment) the paper's δ collects it. With "fit"
+B, F_c and v_ε are the ones calibration identified from fault-free logs
+(:func:`tdofdi_cli.friction.identify_friction`, :meth:`NominalModel.with_friction`), zero for
+joints the logs did not identify and before any calibration. The batch evaluation
 (:meth:`NominalModel.batch_terms`) runs Pinocchio's ``rneaInParallel`` over a whole log, with
 no per-sample Python loop.
 """
@@ -33,7 +36,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from tdofdi_cli.errors import BadModel
-from tdofdi_cli.friction import FRICTION_VELOCITY, joint_friction, smooth_sign
+from tdofdi_cli.friction import FRICTION_VELOCITY, FrictionFit, joint_friction, smooth_sign
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +45,7 @@ if TYPE_CHECKING:
 
 Dynamics = Literal["gravity", "full", "none"]
 Inertia = Literal["diagonal", "full"]
-Friction = Literal["none", "urdf"]
+Friction = Literal["none", "urdf", "fit"]
 
 # Samples per rneaInParallel call: bounds the memory of the batch path (about 40 MB a chunk
 # for a 7-joint arm) while keeping the per-call overhead negligible.
@@ -223,6 +226,9 @@ class NominalModel:
         nle = pin.nonLinearEffects(self.model, self._data, self.configuration(q), self._to_model(v))
         return self._to_log(np.array(nle))
 
+    # Identified friction (``--friction fit``, :meth:`with_friction`); None: none identified.
+    friction_fit: FrictionFit | None = None
+
     @cached_property
     def friction_coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """Viscous B (N m s/rad) and Coulomb F_c (N m) per joint, log order: the URDF's
@@ -231,13 +237,43 @@ class NominalModel:
         coulomb = self._to_log(np.asarray(self.model.friction, dtype=float))
         return viscous, coulomb
 
-    def friction(self, v: np.ndarray, sign_velocity: np.ndarray | None = None) -> np.ndarray:
+    def with_friction(self, fit: FrictionFit | None) -> NominalModel:
+        """This model with the joint friction calibration identified (used with
+        ``friction="fit"``; None: none identified, n̂ then has no friction); the rigid-body
+        model and its pools are shared, not copied."""
+        import copy
+
+        if fit is not None and len(fit.viscous) != self.n:
+            raise BadModel(f"friction for {len(fit.viscous)} joints, the model has {self.n}")
+        other = copy.copy(self)
+        other.friction_fit = fit
+        return other
+
+    def has_friction(self, friction: Friction) -> bool:
+        """Whether n̂ holds a friction term for this ``friction`` setting: "urdf" always (zero
+        where the URDF has none), "fit" once friction was identified."""
+        return friction == "urdf" or (friction == "fit" and self.friction_fit is not None)
+
+    def friction(
+        self,
+        v: np.ndarray,
+        sign_velocity: np.ndarray | None = None,
+        source: Friction = "urdf",
+    ) -> np.ndarray:
         """τ_f(v) = B v + F_c tanh(v_s / v_ε), (n,) or (N, n) like ``v``, N m; v_s, the
-        velocity the Coulomb term's sign is read from, is ``sign_velocity`` (default v)."""
-        viscous, coulomb = self.friction_coefficients
+        velocity the Coulomb term's sign is read from, is ``sign_velocity`` (default v).
+        ``source`` "urdf": the URDF's B and F_c, v_ε = :data:`FRICTION_VELOCITY`; "fit": the
+        identified B, F_c and v_ε (:attr:`friction_fit`; zero when none was identified)."""
+        eps: float | np.ndarray = FRICTION_VELOCITY
+        if source == "fit":
+            if self.friction_fit is None:
+                return np.zeros(np.shape(v))
+            viscous, coulomb, eps = self.friction_fit.coefficients()
+        else:
+            viscous, coulomb = self.friction_coefficients
         if sign_velocity is None:
-            return joint_friction(v, viscous, coulomb, FRICTION_VELOCITY)
-        return viscous * np.asarray(v, dtype=float) + coulomb * smooth_sign(sign_velocity)
+            return joint_friction(v, viscous, coulomb, eps)
+        return viscous * np.asarray(v, dtype=float) + coulomb * smooth_sign(sign_velocity, eps)
 
     def bias(
         self, q: np.ndarray, v: np.ndarray, dynamics: Dynamics, friction: Friction = "none"
@@ -250,8 +286,8 @@ class NominalModel:
             out = self.nonlinear(q, v)
         else:
             out = np.zeros(self.n)
-        if friction == "urdf":
-            out = out + self.friction(v)
+        if self.has_friction(friction):
+            out = out + self.friction(v, source=friction)
         return out
 
     # -- batch terms -------------------------------------------------------------------------
@@ -315,9 +351,9 @@ class NominalModel:
         back to the n + 1 rnea passes.
         """
         terms = self._batch_rigid_terms(q, v, dynamics, inertia)
-        if friction == "urdf":
+        if self.has_friction(friction):
             assert v is not None
-            terms.bias[...] += self.friction(v)
+            terms.bias[...] += self.friction(v, source=friction)
         return terms
 
     def _batch_rigid_terms(
@@ -427,8 +463,8 @@ class NominalModel:
 
         q = np.asarray(q, dtype=float)
         N, n = q.shape
-        if friction == "urdf":
-            u = np.asarray(u, dtype=float) - self.friction(v)
+        if self.has_friction(friction):
+            u = np.asarray(u, dtype=float) - self.friction(v, source=friction)
         pool = self._free_pool if dynamics == "none" else self._pool
         out = np.empty((N, n))
         for s in range(0, N, _CHUNK):

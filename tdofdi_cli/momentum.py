@@ -156,7 +156,9 @@ def friction_torque(model: NominalModel, v: np.ndarray, friction: str) -> np.nda
     """τ̂_f(v), N m, like ``v``, or None for ``friction`` "none": the URDF's viscous plus
     Coulomb friction with a smooth sign (``NominalModel.friction``, the simulator's plant's
     definition)."""
-    return None if friction == "none" else model.friction(v)
+    if not model.has_friction(friction):  # type: ignore[arg-type]
+        return None
+    return model.friction(v, source=friction)  # type: ignore[arg-type]
 
 
 def momentum_terms(

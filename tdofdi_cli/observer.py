@@ -72,8 +72,10 @@ Method = Literal["batch", "reference"]
 @dataclass(frozen=True)
 class ObserverConfig:
     """Observer settings; ``k1``/``k2`` hold one gain or one per joint, 0 < k < 2;
-    ``friction``: "urdf" adds the URDF's joint friction to n̂, "none" (the paper's) leaves it
-    to δ. Defaults and checks are the settings table's (``tdofdi_cli.settings``)."""
+    ``friction``: "urdf" adds the URDF's joint friction to n̂, "fit" the friction
+    calibration identified (the model's :attr:`NominalModel.friction_fit`; none before
+    calibration), "none" (the paper's) leaves it to δ. Defaults and checks are the settings
+    table's (``tdofdi_cli.settings``)."""
 
     dynamics: Dynamics = default("dynamics")
     inertia: Inertia = default("inertia")
@@ -377,7 +379,7 @@ def reference_segment(
     k1, k2 = config.gains(n)
     F = np.concatenate([1.0 - k1, 1.0 - k2])  # eq. (24), diagonal
     diag = config.inertia == "diagonal"
-    friction = config.friction == "urdf"
+    friction = model.has_friction(config.friction)
 
     def inertia(qk: np.ndarray) -> np.ndarray:
         M = model.inertia(qk)
@@ -388,7 +390,7 @@ def reference_segment(
         read from the measured velocity vk (see :func:`reference_segment`)."""
         n_hat = model.bias(xq, xv, config.dynamics)
         if friction:
-            n_hat += model.friction(xv, sign_velocity=vk)
+            n_hat += model.friction(xv, sign_velocity=vk, source=config.friction)
         acc = np.linalg.solve(inertia(xq), uk - n_hat)
         return np.concatenate([xq + h * xv, xv + h * acc])
 

@@ -163,6 +163,9 @@ class Analysis:
         self.model = model or NominalModel.load(
             robot=settings.robot, urdf=settings.urdf, joints=settings.joints
         )
+        if thresholds is not None and settings.friction == "fit":
+            # the friction calibration identified (detect, plot, residuals with thresholds)
+            self.model = self.model.with_friction(thresholds.friction_fit)
         log.info("model %s, joints %s", self.model.name, ", ".join(self.model.joints))
         self.config.gains(self.model.n)  # gain vectors of the right length, before any log
         self._mismatch: str | None = None
@@ -253,6 +256,12 @@ class Analysis:
                 on_log(run)
             runs.append(run)
         s = self.settings
+        if s.friction == "fit":  # identify, then the runs' residuals with it
+            from tdofdi_cli.frictionfit import fit_friction
+
+            fit = fit_friction([r.log for r in runs], self.model, self.config)
+            self.model = self.model.with_friction(fit)
+            runs = [replace(r, residuals=self.residuals(r.log, detection=True)) for r in runs]
         resolution = (
             None if s.encoder_resolution is None else np.full(self.model.n, s.encoder_resolution)
         )

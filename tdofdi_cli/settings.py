@@ -308,10 +308,12 @@ class Settings:
     friction: str = setting(
         "none",
         scope=OBSERVER,
-        choices=("none", "urdf"),
-        help="Joint friction in n̂: none (the paper's: friction is left to the disturbance δ) "
-        "or urdf (the URDF's <dynamics damping friction>: viscous plus Coulomb with a smooth "
-        "sign).",
+        choices=("none", "urdf", "fit"),
+        help="Joint friction in n̂: none (the paper's: friction is left to the disturbance δ), "
+        "urdf (the URDF's <dynamics damping friction>: viscous plus Coulomb with a smooth "
+        "sign) or fit (the same law, its coefficients identified by calibrate from the "
+        "fault-free logs, none for joints that did not move both ways; detect, plot and "
+        "residuals --thresholds take them from the thresholds; none before calibration).",
     )
     implementation: str = setting(
         "batch",

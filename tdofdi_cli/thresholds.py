@@ -70,6 +70,7 @@ from tdofdi_cli.channels import (
 )
 from tdofdi_cli.envelope import log_envelope, merge
 from tdofdi_cli.errors import BadOptions, BadThresholds, ThresholdsMismatch
+from tdofdi_cli.friction import FrictionFit
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.momentum import MomentumConfig
@@ -110,6 +111,17 @@ class Thresholds:
     @property
     def sample_time(self) -> float:
         return float(self.config["sample_time"])
+
+    @property
+    def friction_fit(self) -> FrictionFit | None:
+        """The joint friction calibration identified (``--friction fit``), or None."""
+        data = self.config.get("observer", {}).get("friction_fit")
+        if data is None:
+            return None
+        try:
+            return FrictionFit.from_dict(data)
+        except (KeyError, TypeError, ValueError) as err:
+            raise BadThresholds(f"thresholds: damaged friction_fit ({err})") from err
 
     def normalised(self, values: np.ndarray) -> np.ndarray:
         """Residuals over their bound (:func:`tdofdi_cli.channels.normalised`)."""
@@ -197,6 +209,8 @@ def configuration(
         "observer": {"observer": config.observer, **config.describe()},
         "detector": {"filter_samples": filter_samples},
     }
+    if config.friction == "fit" and model.friction_fit is not None:
+        out["observer"]["friction_fit"] = model.friction_fit.to_dict()
     if logging is not None:
         out["logging"] = logging
     return out
@@ -247,6 +261,21 @@ def check_match(
     for key, value in want["observer"].items():
         if key in obs and _norm(obs[key]) != _norm(value):
             diffs.append(f"{key} {_show(value)} (thresholds) vs {_show(obs[key])}")
+    if config.friction == "fit" and want["observer"].get("friction") == "fit":
+        fit = want["observer"].get("friction_fit")
+        mine_fit = model.friction_fit
+        if fit is None or mine_fit is None:
+            diffs.append(
+                "friction fit: no identified friction "
+                + ("in the thresholds" if fit is None else "in the model")
+            )
+        else:
+            for key in ("viscous", "coulomb", "velocity"):
+                if _norm(fit.get(key)) != _norm(getattr(mine_fit, key)):
+                    diffs.append(
+                        f"friction fit {key} {_show(fit.get(key))} (thresholds) vs "
+                        f"{_show(getattr(mine_fit, key))}"
+                    )
     if sample_time is not None:
         m0 = want.get("detector", {}).get("filter_samples")
         m1 = filter_length(sample_time if log_step is None else log_step)

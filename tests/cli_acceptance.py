@@ -387,7 +387,8 @@ def paper_rule(thresholds: Path, path: Path, *options: str) -> tuple[str, str, f
 
     th = json.loads(thresholds.read_text())
     opts = [o for o in options]
-    result = tdofdi("residuals", str(path), *opts)
+    # the thresholds' observer (and, with --friction fit, the friction they identified)
+    result = tdofdi("residuals", str(path), "--thresholds", str(thresholds), *opts)
     assert result.exit_code == 0, result.stderr
     frame = pd.read_csv(io.StringIO(result.stdout))
     names = [c for c in frame.columns if c.startswith(("r_pos.", "r_tau."))]

@@ -26,9 +26,17 @@ from tdofdi_cli.cli.options import (
     help="Residual file to write: MCAP for a .mcap name (residuals as JSON channels, as "
     "detect --residuals-out writes), CSV otherwise (default: CSV on stdout).",
 )
+@click.option(
+    "--thresholds",
+    "thresholds_path",
+    default=None,
+    metavar="FILE",
+    help="Thresholds from tdofdi calibrate: the residuals of their model and observer "
+    "settings, as detect computes them (with --friction fit, the friction they identified).",
+)
 @all_observer_options
 @verbosity_options
-def command(log: str, output: str | None, **kwargs: Any) -> None:
+def command(log: str, output: str | None, thresholds_path: str | None, **kwargs: Any) -> None:
     """Compute the residuals of LOG (a path, or - for a CSV log on stdin).
 
     Writes CSV: time, then r_pos.<joint> (rad) and r_tau.<joint> (N m) for every joint in
@@ -36,10 +44,16 @@ def command(log: str, output: str | None, **kwargs: Any) -> None:
     """
     from tdofdi_cli.export import export_format, write_residuals_csv, write_residuals_mcap
     from tdofdi_cli.pipeline import Analysis
+    from tdofdi_cli.thresholds import check_match, load_thresholds
 
     settings = pop_settings(kwargs)
-    refuse_overwriting_inputs({"-o": output}, settings, [log])
-    analysis = Analysis(settings)
+    refuse_overwriting_inputs(
+        {"-o": output}, settings, [log], ("the thresholds file", thresholds_path)
+    )
+    th = load_thresholds(thresholds_path) if thresholds_path is not None else None
+    analysis = Analysis(settings, thresholds=th)
+    if th is not None:  # options that differ from the thresholds' are refused, as by detect
+        check_match(th, analysis.model, analysis.config, None)
     jlog = analysis.read(log)
     for w in jlog.warnings:
         warn(f"{log}: {w}")

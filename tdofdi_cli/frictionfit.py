@@ -1,0 +1,62 @@
+"""Joint friction identified from fault-free logs, for ``--friction fit``.
+
+The nominal model of a real robot often has no friction (a URDF without ``<dynamics>``) while
+the joints have identified Coulomb friction of tens of N m. Left to the paper's disturbance δ,
+each velocity reversal is a real step of 2 F_c in the torque prediction error e (eq. 21's
+η̂_d, in N m: T⁻¹ M̂ η̂_d,v), which sets the bounds of the windowed channels, and a torque that
+starts the arm moving (a push at rest) is half hidden by the friction it meets. The paper's
+n(q, q̇) includes the viscous F q̇ (eq. 1); this adds the Coulomb term with the smooth sign of
+:mod:`tdofdi_cli.friction` and identifies both from the calibration logs themselves.
+
+n̂ enters e linearly (e(k) = T⁻¹ M̂ [v(k) - v(k-1)] - u(k-1) + n̂(z(k-1)), eq. 21 with
+measured-state evaluation), so e with friction τ̂_f in n̂ is e without it plus τ̂_f(v(k-1)).
+Two passes of the observer give, row by row and exactly as the observer sees them (variable
+steps, gaps, logged or differenced velocities): e without friction, and the velocity n̂ is
+evaluated at (a pass with B = 1, F_c = 0 less the first). The fit itself is
+:func:`tdofdi_cli.friction.identify_friction`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from tdofdi_cli.channels import prediction_error
+from tdofdi_cli.friction import FRICTION_VELOCITY, FrictionFit, identify_friction
+from tdofdi_cli.logs.types import JointLog
+from tdofdi_cli.model import NominalModel
+from tdofdi_cli.momentum import MomentumConfig
+from tdofdi_cli.observer import ObserverConfig, compute_residuals
+
+
+def _fixed(n: int, viscous: float, coulomb: float) -> FrictionFit:
+    return FrictionFit(
+        viscous=(viscous,) * n,
+        coulomb=(coulomb,) * n,
+        velocity=(FRICTION_VELOCITY,) * n,
+        identified=(False,) * n,
+    )
+
+
+def fit_friction(
+    logs: list[JointLog], model: NominalModel, config: ObserverConfig | MomentumConfig
+) -> FrictionFit:
+    """B, F_c and v_ε per joint from fault-free ``logs`` (see the module docstring); joints
+    that did not move both ways get none (zero). ``config``: the observer the
+    thresholds are for (the momentum observer's friction is the same physics: the fit runs on
+    the time-delayed prediction error with the same velocity source)."""
+    if isinstance(config, MomentumConfig):
+        td = ObserverConfig(velocity=config.velocity, friction="fit")
+    else:
+        td = replace(config, friction="fit", delay_compensation=True)
+    n = model.n
+    zero = model.with_friction(None)
+    unit = model.with_friction(_fixed(n, 1.0, 0.0))
+    velocities, errors = [], []
+    for log in logs:
+        e0 = prediction_error(compute_residuals(log, zero, td, prediction=True))
+        e1 = prediction_error(compute_residuals(log, unit, td, prediction=True))
+        velocities.append(e1 - e0)  # B v(k-1) with B = 1
+        errors.append(e0)
+    return identify_friction(velocities, errors, np.zeros(n), np.zeros(n))
