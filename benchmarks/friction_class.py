@@ -55,6 +55,8 @@ class Plant:
         from tdofdi_cli.simulate import SimConfig, simulate
         from tdofdi_cli.writers import write_log
 
+        if path.exists():  # --keep DIR: the logs of an earlier run with the same arguments
+            return path
         if self.model is None:
             self.model = NominalModel.load(robot="ur5e")
         cfg = SimConfig(

@@ -306,7 +306,7 @@ class Settings:
         "velocities.",
     )
     friction: str = setting(
-        "none",
+        "fit",
         scope=OBSERVER,
         choices=("none", "urdf", "fit"),
         help="Joint friction in n̂: none (the paper's: friction is left to the disturbance δ), "

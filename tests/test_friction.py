@@ -1,5 +1,6 @@
-"""Friction in n̂ (``ObserverConfig.friction="urdf"``): one definition with the simulator's plant,
-both observer paths, recorded in the thresholds, and what it does to the healthy residual.
+"""Friction in n̂ (``ObserverConfig.friction="urdf"``, and ``"fit"``, identified by calibration:
+tests/test_friction_fit.py): one definition with the simulator's plant, both observer paths,
+recorded in the thresholds, and what it does to the healthy residual.
 
 The simulator's true plant has the URDF's viscous and Coulomb friction (and a payload the
 nominal model does not know); the paper's observer leaves friction to δ. Figures measured on
@@ -61,13 +62,12 @@ def test_friction_coefficients_follow_the_logs_joint_order() -> None:
 
 
 def test_friction_setting_is_checked_and_recorded(model: NominalModel) -> None:
-    with pytest.raises(BadOptions, match="--friction: must be one of none, urdf"):
+    with pytest.raises(BadOptions, match="--friction: must be one of none, urdf, fit"):
         ObserverConfig(friction="coulomb")  # type: ignore[arg-type]
-    assert ObserverConfig().describe()["friction"] == "none"  # the paper's
+    assert ObserverConfig().describe()["friction"] == "fit"  # identified by calibration
     cfg = ObserverConfig(friction="urdf")
-    th = Thresholds(
-        ["x"], np.array([-1.0]), np.array([1.0]), configuration(model, ObserverConfig(), 1e-3, 10)
-    )
+    paper = ObserverConfig(friction="none")
+    th = Thresholds(["x"], np.array([-1.0]), np.array([1.0]), configuration(model, paper, 1e-3, 10))
     with pytest.raises(ThresholdsMismatch, match="friction none .thresholds. vs urdf"):
         check_match(th, model, cfg, None)
 
