@@ -7,7 +7,9 @@ same thresholds file), false alarms per hour of healthy logs, and onset delays.
 
 ``--only sweep``: the smallest fault found (right joint and type) per mode and joint, halving
 the matrix's sizes (bias 1 mrad, slow drift 5 mrad/s, offset and ramp a quarter of each joint's
-load) down to 1/16, on the thresholds of the simulated calibration at the first T.
+load, a push at rest four times it) down to 1/16 (the push to 1/64 of its start), stopping at
+the first size missed, on the thresholds of the simulated calibration at the first T (with
+``--options``, e.g. ``"--friction none"``, on both the calibration and the detection).
 
 Every log is a file on disk; ``tdofdi calibrate`` and ``tdofdi detect`` run with their
 defaults (the robot's model and CSV columns named, nothing else). The harness is
@@ -109,17 +111,23 @@ SWEEP = {
     "slow drift": ("sensor", "drift={v:g}", [5e-3 / 2**k for k in range(5)]),
     "offset": ("actuator", "offset={v:g}", [1.0 / 2**k for k in range(5)]),
     "ramp": ("actuator", "ramp={v:g}/0.3", [1.0 / 2**k for k in range(5)]),
+    # a push on the arm at rest, from 4x the joint's load down (the matrix's size)
+    "push at rest": ("actuator", "push={v:g}/0.3", [4.0 / 2**k for k in range(7)]),
 }
 
 
-def sweep(T: float, folder: Path) -> None:
+def sweep(T: float, folder: Path, options: list[str]) -> None:
     import numpy as np
 
-    th = folder / "thresholds.json"
+    tag = "-".join(o.lstrip("-") for o in options) or "defaults"
+    th = folder / f"thresholds-{tag}.json"
     if not th.exists():
-        acc.calibrate(acc.sim_calibration(folder, T), th)
+        acc.calibrate(acc.sim_calibration(folder, T), th, *options)
     rng = np.random.default_rng(99)
-    print(f"\n## smallest fault found, T = {T * 1e3:g} ms (offset, ramp: x the joint's load)")
+    print(
+        f"\n## smallest fault found, T = {T * 1e3:g} ms, {' '.join(options) or 'defaults'} "
+        "(offset, ramp, push: x the joint's load; '-': the largest size missed)"
+    )
     print(f"{'mode':12s} " + " ".join(f"{j:>10s}" for j in acc.PUMA))
     for mode, (kind, text, sizes) in SWEEP.items():
         row = []
@@ -128,18 +136,25 @@ def sweep(T: float, folder: Path) -> None:
             found = None
             for v in sizes:
                 traj = acc.random_trajectory(rng, (1.6, 2.0))
-                traj["hold"] = 0.5
-                onset = float(np.round(rng.uniform(0.5, 1.1) / T) * T)
-                spec = f"{kind}:{j + 1}:{text.format(v=v * scale)}@{onset:g}"
+                if mode == "push at rest":
+                    traj["hold"] = 2.0
+                    onset = float(np.round((traj["duration"] + 0.5) / T) * T)
+                    when = f"@{onset:g}-{onset + 1.0:g}"
+                else:
+                    traj["hold"] = 0.5
+                    onset = float(np.round(rng.uniform(0.5, 1.1) / T) * T)
+                    when = f"@{onset:g}"
+                spec = f"{kind}:{j + 1}:{text.format(v=v * scale)}{when}"
                 path = folder / f"sweep-{mode.replace(' ', '-')}-{j}-{v:g}.csv"
-                acc._sim(path, T, 7000 + len(row) * 10 + sizes.index(v), (spec,), traj)
+                if not path.exists():
+                    acc._sim(path, T, 7000 + len(row) * 10 + sizes.index(v), (spec,), traj)
                 truth = acc.Truth(acc.PUMA[j], kind, onset, spec)
-                o = acc.outcomes(th, {spec: (path, truth)})[0]
+                o = acc.outcomes(th, {spec: (path, truth)}, *options)[0]
                 if not (o.correct and not o.false_alarm):
                     break
                 found = v * scale
             row.append("-" if found is None else f"{found:.3g}")
-        print(f"{mode:12s} " + " ".join(f"{x:>10s}" for x in row))
+        print(f"{mode:12s} " + " ".join(f"{x:>10s}" for x in row), flush=True)
 
 
 def main() -> None:
@@ -161,7 +176,7 @@ def main() -> None:
         T = float(args.T.split(",")[0])
         d = base / f"sim-{T * 1e3:g}ms"
         d.mkdir(exist_ok=True)
-        sweep(T, d)
+        sweep(T, d, args.options.split())
     if args.only in (None, "sim"):
         for T in map(float, args.T.split(",")):
             d = base / f"sim-{T * 1e3:g}ms"

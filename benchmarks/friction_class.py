@@ -16,100 +16,11 @@ import argparse
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tests import cli_acceptance as acc  # noqa: E402
-
-UR5E = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
-        "wrist_2_joint", "wrist_3_joint")  # fmt: skip
-Q0 = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
-DQ = (0.8, -0.6, 0.7, 0.6, -0.8, 1.0)
-# push at rest (peak N m over 0.3 s) and ramp (N m over 0.3 s) per joint: big joints 30-70 N m
-PUSH = (50.0, 60.0, 40.0, 10.0, 8.0, 8.0)
-RAMP = (40.0, 40.0, 30.0, 8.0, 6.0, 6.0)
-
-
-def trajectory(rng: np.random.Generator, duration: tuple[float, float]) -> dict[str, Any]:
-    q0 = np.array(Q0) + rng.uniform(-0.4, 0.4, 6)
-    dq = np.array(DQ) * rng.uniform(0.4, 1.2, 6) * rng.choice([-1.0, 1.0], 6)
-    return {"q0": tuple(q0), "dq": tuple(dq), "duration": float(rng.uniform(*duration))}
-
-
-class Plant:
-    def __init__(self, args: argparse.Namespace) -> None:
-        self.T = args.T
-        self.every = tuple(int(x) for x in args.every.split(","))
-        self.coulomb = tuple(float(x) for x in args.coulomb.split(","))
-        self.viscous = tuple(float(x) for x in args.viscous.split(","))
-        self.quantum = args.quantum
-        self.torque_noise = args.torque_noise
-        self.friction_velocity = args.friction_velocity
-        self.model = None
-
-    def sim(self, path: Path, seed: int, faults: tuple[str, ...], traj: dict[str, Any]) -> Path:
-        from tdofdi_cli.model import NominalModel
-        from tdofdi_cli.simulate import SimConfig, simulate
-        from tdofdi_cli.writers import write_log
-
-        if path.exists():  # --keep DIR: the logs of an earlier run with the same arguments
-            return path
-        if self.model is None:
-            self.model = NominalModel.load(robot="ur5e")
-        cfg = SimConfig(
-            robot="ur5e",
-            sample_time=self.T,
-            seed=seed,
-            faults=faults,
-            coulomb_friction=self.coulomb,
-            viscous_friction=self.viscous,
-            encoder_resolution=self.quantum,
-            torque_noise=self.torque_noise,
-            log_every=self.every,
-            friction_velocity=self.friction_velocity,
-            **traj,
-        )
-        write_log(simulate(cfg, self.model), path)
-        return path
-
-
-def cases(plant: Plant, folder: Path, seed: int) -> tuple[list[Path], dict[str, Any]]:
-    rng = np.random.default_rng(seed)
-    cal = []
-    for i in range(8):
-        traj = trajectory(rng, (1.5, 4.0))
-        traj["hold"] = 1.0 if i % 2 else 0.3
-        cal.append(plant.sim(folder / f"cal-{i}.csv", seed * 100 + i, (), traj))
-    out: dict[str, Any] = {}
-    for i in range(5):
-        traj = trajectory(rng, (1.6, 3.0))
-        traj["hold"] = 1.0
-        p = plant.sim(folder / f"healthy-{i}.csv", seed * 100 + 20 + i, (), traj)
-        out[f"healthy {i}"] = (p, acc.Truth(None, None, None, f"healthy {i}"))
-    for j in range(3):
-        for mode in ("push at rest", "ramp"):
-            traj = trajectory(rng, (1.6, 2.0))
-            sign = float(rng.choice([-1, 1]))
-            if mode == "push at rest":
-                traj["hold"] = 2.5
-                onset = round((traj["duration"] + 0.8) / plant.T) * plant.T
-                spec = f"actuator:{j + 1}:push={sign * PUSH[j]:g}/0.3@{onset:g}-{onset + 1.2:g}"
-            else:
-                traj["hold"] = 1.0
-                onset = round(rng.uniform(0.5, 1.1) / plant.T) * plant.T
-                spec = f"actuator:{j + 1}:ramp={sign * RAMP[j]:g}/0.3@{onset:g}"
-            label = f"{UR5E[j]} {mode} ({spec})"
-            p = plant.sim(
-                folder / f"j{j + 1}-{mode.replace(' ', '-')}.csv",
-                seed * 100 + 40 + 10 * j + len(out),
-                (spec,),
-                traj,
-            )
-            out[label] = (p, acc.Truth(UR5E[j], "actuator", onset, label))
-    return cal, out
+from tests.cli_acceptance import UR5E, ClassPlant, class_cases  # noqa: E402
 
 
 def main() -> None:
@@ -130,8 +41,16 @@ def main() -> None:
     args = ap.parse_args()
     base = Path(args.keep or tempfile.mkdtemp(prefix="tdofdi-friction-"))
     base.mkdir(parents=True, exist_ok=True)
-    plant = Plant(args)
-    cal, outs = cases(plant, base, args.seed)
+    plant = ClassPlant(
+        T=args.T,
+        every=tuple(int(x) for x in args.every.split(",")),
+        coulomb=tuple(float(x) for x in args.coulomb.split(",")),
+        viscous=tuple(float(x) for x in args.viscous.split(",")),
+        quantum=args.quantum,
+        torque_noise=args.torque_noise,
+        friction_velocity=args.friction_velocity,
+    )
+    cal, outs = class_cases(plant, base, args.seed)
     print(f"# UR5e URDF (no friction), true F_c {args.coulomb} N m, B {args.viscous}, "
           f"T {args.T * 1e3:g} ms logged every {args.every}, quantum {args.quantum:g} rad, "
           f"torque noise {args.torque_noise:g} N m, seed {args.seed}")  # fmt: skip

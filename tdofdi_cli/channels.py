@@ -318,27 +318,43 @@ def change_point(e: np.ndarray, k_end: int, m: int) -> int:
 
 def change_start(e: np.ndarray, k_end: int, width: int) -> int:
     """The sample where a change of e (1-D) that is seen at k_end began, within the last
-    ``width`` samples: Page's CUSUM run back over that span, with μ0 and σ the median and
-    the (MAD) spread of e over its first half and a reference of σ/2; the start is the last
-    sample at which the CUSUM was at zero. For a step it is the step, for a ramp its start
-    (σ/2 over the slope later), not when the windows' means caught up."""
+    ``width`` samples: the split s of the least-squares fit of e by a level, then a step and
+    a ramp from s on (e = c + d [k >= s] + g (k - s)+, each s tried), so that a step is placed
+    at the step and a ramp at its start, not where the windows' means caught up; the whole
+    shape decides, so a noise excursion before the change does not (as a running CUSUM
+    would be) take the onset back."""
     a = max(0, k_end - width + 1)
-    seg = e[a : k_end + 1]
+    seg = np.asarray(e[a : k_end + 1], dtype=float)
     ok = np.isfinite(seg)
-    if ok.sum() < 4:
+    if ok.sum() < 8:
         return k_end
-    half = seg[: max(2, len(seg) // 2)]
-    half = half[np.isfinite(half)]
-    if half.size < 2:
+    k = np.arange(len(seg), dtype=float)
+    y = np.where(ok, seg, 0.0)
+    w = ok.astype(float)
+
+    def suffix(x: np.ndarray) -> np.ndarray:
+        return np.cumsum(x[::-1])[::-1]
+
+    # per split s: sums over k >= s of 1, k, k², y, k y (the rows with a value)
+    n1, nk, nkk = suffix(w), suffix(w * k), suffix(w * k * k)
+    sy, sky = suffix(y), suffix(k * y)
+    S = k  # candidate splits
+    cnt = n1  # Σ u
+    sh = nk - S * n1  # Σ (k - s)+
+    shh = nkk - 2 * S * nk + S * S * n1  # Σ ((k - s)+)²
+    shy = sky - S * sy  # Σ (k - s)+ y
+    total, ty = float(w.sum()), float(y.sum())
+    G = np.empty((len(seg), 3, 3))
+    G[:, 0, 0], G[:, 0, 1], G[:, 0, 2] = total, cnt, sh
+    G[:, 1, 0], G[:, 1, 1], G[:, 1, 2] = cnt, cnt, sh
+    G[:, 2, 0], G[:, 2, 1], G[:, 2, 2] = sh, sh, shh
+    b = np.stack([np.full(len(seg), ty), sy, shy], axis=1)
+    # splits with at least 3 values on each side (a step and a ramp need them)
+    before = total - cnt
+    cand = np.flatnonzero((before >= 3) & (cnt >= 3) & ok)
+    if cand.size == 0:
         return k_end
-    mu0 = float(np.median(half))
-    sigma = 1.4826 * float(np.median(np.abs(half - mu0)))
-    tail = seg[-max(2, len(seg) // 8) :]
-    up = float(np.nanmean(tail)) >= mu0
-    x = np.nan_to_num((seg - mu0) if up else (mu0 - seg)) - 0.5 * sigma
-    total, last_zero = 0.0, 0
-    for k, v in enumerate(x):
-        total = max(0.0, total + float(v))
-        if total == 0.0:
-            last_zero = k
-    return a + min(last_zero + 1, len(seg) - 1)
+    Gc = G[cand] + np.eye(3) * 1e-9 * (1.0 + np.abs(G[cand]).max(axis=(1, 2)))[:, None, None]
+    coef = np.linalg.solve(Gc, b[cand][..., None])[..., 0]
+    explained = np.einsum("ij,ij->i", coef, b[cand])  # SSE = Σy² - bᵀ G⁻¹ b
+    return a + int(cand[int(np.argmax(explained))])

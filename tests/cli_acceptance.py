@@ -375,6 +375,114 @@ def sim_matrix(
     return out
 
 
+# -- the issue-12 class: no friction in the URDF, Coulomb friction in the robot ------------------
+UR5E = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
+        "wrist_2_joint", "wrist_3_joint")  # fmt: skip
+CLASS_Q0 = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
+CLASS_DQ = (0.8, -0.6, 0.7, 0.6, -0.8, 1.0)
+# push at rest (peak N m over 0.3 s) and ramp (N m over 0.3 s) per joint: big joints 30-70 N m
+CLASS_PUSH = (50.0, 60.0, 40.0, 10.0, 8.0, 8.0)
+CLASS_RAMP = (40.0, 40.0, 30.0, 8.0, 6.0, 6.0)
+
+
+def class_trajectory(rng: np.random.Generator, duration: tuple[float, float]) -> dict[str, Any]:
+    q0 = np.array(CLASS_Q0) + rng.uniform(-0.4, 0.4, 6)
+    dq = np.array(CLASS_DQ) * rng.uniform(0.4, 1.2, 6) * rng.choice([-1.0, 1.0], 6)
+    return {"q0": tuple(q0), "dq": tuple(dq), "duration": float(rng.uniform(*duration))}
+
+
+@dataclass
+class ClassPlant:
+    """The issue-12 class of robot: a nominal URDF with no friction (the built-in UR5e), a
+    true robot with Coulomb friction ``coulomb`` (N m; 10-20 on the big joints) and viscous
+    ``viscous``, smoothed over ``friction_velocity`` rad/s; a controller at ``T`` logged every
+    ``every`` periods (5 or 6 at 2 ms: ~94 Hz), positions quantised to ``quantum`` rad (4
+    decimals), torques with ``torque_noise`` N m of noise (motor currents)."""
+
+    T: float = 2e-3
+    every: tuple[int, ...] = (5, 6)
+    coulomb: tuple[float, ...] = (15.0, 20.0, 12.0, 0.3, 0.3, 0.3)
+    viscous: tuple[float, ...] = (2.0, 3.0, 2.0, 0.3, 0.3, 0.3)
+    quantum: float = 1e-4
+    torque_noise: float = 0.5
+    friction_velocity: float = 0.03
+    model: Any = None
+
+    def sim(self, path: Path, seed: int, faults: tuple[str, ...], traj: dict[str, Any]) -> Path:
+        from tdofdi_cli.model import NominalModel
+        from tdofdi_cli.simulate import SimConfig, simulate
+        from tdofdi_cli.writers import write_log
+
+        if path.exists():  # --keep DIR: the logs of an earlier run with the same arguments
+            return path
+        if self.model is None:
+            self.model = NominalModel.load(robot="ur5e")
+        cfg = SimConfig(
+            robot="ur5e",
+            sample_time=self.T,
+            seed=seed,
+            faults=faults,
+            coulomb_friction=self.coulomb,
+            viscous_friction=self.viscous,
+            encoder_resolution=self.quantum,
+            torque_noise=self.torque_noise,
+            log_every=self.every,
+            friction_velocity=self.friction_velocity,
+            **traj,
+        )
+        write_log(simulate(cfg, self.model), path)
+        return path
+
+
+def class_cases(
+    plant: ClassPlant,
+    folder: Path,
+    seed: int,
+    calibration: int = 8,
+    healthy: int = 5,
+    joints: range = range(3),
+    modes: tuple[str, ...] = ("push at rest", "ramp"),
+) -> tuple[list[Path], dict[str, tuple[Path, Truth]]]:
+    """``calibration`` fault-free runs with holds at rest, ``healthy`` unseen ones, and per
+    joint of ``joints`` a push at rest (:data:`CLASS_PUSH`, 0.3 s rise) and a torque ramp
+    (:data:`CLASS_RAMP` over 0.3 s) on other trajectories; every run a CSV file."""
+    rng = np.random.default_rng(seed)
+    cal = []
+    for i in range(calibration):
+        traj = class_trajectory(rng, (1.5, 4.0))
+        traj["hold"] = 1.0 if i % 2 else 0.3
+        cal.append(plant.sim(folder / f"cal-{i}.csv", seed * 100 + i, (), traj))
+    out: dict[str, Any] = {}
+    for i in range(healthy):
+        traj = class_trajectory(rng, (1.6, 3.0))
+        traj["hold"] = 1.0
+        p = plant.sim(folder / f"healthy-{i}.csv", seed * 100 + 20 + i, (), traj)
+        out[f"healthy {i}"] = (p, Truth(None, None, None, f"healthy {i}"))
+    for j in joints:
+        for mode in modes:
+            traj = class_trajectory(rng, (1.6, 2.0))
+            sign = float(rng.choice([-1, 1]))
+            if mode == "push at rest":
+                traj["hold"] = 2.5
+                onset = round((traj["duration"] + 0.8) / plant.T) * plant.T
+                spec = (
+                    f"actuator:{j + 1}:push={sign * CLASS_PUSH[j]:g}/0.3@{onset:g}-{onset + 1.2:g}"
+                )
+            else:
+                traj["hold"] = 1.0
+                onset = round(rng.uniform(0.5, 1.1) / plant.T) * plant.T
+                spec = f"actuator:{j + 1}:ramp={sign * CLASS_RAMP[j]:g}/0.3@{onset:g}"
+            label = f"{UR5E[j]} {mode} ({spec})"
+            p = plant.sim(
+                folder / f"j{j + 1}-{mode.replace(' ', '-')}.csv",
+                seed * 100 + 40 + 10 * j + len(out),
+                (spec,),
+                traj,
+            )
+            out[label] = (p, Truth(UR5E[j], "actuator", onset, label))
+    return cal, out
+
+
 def paper_rule(thresholds: Path, path: Path, *options: str) -> tuple[str, str, float] | None:
     """The paper's detector and isolation (eqs. 33-34) on ``tdofdi residuals``' output with the
     thresholds file's bounds: the first sample where a per-sample component r_pos or r_tau

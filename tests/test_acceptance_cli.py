@@ -178,3 +178,44 @@ def test_kinova_injected_faults(kinova: Any) -> None:
     assert len(wrist) == 3 and all(o.correct for o in wrist), [o.report["faults"] for o in wrist]
     bias = [o for o in outs if "bias 20 mrad" in o.truth.label]
     assert len(bias) == 3 and all(o.correct for o in bias), [o.report["faults"] for o in bias]
+
+
+# -- the issue-12 class: a URDF without friction, a robot with 10-20 N m of Coulomb friction ---
+@pytest.fixture(scope="module")
+def friction_class(tmp_path_factory: Any) -> tuple[dict[str, Any], dict[str, acc.Outcome]]:
+    """UR5e model (its URDF has no friction), true joints with F_c 15 / 20 / 12 N m on the
+    big joints, a 500 Hz controller logged every 5 or 6 periods (~94 Hz), 4-decimal
+    positions, 0.5 N m torque noise (:class:`acc.ClassPlant`): calibrate on 8 fault-free
+    runs, detect 3 unseen ones and a push at rest on each big joint (40-60 N m over 0.3 s)."""
+    folder = tmp_path_factory.mktemp("class")
+    cal, cases = acc.class_cases(
+        acc.ClassPlant(), folder, seed=1, healthy=3, modes=("push at rest",)
+    )
+    th = folder / "thresholds.json"
+    data, _ = acc.calibrate(cal, th, "--robot", "ur5e")
+    return data, _by_label(acc.outcomes(th, cases))
+
+
+def test_class_calibration_learns_the_joint_friction(friction_class: Any) -> None:
+    data, _ = friction_class
+    observer = data["config"]["observer"]
+    assert observer["friction"] == "fit"
+    fit = observer["friction_fit"]
+    true = acc.ClassPlant().coulomb
+    for j in range(3):  # the big joints: within 35 % of the robot's Coulomb friction
+        assert fit["identified"][j]
+        assert 0.65 * true[j] <= fit["coulomb"][j] <= 1.35 * true[j], fit
+        assert fit["rms_after"][j] < fit["rms_before"][j]
+
+
+def test_class_healthy_runs_stay_healthy_and_pushes_are_caught(friction_class: Any) -> None:
+    _, outs = friction_class
+    healthy = [o for o in outs.values() if o.truth.joint is None]
+    assert len(healthy) == 3 and all(o.report["status"] == "healthy" for o in healthy)
+    pushes = [o for o in outs.values() if o.truth.joint is not None]
+    assert len(pushes) == 3
+    for o in pushes:
+        assert o.correct and not o.false_alarm, acc.summary([o])
+        assert o.first is not None and o.first["channel"] == "s_tau"
+        # the onset is placed at the start of the push, not where the windows caught up
+        assert o.delay is not None and -acc.EARLY <= o.delay <= 0.1, acc.summary([o])
