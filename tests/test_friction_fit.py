@@ -10,6 +10,8 @@ Figures (PUMA 560 simulator, the plant's friction the URDF's: B 5.80 / 9.50 / 3.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -60,14 +62,18 @@ def test_the_coefficients_are_never_negative() -> None:
     assert fit.viscous == (0.0,) and fit.coulomb == (0.0,)
 
 
-def _logs(n: int, T: float = 1e-3) -> list:
+def _sims(n: int, T: float = 1e-3) -> list:
     rng = np.random.default_rng(4)
     out = []
     for i in range(n):
         dq = tuple(rng.uniform(-0.8, 0.8, 6))
         cfg = SimConfig(sample_time=T, seed=40 + i, dq=dq, duration=1.5, hold=0.3)
-        out.append(simulate(cfg, NominalModel.load()).to_joint_log())
+        out.append(simulate(cfg, NominalModel.load()))
     return out
+
+
+def _logs(n: int, T: float = 1e-3) -> list:
+    return [s.to_joint_log() for s in _sims(n, T)]
 
 
 def test_calibrate_identifies_records_and_detection_adopts_it(model: NominalModel) -> None:
@@ -101,3 +107,36 @@ def test_before_calibration_fit_is_the_papers_none(model: NominalModel) -> None:
     ref = compute_residuals(log, model, ObserverConfig(friction="fit"), method="reference")
     ok = a.valid
     assert np.abs(ref.values[ok] - a.values[ok])[:, :6].max() < 1e-12
+
+
+def test_the_commands_say_and_adopt_the_identified_friction(tmp_path: Any) -> None:
+    """calibrate prints what it identified; residuals --thresholds computes the residuals with
+    it (as detect does), and without thresholds with none; another --friction is refused."""
+    import json
+
+    from click.testing import CliRunner
+
+    from tdofdi_cli.cli.main import cli
+    from tdofdi_cli.writers import write_log
+
+    paths = []
+    for i, log in enumerate(_sims(2)):
+        paths.append(str(tmp_path / f"cal-{i}.csv"))
+        write_log(log, paths[-1])
+    th = str(tmp_path / "th.json")
+    run = CliRunner().invoke(cli, ["calibrate", *paths, "-o", th], catch_exceptions=False)
+    assert run.exit_code == 0, run.stderr
+    fit = json.loads(open(th).read())["config"]["observer"]["friction_fit"]
+    assert any(fit["identified"])
+    said = next(x for x in run.stderr.splitlines() if "joint friction identified: " in x)
+    for j, ok in enumerate(fit["identified"]):
+        assert (f"joint{j + 1} F_c" if ok else f"joint{j + 1} none") in said, said
+    fitted = CliRunner().invoke(cli, ["residuals", paths[0], "--thresholds", th])
+    plain = CliRunner().invoke(cli, ["residuals", paths[0]])
+    none = CliRunner().invoke(cli, ["residuals", paths[0], "--friction", "none"])
+    assert fitted.exit_code == plain.exit_code == none.exit_code == 0
+    assert plain.stdout == none.stdout != fitted.stdout
+    refused = CliRunner().invoke(
+        cli, ["residuals", paths[0], "--thresholds", th, "--friction", "urdf"]
+    )
+    assert refused.exit_code == 2 and "friction fit (thresholds) vs urdf" in refused.stderr

@@ -84,6 +84,15 @@ def command(logs: tuple[str, ...], output: str | None, force: bool, **kwargs: An
         f"thresholds from {plural(len(paths), 'log')} ({th.statistics['samples']} samples, "
         f"method {th.method}, margin {th.margin:g}) written to {target}"
     )
+    fit = th.friction_fit
+    if fit is not None:
+        parts = [
+            f"{j} F_c {c:.3g} N m, B {b:.3g} N m s/rad"
+            if ok
+            else f"{j} none (did not move both ways)"
+            for j, c, b, ok in zip(th.joints, fit.coulomb, fit.viscous, fit.identified)
+        ]
+        note("joint friction identified: " + "; ".join(parts))
     rate = th.statistics.get("expected_false_alarms_per_hour")
     if rate is not None:
         note(
