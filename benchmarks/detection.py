@@ -72,14 +72,15 @@ def false_alarms_per_hour(outs: list[acc.Outcome]) -> tuple[int, float]:
     return alarms, hours
 
 
-def sim(T: float, folder: Path, options: list[str]) -> None:
+def sim(T: float, folder: Path, options: list[str], calibrate_only: list[str]) -> None:
     t0 = time.perf_counter()
     cal = acc.sim_calibration(folder, T)
     th = folder / "thresholds.json"
-    _, err = acc.calibrate(cal, th, *options)
+    _, err = acc.calibrate(cal, th, *options, *calibrate_only)
     cases = {**acc.sim_healthy(folder, T), **acc.sim_matrix(folder, T)}
     outs = acc.outcomes(th, cases, *options)
-    table(f"simulated PUMA 560, T = {T * 1e3:g} ms {' '.join(options)}", outs, th, options)
+    title = f"simulated PUMA 560, T = {T * 1e3:g} ms {' '.join(options + calibrate_only)}"
+    table(title, outs, th, options)
     a, h = false_alarms_per_hour(outs)
     print(f"   healthy: {a} false faults in {h * 3600:.1f} s; calibrate said:")
     print("   " + "\n   ".join(err.strip().splitlines()))
@@ -163,6 +164,7 @@ def main() -> None:
     ap.add_argument("--T", default="1e-3,5e-3")
     ap.add_argument("--keep", default=None)
     ap.add_argument("--options", default="", help="more calibrate/detect options (sim)")
+    ap.add_argument("--calibrate-options", default="", help="more calibrate options (sim)")
     args = ap.parse_args()
     base = Path(args.keep or tempfile.mkdtemp(prefix="tdofdi-detection-"))
     base.mkdir(parents=True, exist_ok=True)
@@ -181,7 +183,7 @@ def main() -> None:
         for T in map(float, args.T.split(",")):
             d = base / f"sim-{T * 1e3:g}ms"
             d.mkdir(exist_ok=True)
-            sim(T, d, args.options.split())
+            sim(T, d, args.options.split(), args.calibrate_options.split())
 
 
 if __name__ == "__main__":

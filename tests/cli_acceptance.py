@@ -303,6 +303,8 @@ def _sim(path: Path, T: float, seed: int, faults: tuple[str, ...], traj: dict[st
     from tdofdi_cli.simulate import SimConfig, simulate
     from tdofdi_cli.writers import write_log
 
+    if path.exists():  # benchmarks/detection.py --keep DIR: the same seeds, the same log
+        return None
     sim = simulate(SimConfig(sample_time=T, seed=seed, faults=faults, **traj), _puma())
     write_log(sim, path)
     return sim

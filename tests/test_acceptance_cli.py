@@ -65,33 +65,66 @@ def test_no_fault_is_reported_before_the_injected_one(sim: Any) -> None:
 
 
 # Modes every joint shows as the right joint and type at both sample times with the defaults.
-# The others are missed on some joints, never reported as another fault (see the docstring).
-FIRM = ("bias", "drift", "freeze", "null")
+# The others are missed on some joints, or (a slow drift) seen as the right joint's actuator.
+FIRM = ("bias", "drift", "freeze", "null", "push at rest")
+
+
+def _released(o: acc.Outcome) -> bool:
+    """A push found as it is released (its fall starts 0.3 s before its end)."""
+    spec = o.truth.label.split("(")[1].rstrip(")")
+    if "push=" not in spec or "-" not in spec.split("@")[1]:
+        return False
+    end = float(spec.split("@")[1].split("-")[1])
+    return o.first is not None and abs(o.first["onset_offset"] - (end - 0.3)) <= 0.1
 
 
 def test_the_matrix_finds_and_isolates_the_faults(sim: Any) -> None:
     """Right joint and type, onset within 10 ms (2 periods at 5 ms) of the injection, for
-    steps; within 0.1 s of the start of a ramp or a push. What the defaults miss (measured,
-    ``benchmarks/detection.py``): at 1 ms the slow ramps and pushes (the healthy slow channel
-    reaches 18 N m on the base joint where the arm stops and Coulomb friction, which the
-    default n̂ leaves out, falls by 26 N m), 5 mrad/s drifts on most joints, scale=0.4 on
-    wrist joints at rest, the 5 N m offset on joint 3: bounds for one false alarm in 100 h
-    times 1.5 are wider than the extremes of eight runs."""
+    steps; within 0.1 s of the start of a ramp or a push (or of its release: the 4 N m push on
+    joint 5 at 5 ms). Measured with the defaults (``benchmarks/detection.py``, friction
+    identified by calibrate): 50/54 right at 1 ms, 49/54 at 5 ms; missed are the slow ramps on
+    joints 2-5 (the healthy slow channel carries the unknown payload's torque), 5 mrad/s drifts
+    on most joints (where the arm holds still, the drift's velocity passes through the
+    identified Coulomb term F_c tanh(v/v_ε) and a drift on joints 1 and 6 is reported as that
+    joint's actuator fault, on s_tau), scale=0.4 on joint 4 at rest, 1 N m on joint 5 at 5 ms."""
     T, _, _, outs = sim
     cases = [o for o in outs if o.truth.joint is not None and not o.truth.label.startswith("paper")]
     assert len(cases) == 54
     wrong = [(o.truth.label, o.first) for o in cases if not o.correct]
     firm = [w for w in wrong if w[0].split(" (")[0].split(" ", 1)[1] in FIRM]
     assert firm == [], firm
-    # a miss is healthy: never another joint's or type's fault after the onset
-    assert all(o.report["status"] == "healthy" for o in cases if not o.correct), wrong
-    assert len(wrong) <= 22, wrong
+    # a miss is healthy, or a slow drift seen as the same joint's actuator (see above)
+    for o in cases:
+        if o.correct:
+            continue
+        assert o.report["status"] == "healthy" or (
+            "slow drift" in o.truth.label
+            and all(f["joint"] == o.truth.joint for f in o.report["faults"])
+        ), acc.summary([o])
+    assert len(wrong) <= 12, wrong
     for o in cases:
         if not o.correct:
             continue
         slow = any(m in o.truth.label for m in ("ramp", "push"))
         most = (0.1 if slow else max(0.01, 2 * T)) + 1e-9
-        assert o.delay is not None and -acc.EARLY <= o.delay <= most
+        assert o.delay is not None and (-acc.EARLY <= o.delay <= most or _released(o)), acc.summary(
+            [o]
+        )
+
+
+def test_pushes_at_rest_and_ramps_are_caught_with_the_defaults(sim: Any) -> None:
+    """Issue 12: a push on the arm at rest (4x the joint's load over 0.3 s) on every joint,
+    and the 0.3 s ramps on the base joint (10 N m) and joint 6, found with the command-line
+    defaults, on the slow or filtered channel, onset at the start of the change."""
+    T, _, _, outs = sim
+    slow = [o for o in outs if "push at rest" in o.truth.label or "ramp" in o.truth.label]
+    found = {o.truth.label.split(" (")[0] for o in slow if o.correct and not o.false_alarm}
+    want = {f"joint{j} push at rest" for j in range(1, 7)} | {"joint1 ramp", "joint6 ramp"}
+    assert want <= found, sorted(want - found)
+    for o in slow:
+        if o.correct:
+            assert o.first is not None and o.first["channel"] in ("s_tau", "f_tau")
+            assert o.delay is not None and (-acc.EARLY <= o.delay <= 0.1 or _released(o))
 
 
 def test_the_papers_experiments(sim: Any) -> None:
