@@ -368,8 +368,12 @@ def detect(
             and last_fault is not None
             and res.time[first] - last_fault[0] <= sum(SLOW_SECONDS) + 2 * quiet
         )
-        if key in seen or echo:  # the same fault again (its end, a recurrence, an echo)
+        if echo and last_fault is not None and last_fault[1] == res.joints[sig.joint]:
+            pass  # the echo on the fault's own joint is that fault: not listed again
+        elif key in seen or echo:  # the same fault again (its end, a recurrence, an echo)
             primary["caused_by"] = last_fault[1] if echo and last_fault else res.joints[sig.joint]
+            if echo:  # a consequence whatever its own class (events._ends keeps it one)
+                primary["echo"] = True
             alarms.append(primary)
         else:
             seen.add(key)

@@ -128,10 +128,13 @@ def _ends(
     """Faults with their ends; the alarms that are not a fault's own later events."""
     from tdofdi_cli.modes import undoes
 
+    # the slow channel's echo of a fault (detect.py) stays a consequence, even of its own joint
+    echo = [a for a in alarms if a.pop("echo", False)]
+    alarms = [a for a in alarms if a not in echo]
     own = sorted(
         (a for a in alarms if a.get("caused_by") == a["joint"]), key=lambda a: a["onset_offset"]
     )
-    rest = [a for a in alarms if a.get("caused_by") != a["joint"]]
+    rest = [a for a in alarms if a.get("caused_by") != a["joint"]] + echo
     out = sorted(faults, key=lambda f: f["onset_offset"])
     for a in own:
         a = {k: v for k, v in a.items() if k != "caused_by"}

@@ -163,9 +163,11 @@ class Analysis:
         self.model = model or NominalModel.load(
             robot=settings.robot, urdf=settings.urdf, joints=settings.joints
         )
-        if thresholds is not None and settings.friction == "fit":
-            # the friction calibration identified (detect, plot, residuals with thresholds)
-            self.model = self.model.with_friction(thresholds.friction_fit)
+        fit = thresholds.friction_fit if thresholds is not None else None
+        if settings.friction == "fit" and fit is not None and len(fit.viscous) == self.model.n:
+            # the friction calibration identified (detect, plot, residuals with thresholds);
+            # for other joints check_match below says that the joints differ
+            self.model = self.model.with_friction(fit)
         log.info("model %s, joints %s", self.model.name, ", ".join(self.model.joints))
         self.config.gains(self.model.n)  # gain vectors of the right length, before any log
         self._mismatch: str | None = None
