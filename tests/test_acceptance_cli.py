@@ -11,7 +11,10 @@ cases with the paper's rule beside ours, delays and the calibrate summary:
 - the real Panda log as two files: the first half calibrates, the second is detected as
   recorded and with a sensor bias, a sensor drift and a torque offset written into it;
 - the real Kinova Gen3 recordings: four calibrate, three are detected as recorded and with
-  faults written into them.
+  faults written into them;
+- issue 12's class: a URDF without friction (UR5e), a robot with 12-20 N m of Coulomb
+  friction on the big joints, a sub-sampled ~94 Hz logger, 4-decimal positions: calibrate
+  identifies the friction, unseen runs stay healthy, pushes at rest are found.
 """
 
 from __future__ import annotations
