@@ -48,6 +48,9 @@ FIT_VELOCITIES = (0.01, 0.02, 0.05, 0.1)
 # which the time-delayed estimate (21) absorbs anyway, and cannot be told from an offset).
 FIT_MIN_SAMPLES = 20
 FIT_MOVING = 0.05
+# Samples the first fit leaves further off than this many robust (MAD) standard deviations
+# are left out of the second (a fault or a glitch in a calibration log).
+FIT_OUTLIER = 6.0
 
 
 @dataclass(frozen=True)
@@ -124,6 +127,25 @@ def _nonnegative_lstsq(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]
     return best
 
 
+def _best_fit(vs: list[np.ndarray], ys: list[np.ndarray]) -> tuple[float, np.ndarray]:
+    """(v_ε, [B, F_c]) of the least squared error over :data:`FIT_VELOCITIES`, a constant per
+    log left free (each log's columns and y less their means)."""
+    y = np.concatenate([x - x.mean() for x in ys])
+    best: tuple[float, np.ndarray, float] | None = None
+    for ve in FIT_VELOCITIES:
+        X = np.concatenate(
+            [
+                np.column_stack([v - v.mean(), s - s.mean()])
+                for v, s in ((v, smooth_sign(v, ve)) for v in vs)
+            ]
+        )
+        c, err = _nonnegative_lstsq(X, y)
+        if best is None or err < best[2]:
+            best = (ve, c, err)
+    assert best is not None
+    return best[0], best[1]
+
+
 def _demeaned_rms(parts: list[np.ndarray]) -> float:
     """RMS of the parts, each less its own mean."""
     return float(np.sqrt(np.mean(np.concatenate([x - x.mean() for x in parts]) ** 2)))
@@ -161,28 +183,31 @@ def identify_friction(
                 ys.append(-e[rows, j])
         if not vs:
             continue
-        y = np.concatenate([x - x.mean() for x in ys])
         before[j] = _demeaned_rms(ys)
         vall = np.concatenate(vs)
         moved = min((vall > FIT_MOVING).sum(), (vall < -FIT_MOVING).sum())
         if moved < FIT_MIN_SAMPLES:
             after[j] = _demeaned_rms([y - joint_friction(v, B[j], Fc[j]) for v, y in zip(vs, ys)])
             continue
-        best: tuple[float, np.ndarray, float] | None = None
-        for ve in FIT_VELOCITIES:
-            X = np.concatenate(
-                [
-                    np.column_stack([vj - vj.mean(), s - s.mean()])
-                    for vj, s in ((vj, smooth_sign(vj, ve)) for vj in vs)
-                ]
-            )
-            c, s = _nonnegative_lstsq(X, y)
-            if best is None or s < best[2]:
-                best = (ve, c, s)
-        assert best is not None
+        best = _best_fit(vs, ys)
+        # Robust to a fault or a glitch in a calibration log (a sensor fault's impulse is
+        # 100 times the healthy e): refit without the samples the first fit leaves more
+        # than FIT_OUTLIER robust standard deviations off.
+        r = np.concatenate(
+            [y - joint_friction(v, best[1][0], best[1][1], best[0]) for v, y in zip(vs, ys)]
+        )
+        r = r - np.median(r)
+        sigma = 1.4826 * float(np.median(np.abs(r)))
+        if sigma > 0:
+            keep = np.split(np.abs(r) <= FIT_OUTLIER * sigma, np.cumsum([len(v) for v in vs])[:-1])
+            vs = [v[k] for v, k in zip(vs, keep) if k.sum() >= 2]
+            ys = [y[k] for y, k in zip(ys, keep) if k.sum() >= 2]
+            best = _best_fit(vs, ys)
         eps[j], (B[j], Fc[j]) = best[0], best[1]
         ok[j] = True
-        after[j] = float(np.sqrt(max(best[2], 0.0) / len(y)))
+        after[j] = _demeaned_rms(
+            [y - joint_friction(v, B[j], Fc[j], eps[j]) for v, y in zip(vs, ys)]
+        )
     return FrictionFit(
         viscous=tuple(float(x) for x in B),
         coulomb=tuple(float(x) for x in Fc),

@@ -41,7 +41,13 @@ def test_a_faulty_calibration_log_is_named_with_the_advice_to_drop_it(
     assert not any(loo[h]["outlier"] for h in ("healthy0", "healthy1", "healthy2"))
     lines = [ln for ln in result.stderr.splitlines() if "stands out" in ln]
     assert len(lines) == 1 and f"{faulty}.csv" in lines[0] and "drop it" in lines[0]
-    assert "raise --margin" not in result.stderr
+    # The margin advice is never about the faulty log: it counts the other logs that would
+    # raise alarms (with friction identified, the sensor case's healthy2, the only one of
+    # the three 1 s runs that moves the negative way, crosses s_tau.joint3 at 1.39 times the
+    # bound of the others: a call for more varied runs, which the advice says).
+    others = sum(1 for k, x in loo.items() if x["alarms"] and not x["outlier"])
+    assert others == 0 or f"{others} of 4 logs would raise alarms" in result.stderr
+    assert not (others == 0 and "raise --margin" in result.stderr)
 
 
 def test_healthy_calibration_logs_are_no_outliers(folder: Path) -> None:
