@@ -264,12 +264,12 @@ def check_match(
     if config.friction == "fit" and want["observer"].get("friction") == "fit":
         fit = want["observer"].get("friction_fit")
         mine_fit = model.friction_fit
-        if fit is None or mine_fit is None:
+        if (fit is None) != (mine_fit is None):  # neither: no friction on either side
             diffs.append(
                 "friction fit: no identified friction "
                 + ("in the thresholds" if fit is None else "in the model")
             )
-        else:
+        elif fit is not None and mine_fit is not None:
             for key in ("viscous", "coulomb", "velocity"):
                 if _norm(fit.get(key)) != _norm(getattr(mine_fit, key)):
                     diffs.append(

@@ -50,7 +50,8 @@ def thresholds(T: float, delay_compensation: bool = True) -> Thresholds:
     """Thresholds from :func:`calibration_logs` with the paper's observer and threshold
     selection (extremes), or without delay compensation."""
     # the paper's selection: the extremes of the runs (the baseline test compares observers)
-    settings = Settings(delay_compensation=delay_compensation, method="extremes")
+    # and the paper's nominal model: no friction in n̂ (the default identifies it)
+    settings = Settings(delay_compensation=delay_compensation, method="extremes", friction="none")
     analysis = Analysis(settings, model=model())
     return analysis.calibrate(list(calibration_logs(T)))
 

@@ -46,12 +46,13 @@ def test_without_delay_compensation_the_residual_drifts_into_false_alarms(T):
     model = NominalModel.load()
     baseline = Analysis(Settings(delay_compensation=False), model=model)
     base = baseline.residuals(log, detection=True)
-    comp = Analysis(Settings(), model=model).residuals(log, detection=True)
+    th = thresholds(T)
+    # the compensated observer as detection runs it: with the friction calibration identified
+    comp = Analysis(Settings(), thresholds=th, model=model).residuals(log, detection=True)
     n = 6
     drift = np.nanmean(np.abs(base.torque[:, :3]), axis=0)
     level = np.abs(np.nanmean(comp.torque[:, :3], axis=0))
     assert drift.max() > 10.0 and level.max() < 0.05
-    th = thresholds(T)
     stats_base, stats_comp = statistics(base), statistics(comp)
     over = np.nan_to_num(np.abs(th.normalised(stats_base)), nan=0.0)[:, n : 2 * n] > 1
     assert over.any(axis=1).mean() > 0.3  # the false alarm: most samples past a bound
