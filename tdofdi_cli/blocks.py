@@ -190,7 +190,7 @@ def detect_blocks(
     ``on_block``: called with every block as it is screened (a residual export that
     streams). Returns the report and the residuals and statistics that hold the event
     windows (rows elsewhere are zeros, never read)."""
-    from tdofdi_cli.detect import PRE, _segment_start, envelope_warnings, report_events
+    from tdofdi_cli.detect import PRE, envelope_warnings, report_events, segment_start
 
     log, n, groups = path.log, path.model.n, path.groups
     width = groups * n if groups >= 3 else 2 * n
@@ -224,7 +224,7 @@ def detect_blocks(
         # in one pass (they may lie before earlier windows)
         refs = []
         for lo, _ in windows:
-            run = _segment_start(log.grid, lo)
+            run = segment_start(log.grid, lo)
             refs.append((int(np.searchsorted(log.grid, log.grid[run] - 3 * PRE)), run))
         for lo, hi in _merged([r for r in refs if r[1] > r[0]]):
             log.fill(lo, hi)

@@ -166,7 +166,7 @@ def isolate(
     q_j = log.position[max(0, k0 - 1) : hi, j]
     frozen = len(q_j) > 3 and bool(np.all(q_j == q_j[0]))
     if frozen or persistence <= PERSISTENCE:
-        seg_start = _segment_start(res.grid, k0)
+        seg_start = segment_start(res.grid, k0)
         clean_start = k0 > seg_start + config.warmup  # a quiet residual just before onset
         if clean_start and bool(np.all(np.diff(res.grid[post]) == 1)):
             # δq from e: Δ²δq = T² E / M̂_jj per period, summed twice over the signature;
@@ -227,7 +227,7 @@ def slow_signature(
     return Signature(ja, "actuator", float(dtau[ja]), "N m", None, 1.0)
 
 
-def _segment_start(grid: np.ndarray, k: int) -> int:
+def segment_start(grid: np.ndarray, k: int) -> int:
     """Index of the first sample of the run of consecutive periods that holds sample k.
 
     A binary search, O(log k): the grid strictly increases (JointLog), so samples i..k are

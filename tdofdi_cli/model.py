@@ -76,7 +76,7 @@ class NominalModel:
         self.digest = digest
         self.joints: tuple[str, ...] = tuple(model.names[1:])
         self.n = model.nv
-        self._data = model.createData()
+        self.data = model.createData()  # Pinocchio workspace of the single-sample terms
         # Continuous joints are stored by Pinocchio as (cos q, sin q): remember where.
         self._continuous = [j.nq == 2 for j in model.joints[1:]]
 
@@ -170,16 +170,17 @@ class NominalModel:
             )
         ).hexdigest()[:16]
         obj = cls(reduced, name, digest, urdf_path)
-        obj._perm = np.asarray(perm)  # log column i is model joint perm[i]
+        obj.perm = np.asarray(perm)  # log column i is model joint perm[i]
         obj.joints = tuple(wanted)
         return obj
 
-    _perm: np.ndarray
+    # log column i is model joint perm[i]; :meth:`to_model` and :meth:`to_log` reorder by it
+    perm: np.ndarray
 
     @cached_property
     def _inv_perm(self) -> np.ndarray:
-        inv = np.empty_like(self._perm)
-        inv[self._perm] = np.arange(len(self._perm))
+        inv = np.empty_like(self.perm)
+        inv[self.perm] = np.arange(len(self.perm))
         return inv
 
     # -- conversions ----------------------------------------------------------------------
@@ -197,34 +198,36 @@ class NominalModel:
                 cols.append(qm[..., i])
         return np.stack(cols, axis=-1).T
 
-    def _to_model(self, x: np.ndarray) -> np.ndarray:
+    def to_model(self, x: np.ndarray) -> np.ndarray:
+        """Per-joint values in log order (last axis) -> the model's joint order."""
         return np.asarray(x, dtype=float)[..., self._inv_perm]
 
-    def _to_log(self, x: np.ndarray) -> np.ndarray:
-        return x[..., self._perm]
+    def to_log(self, x: np.ndarray) -> np.ndarray:
+        """Per-joint values in the model's joint order (last axis) -> log order."""
+        return x[..., self.perm]
 
     # -- single-sample terms (reference path) ------------------------------------------------
     def inertia(self, q: np.ndarray) -> np.ndarray:
         """M̂(q), (n, n), kg m^2 (or kg), in log order."""
         import pinocchio as pin
 
-        M = pin.crba(self.model, self._data, self.configuration(q))
+        M = pin.crba(self.model, self.data, self.configuration(q))
         M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
-        return M[np.ix_(self._perm, self._perm)]
+        return M[np.ix_(self.perm, self.perm)]
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """g(q), (n,), N m."""
         import pinocchio as pin
 
-        g = pin.computeGeneralizedGravity(self.model, self._data, self.configuration(q))
-        return self._to_log(np.array(g))
+        g = pin.computeGeneralizedGravity(self.model, self.data, self.configuration(q))
+        return self.to_log(np.array(g))
 
     def nonlinear(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, v) v + g(q), (n,), N m (no friction)."""
         import pinocchio as pin
 
-        nle = pin.nonLinearEffects(self.model, self._data, self.configuration(q), self._to_model(v))
-        return self._to_log(np.array(nle))
+        nle = pin.nonLinearEffects(self.model, self.data, self.configuration(q), self.to_model(v))
+        return self.to_log(np.array(nle))
 
     # Identified friction (``--friction fit``, :meth:`with_friction`); None: none identified.
     friction_fit: FrictionFit | None = None
@@ -233,8 +236,8 @@ class NominalModel:
     def friction_coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """Viscous B (N m s/rad) and Coulomb F_c (N m) per joint, log order: the URDF's
         ``<dynamics damping friction>`` (zero where the URDF gives none)."""
-        viscous = self._to_log(np.asarray(self.model.damping, dtype=float))
-        coulomb = self._to_log(np.asarray(self.model.friction, dtype=float))
+        viscous = self.to_log(np.asarray(self.model.damping, dtype=float))
+        coulomb = self.to_log(np.asarray(self.model.friction, dtype=float))
         return viscous, coulomb
 
     def with_friction(self, fit: FrictionFit | None) -> NominalModel:
@@ -305,20 +308,22 @@ class NominalModel:
         return free
 
     @cached_property
-    def _free_pool(self) -> pinocchio.ModelPool:
+    def free_pool(self) -> pinocchio.ModelPool:
+        """Pinocchio's thread pool of the gravity-free model (:meth:`rnea` with it: M̂ x)."""
         import pinocchio as pin
 
         return pin.ModelPool(self._free_model, self.threads)
 
     @cached_property
-    def _composite(self) -> _CompositeDiagonal | None:
-        return _CompositeDiagonal.build(self.model)
+    def composite(self) -> CompositeDiagonal | None:
+        """The fast diagonal of M̂ (:class:`CompositeDiagonal`), None where it does not apply."""
+        return CompositeDiagonal.build(self.model)
 
     @cached_property
     def threads(self) -> int:
         return max(1, min(len(os.sched_getaffinity(0)), 8))
 
-    def _rnea(
+    def rnea(
         self, qc: np.ndarray, v: np.ndarray, a: np.ndarray, pool: pinocchio.ModelPool | None = None
     ) -> np.ndarray:
         """rnea over columns: qc (nq, B), v and a (nv, B), Fortran order; -> (nv, B)."""
@@ -328,9 +333,9 @@ class NominalModel:
         pin.rneaInParallel(self.threads, pool or self._pool, qc, v, a, out)
         return out
 
-    def _columns(self, x: np.ndarray) -> np.ndarray:
+    def columns(self, x: np.ndarray) -> np.ndarray:
         """(B, n) in log order -> (n, B) in model order, Fortran order (Pinocchio's batch)."""
-        return np.asfortranarray(self._to_model(x).T)
+        return np.asfortranarray(self.to_model(x).T)
 
     def batch_terms(
         self,
@@ -346,7 +351,7 @@ class NominalModel:
         Full M̂: one ``rneaInParallel`` pass gives g and n more give M̂'s columns
         (M̂ e_i = rnea(q, 0, e_i) - g(q)); armature is included by Pinocchio's rnea.
         Diagonal M̂ (the paper's): diag(M̂) and g(q) by a vectorised composite-rigid-body pass
-        (:class:`_CompositeDiagonal`, checked against ``pin.crba``), n̂ = C v + g by one
+        (:class:`CompositeDiagonal`, checked against ``pin.crba``), n̂ = C v + g by one
         ``rneaInParallel`` pass when ``dynamics`` is full; models with other joint types fall
         back to the n + 1 rnea passes.
         """
@@ -367,20 +372,20 @@ class NominalModel:
         q = np.asarray(q, dtype=float)
         N, n = q.shape
         diag = inertia == "diagonal"
-        crb = self._composite if diag else None
+        crb = self.composite if diag else None
         if crb is None:
             return self._batch_terms_rnea(q, v, dynamics, inertia)
         Mout = np.empty((N, n))
         bias = np.zeros((N, n))
         grav = dynamics == "gravity"
-        qm = self._to_model(q)
+        qm = self.to_model(q)
 
         def chunk(s: int) -> None:
             e = min(N, s + _CRB_CHUNK)
             d, g = crb(qm[s:e])
-            Mout[s:e] = self._to_log(d)
+            Mout[s:e] = self.to_log(d)
             if grav:
-                bias[s:e] = self._to_log(g)
+                bias[s:e] = self.to_log(g)
 
         starts = range(0, N, _CRB_CHUNK)
         if self.threads > 1 and N > 4 * _CRB_CHUNK:
@@ -398,7 +403,7 @@ class NominalModel:
             for s in range(0, N, _CHUNK):
                 e = min(N, s + _CHUNK)
                 qc = np.asfortranarray(self.configuration(q[s:e]))
-                bias[s:e] = self._to_log(self._rnea(qc, self._columns(v[s:e]), zero[:, : e - s]).T)
+                bias[s:e] = self.to_log(self.rnea(qc, self.columns(v[s:e]), zero[:, : e - s]).T)
         return BatchTerms(inertia=Mout, bias=bias)
 
     def _batch_terms_rnea(
@@ -422,27 +427,27 @@ class NominalModel:
             B = e - s
             qc = np.asfortranarray(self.configuration(q[s:e]))
             z = zero[:, :B]
-            g = self._rnea(qc, z, z)  # model order
+            g = self.rnea(qc, z, z)  # model order
             if dynamics == "gravity":
-                bias[s:e] = self._to_log(g.T)
+                bias[s:e] = self.to_log(g.T)
             elif dynamics == "full":
                 assert v is not None
-                bias[s:e] = self._to_log(self._rnea(qc, self._columns(v[s:e]), z).T)
+                bias[s:e] = self.to_log(self.rnea(qc, self.columns(v[s:e]), z).T)
             Mm = np.empty((B, n) if diag else (B, n, n))  # diag(M̂) or M̂, model order
             for i in range(n):  # M̂ e_i = rnea(q, 0, e_i) - g
                 a = unit[:, :B]
                 a[:] = 0.0
                 a[i] = 1.0
-                col = self._rnea(qc, z, a)
+                col = self.rnea(qc, z, a)
                 col -= g
                 if diag:
                     Mm[:, i] = col[i]
                 else:
                     Mm[:, :, i] = col.T
             if diag:
-                Mout[s:e] = self._to_log(Mm)
+                Mout[s:e] = self.to_log(Mm)
             else:
-                Mout[s:e] = Mm[:, self._perm][:, :, self._perm]
+                Mout[s:e] = Mm[:, self.perm][:, :, self.perm]
         return BatchTerms(inertia=Mout, bias=bias)
 
     def batch_acceleration(
@@ -465,15 +470,15 @@ class NominalModel:
         N, n = q.shape
         if self.has_friction(friction):
             u = np.asarray(u, dtype=float) - self.friction(v, source=friction)
-        pool = self._free_pool if dynamics == "none" else self._pool
+        pool = self.free_pool if dynamics == "none" else self._pool
         out = np.empty((N, n))
         for s in range(0, N, _CHUNK):
             e = min(N, s + _CHUNK)
             qc = np.asfortranarray(self.configuration(q[s:e]))
-            vc = self._columns(v[s:e]) if dynamics == "full" else np.zeros((n, e - s), order="F")
+            vc = self.columns(v[s:e]) if dynamics == "full" else np.zeros((n, e - s), order="F")
             acc = np.empty((n, e - s), order="F")
-            pin.abaInParallel(self.threads, pool, qc, vc, self._columns(u[s:e]), acc)
-            out[s:e] = self._to_log(acc.T)
+            pin.abaInParallel(self.threads, pool, qc, vc, self.columns(u[s:e]), acc)
+            out[s:e] = self.to_log(acc.T)
         return out
 
     def batch_inertia_product(self, q: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -486,7 +491,7 @@ class NominalModel:
             e = min(N, s + _CHUNK)
             qc = np.asfortranarray(self.configuration(q[s:e]))
             zero = np.zeros((n, e - s), order="F")
-            out[s:e] = self._to_log(self._rnea(qc, zero, self._columns(x[s:e]), self._free_pool).T)
+            out[s:e] = self.to_log(self.rnea(qc, zero, self.columns(x[s:e]), self.free_pool).T)
         return out
 
     # -- description ---------------------------------------------------------------------------
@@ -549,7 +554,7 @@ def _basis(axis: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(a, x), a])
 
 
-class _CompositeDiagonal:
+class CompositeDiagonal:
     """diag(M̂(q)) and g(q) at every sample by a vectorised composite-rigid-body pass.
 
     Pinocchio has no batched CRBA in its Python bindings, and getting diag(M̂) from
@@ -610,7 +615,7 @@ class _CompositeDiagonal:
         self.gravity0 = np.asarray(model.gravity.linear, dtype=float).copy()
 
     @classmethod
-    def build(cls, model: pinocchio.Model) -> _CompositeDiagonal | None:
+    def build(cls, model: pinocchio.Model) -> CompositeDiagonal | None:
         import pinocchio as pin
 
         for j in model.joints[1:]:

@@ -171,15 +171,15 @@ def momentum_terms(
     N, n = q.shape
     p = np.empty((N, n))
     n_p = np.empty((N, n))
-    free = model._free_pool
+    free = model.free_pool
     for s in range(0, N, _CHUNK):
         e = min(N, s + _CHUNK)
         B = e - s
         qc = np.asfortranarray(model.configuration(q[s:e]))
-        vc = model._columns(v[s:e])  # (n, B), model order
+        vc = model.columns(v[s:e])  # (n, B), model order
         zero = np.zeros((n, B), order="F")
-        g = model._rnea(qc, zero, zero)
-        mv = model._rnea(qc, zero, vc, free)
+        g = model.rnea(qc, zero, zero)
+        mv = model.rnea(qc, zero, vc, free)
         ctv = np.empty((n, B))
         # scale of the probe direction: |v| keeps Q(v ± s e_i) well balanced
         scale = 1.0 + np.abs(vc).max(axis=0)
@@ -188,10 +188,10 @@ def momentum_terms(
             plus[i] += scale
             minus = vc.copy(order="F")
             minus[i] -= scale
-            b = model._rnea(qc, plus, zero, free) - model._rnea(qc, minus, zero, free)
+            b = model.rnea(qc, plus, zero, free) - model.rnea(qc, minus, zero, free)
             ctv[i] = np.einsum("jb,jb->b", vc, b) / (4.0 * scale)
-        p[s:e] = model._to_log(mv.T)
-        n_p[s:e] = model._to_log((g - ctv).T)
+        p[s:e] = model.to_log(mv.T)
+        n_p[s:e] = model.to_log((g - ctv).T)
     tf = friction_torque(model, v, friction)
     if tf is not None:
         n_p += tf
@@ -206,13 +206,13 @@ def momentum_terms_reference(
     import pinocchio as pin
 
     qc = model.configuration(q)
-    vm = model._to_model(v)
-    M = pin.crba(model.model, model._data, qc)
+    vm = model.to_model(v)
+    M = pin.crba(model.model, model.data, qc)
     M = np.triu(M) + np.triu(M, 1).T
-    C = pin.computeCoriolisMatrix(model.model, model._data, qc, vm)
-    g = pin.computeGeneralizedGravity(model.model, model._data, qc)
-    p = model._to_log(M @ vm)
-    n_p = model._to_log(np.asarray(g) - np.asarray(C).T @ vm)
+    C = pin.computeCoriolisMatrix(model.model, model.data, qc, vm)
+    g = pin.computeGeneralizedGravity(model.model, model.data, qc)
+    p = model.to_log(M @ vm)
+    n_p = model.to_log(np.asarray(g) - np.asarray(C).T @ vm)
     tf = friction_torque(model, np.asarray(v, dtype=float), friction)
     if tf is not None:
         n_p = n_p + tf

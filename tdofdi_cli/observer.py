@@ -268,7 +268,7 @@ def _batch_into(
 
     # Only the numpy path runs windows in threads: Pinocchio's parallel calls share one pool.
     numpy_only = (
-        config.inertia == "diagonal" and config.dynamics != "full" and model._composite is not None
+        config.inertia == "diagonal" and config.dynamics != "full" and model.composite is not None
     )
     if numpy_only and model.threads > 1 and len(starts) > 1:
         from concurrent.futures import ThreadPoolExecutor

@@ -120,6 +120,29 @@ def test_the_core_never_imports_click():
         assert "click" not in {n.split(".")[0] for n in _imports_all(path)}, f"{path} imports click"
 
 
+def test_no_module_reaches_into_another_modules_private_names():
+    """``x._name`` only on ``self``/``cls`` (the class's own), never on an object of another
+    module, and no module imports another's private names: what modules share is public
+    (``model.to_log``, not ``model._to_log``)."""
+    found = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not (isinstance(node, ast.Attribute) and node.attr.startswith("_")):
+                continue
+            if node.attr.startswith("__") or not isinstance(node.value, ast.Name):
+                continue
+            if node.value.id in ("self", "cls", "sys", "os"):
+                continue
+            found.append(f"{path.relative_to(PACKAGE)}:{node.lineno} {node.value.id}.{node.attr}")
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("tdofdi_cli"):
+                private = [a.name for a in node.names if a.name.startswith("_")]
+                private = [name for name in private if name != "__version__"]
+                if private:
+                    found.append(f"{path.relative_to(PACKAGE)}:{node.lineno} imports {private}")
+    assert not found, "private names used across objects: " + ", ".join(found)
+
+
 def _imports_all(path: Path) -> set[str]:
     tree = ast.parse(path.read_text(encoding="utf-8"))
     out = set()

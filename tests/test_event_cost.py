@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tdofdi_cli.detect import _segment_start
+from tdofdi_cli.detect import segment_start
 
 
 def _segment_start_by_diff(grid: np.ndarray, k: int) -> int:
@@ -21,4 +21,4 @@ def test_segment_start_by_binary_search_is_the_last_break_before_the_sample():
         steps = rng.choice([1, 1, 1, 1, 2, 3, 40], size=int(rng.integers(1, 300)))
         grid = np.concatenate([[0], np.cumsum(steps)])
         for k in range(len(grid)):
-            assert _segment_start(grid, k) == _segment_start_by_diff(grid, k)
+            assert segment_start(grid, k) == _segment_start_by_diff(grid, k)

@@ -1,6 +1,6 @@
 """Fast paths of the batch observer against the general ones on the same inputs.
 
-- the composite-rigid-body diag(M̂) and g(q) (``model._CompositeDiagonal``) against
+- the composite-rigid-body diag(M̂) and g(q) (``model.CompositeDiagonal``) against
   ``pin.crba`` / ``computeGeneralizedGravity`` and against the rnea-pass evaluation;
 - full M̂ through Pinocchio's aba and a gravity-free rnea against forming M̂ and solving.
 """
@@ -30,7 +30,7 @@ def model(request):
 
 
 def test_composite_pass_is_used_and_matches_crba(model):
-    assert model._composite is not None
+    assert model.composite is not None
     rng = np.random.default_rng(3)
     q = rng.uniform(-np.pi, np.pi, (50, model.n))
     terms = model.batch_terms(q, None, "gravity", "diagonal")
@@ -55,7 +55,7 @@ def test_composite_pass_equals_rnea_passes(model, dynamics):
 
 def test_prismatic_joints_fall_back_to_rnea_passes():
     model = NominalModel.load(urdf=PANDA)  # arm plus two prismatic finger joints
-    assert model._composite is None
+    assert model.composite is None
     rng = np.random.default_rng(5)
     q = rng.uniform(-1, 1, (20, model.n)) * 0.02
     terms = model.batch_terms(q, None, "gravity", "diagonal")

@@ -53,12 +53,12 @@ def test_terms_match_pinocchio_coriolis_matrix(model: NominalModel) -> None:
     # Ṁ = C + Cᵀ for the Coriolis matrix the reference uses (central difference of crba).
     h = 1e-6
     for k in range(5):
-        qc, vm = model.configuration(q[k]), model._to_model(v[k])
-        C = pin.computeCoriolisMatrix(model.model, model._data, qc, vm).copy()
+        qc, vm = model.configuration(q[k]), model.to_model(v[k])
+        C = pin.computeCoriolisMatrix(model.model, model.data, qc, vm).copy()
         Mp = model.inertia(q[k] + h * v[k])
         Mm = model.inertia(q[k] - h * v[k])
         Mdot = (Mp - Mm) / (2 * h)
-        Cl = C[np.ix_(model._perm, model._perm)]
+        Cl = C[np.ix_(model.perm, model.perm)]
         assert np.allclose(Mdot, Cl + Cl.T, atol=1e-6 * (1 + np.abs(Mdot).max()))
 
 

@@ -201,8 +201,8 @@ def test_other_joint_order_and_subset():
     assert result.q_measured.shape == (500, 3)
     # default trajectory for a robot that is not 6-joint: starts mid-range
     model = NominalModel.load(joints=joints)
-    lo = model.model.lowerPositionLimit[model._perm]
-    hi = model.model.upperPositionLimit[model._perm]
+    lo = model.model.lowerPositionLimit[model.perm]
+    hi = model.model.upperPositionLimit[model.perm]
     np.testing.assert_allclose(result.q_desired[0], 0.5 * (lo + hi))
     du = result.torque_applied - result.torque_command
     np.testing.assert_allclose(du[200:, 0], 2.0)

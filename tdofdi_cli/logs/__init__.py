@@ -435,6 +435,6 @@ def _log_joints(tlog: TopicLog) -> tuple[str, ...]:
 
 
 def _is_command_name(topic: str) -> bool:
-    from tdofdi_cli.logs.topics import _COMMAND_HINT
+    from tdofdi_cli.logs.topics import COMMAND_HINT
 
-    return bool(_COMMAND_HINT.search(topic))
+    return bool(COMMAND_HINT.search(topic))

@@ -254,7 +254,7 @@ def _line_bound(path: str | io.BytesIO) -> int:
     return count
 
 
-class _MixedTime(Exception):
+class MixedTime(Exception):
     """An integer time column in some chunks and not in others (a missing stamp makes a
     chunk's column float): parsed again in one piece, as a shorter log would be."""
 
@@ -327,7 +327,7 @@ class _Columns:
         if self.time_c is not None:
             integer = bool(pd.api.types.is_integer_dtype(frame[self.time_c]))
             if self.int_time is not None and integer != self.int_time:
-                raise _MixedTime
+                raise MixedTime
             self.int_time = integer
             tail = (
                 (frame[self.time_c].to_numpy(dtype=np.int64), None)
@@ -346,7 +346,7 @@ class _Columns:
                 ]
             for dst, a in zip(self.filled, arrays):
                 if (dst is None) != (a is None):
-                    raise _MixedTime
+                    raise MixedTime
                 if dst is not None and a is not None:
                     dst[self.rows : self.rows + k] = a
         else:
@@ -435,7 +435,7 @@ class CsvReader:
                 # text would be several times their size); the same numbers as one parse.
                 try:
                     cols.chunked(pd, source, options)
-                except _MixedTime:  # an integer time column in some chunks only: one parse
+                except MixedTime:  # an integer time column in some chunks only: one parse
                     if isinstance(source, io.BytesIO):
                         source.seek(0)
                     cols = _Columns(pos_c, tau_c, vel_c if has_vel else [], time_c, path, skipped)
@@ -463,7 +463,7 @@ class CsvReader:
         """(first row, (positions, torques, velocities or None, integer times or None, float
         times or None)) of every chunk of CHUNK_ROWS rows, in order: the numbers
         :meth:`read` gives (a chunk whose time column's kind differs from the others' raises
-        _MixedTime)."""
+        MixedTime)."""
         import pandas as pd
 
         source = self.source

@@ -131,7 +131,7 @@ def _repeat_mask(
     a clean clock, identical readings with their own stamps are real samples of a slow joint
     seen through a coarse encoder).
 
-    A row is identical to the one before when all joints but ``_faulty_joints(n)`` read the
+    A row is identical to the one before when all joints but ``faulty_joints(n)`` read the
     same (a drifting sensor changes its joint's reading in a repeated row too); moving is
     judged on the joints that read the same."""
     n = len(q)
@@ -139,7 +139,7 @@ def _repeat_mask(
     if n < 2:
         return same
     eq = q[1:] == q[:-1]
-    same[1:] = eq.sum(axis=1) >= q.shape[1] - _faulty_joints(q.shape[1])
+    same[1:] = eq.sum(axis=1) >= q.shape[1] - faulty_joints(q.shape[1])
     if not same.any():
         return same
     # Runs of identical rows: start/stop indices of True stretches.
@@ -164,7 +164,7 @@ def _repeat_mask(
     return out
 
 
-def _faulty_joints(n: int) -> int:
+def faulty_joints(n: int) -> int:
     """Joints whose readings may be faulty without changing the time base: 0 below 4 joints,
     1 below 7, else 2."""
     return 0 if n < 4 else 1 if n < 7 else 2

@@ -32,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from tdofdi_cli.logs.csvlog import CsvReader, _MixedTime
-from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, _faulty_joints
+from tdofdi_cli.logs.csvlog import CsvReader, MixedTime
+from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, faulty_joints
 from tdofdi_cli.logs.types import JointLog, lazy_zeros
 
 
@@ -223,7 +223,7 @@ def plan_csv(
                 ints.append(ti)
             if tf is not None:
                 floats.append(tf)
-    except _MixedTime as err:
+    except MixedTime as err:
         raise Unstreamable("the time column is integer in some chunks only") from err
     runs.finish()
     rows = sum(len(x) for x in usable)
@@ -303,7 +303,7 @@ class _RepeatRuns:
         if len(q) == 0:
             return
         full = q if self.last is None else np.vstack([self.last[None], q])
-        same = (full[1:] == full[:-1]).sum(axis=1) >= self.n - _faulty_joints(self.n)
+        same = (full[1:] == full[:-1]).sum(axis=1) >= self.n - faulty_joints(self.n)
         if self.last is None:
             same = np.concatenate([[False], same])
         self.last = q[-1].copy()

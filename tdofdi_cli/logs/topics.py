@@ -57,7 +57,7 @@ from tdofdi_cli.wallclock import plural
 
 _BLOCK = 65536
 _NONE = np.empty(0)
-_COMMAND_HINT = re.compile(r"command|cmd|desired|reference|target|setpoint|goal", re.I)
+COMMAND_HINT = re.compile(r"command|cmd|desired|reference|target|setpoint|goal", re.I)
 
 
 @dataclass
@@ -400,7 +400,7 @@ def _scan(
                 decode = only_topics is None or ch.topic in only_topics
                 keep = (
                     KINDS.get(normalise_type(ch.msgtype)) != "joint_state"
-                    or bool(_COMMAND_HINT.search(ch.topic))
+                    or bool(COMMAND_HINT.search(ch.topic))
                     or ch.topic in (effort_topics or ())
                 )
                 td = TopicData(ch, decode, keep_effort=keep)
@@ -494,7 +494,7 @@ def select_signals(
             if td.kind == "joint_state" and td.has_values(td.pos, joints)
         ]
         if len(cands) > 1:
-            plain = [td for td in cands if not _COMMAND_HINT.search(td.channel.topic)]
+            plain = [td for td in cands if not COMMAND_HINT.search(td.channel.topic)]
             if len(plain) == 1:
                 cands = plain
         if len(cands) != 1:
@@ -565,7 +565,7 @@ def _is_command(td: TopicData, joints: tuple[str, ...]) -> bool:
     if td.kind == "controller_state":
         return td.has_values(td.eff, joints)
     if td.kind == "joint_state":
-        return bool(_COMMAND_HINT.search(td.channel.topic)) and td.has_values(td.eff, joints)
+        return bool(COMMAND_HINT.search(td.channel.topic)) and td.has_values(td.eff, joints)
     return False
 
 

@@ -246,7 +246,7 @@ def joint_limits(model: NominalModel) -> tuple[np.ndarray, np.ndarray]:
         else:
             lo.append(-np.inf)
             hi.append(np.inf)
-    return model._to_log(np.array(lo)), model._to_log(np.array(hi))
+    return model.to_log(np.array(lo)), model.to_log(np.array(hi))
 
 
 def default_trajectory(model: NominalModel) -> tuple[np.ndarray, np.ndarray]:
@@ -368,7 +368,7 @@ def simulate(
         raise BadOptions("natural frequency and damping ratio must be positive")
 
     # Internally everything is in the Pinocchio model's joint order.
-    perm = np.asarray(model._perm)
+    perm = np.asarray(model.perm)
     to_model = np.argsort(perm)  # x_model = x_log[to_model]
     kp, kd = pd_gains(wn[to_model], zeta[to_model])
 
