@@ -58,7 +58,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import partial
 from typing import Any
 
 import numpy as np
@@ -87,6 +86,8 @@ EVIDENCE = 10.0
 RAMP_SECONDS = 1.0
 RAMP_TIMES = np.geomspace(0.01, RAMP_SECONDS, 40)
 RAMP_MIN_SECONDS = 0.05
+# Rows between evaluations of M̂ when a torque error is decoupled.
+DECOUPLE_STRIDE = 10
 # Frozen: the reading identical over at least this many samples from the onset.
 FREEZE_SAMPLES = 5
 # Samples of the onset's run before it that the reading's error rebuilt from e needs
@@ -234,7 +235,13 @@ def _actuator(
     rows, after = _fit_rows(res, e, k0, stop, POST_SECONDS)
     if after.sum() < 3 or (~after).sum() < 3:
         return Mode("offset", fallback)
-    decouple = partial(_decoupled, log, e, model, inertia, j)
+    # δu once on the longest stretch a fit reads; each fit takes its rows from it
+    reach, _ = _fit_rows(res, e, k0, stop, max(POST_SECONDS, RAMP_SECONDS))
+    du_reach = _decoupled(log, e, model, inertia, j, reach)
+
+    def decouple(rows: np.ndarray) -> np.ndarray:
+        return du_reach[np.searchsorted(reach, rows)]
+
     ramp = _ramp(res, e, log.torque[:, j], decouple, k0, stop)
     if ramp is not None:
         return ramp
@@ -304,12 +311,20 @@ def _ramp(
     H = after.astype(float)
     _, rss_off = _fit(np.c_[base, H], du)
     _, rss_sca = _fit(np.c_[base, H * u[rows]], du)
-    fits = [_fit(np.c_[base, np.clip(t / D, 0.0, 1.0) * H], du) for D in rises]
-    best = int(np.argmin([rss for _, rss in fits]))
-    coef, rss = fits[best]
+    # Every rise time at once: with the level and slope projected out (Q), the least-squares
+    # fit of one more column c leaves rss = |r|² - (c·r)² / |c|² and has the coefficient c·r / |c|².
+    Q, _ = np.linalg.qr(base)
+    r = du - Q @ (Q.T @ du)
+    C = np.clip(t[:, None] / rises[None, :], 0.0, 1.0) * H[:, None]
+    C -= Q @ (Q.T @ C)
+    cc = np.einsum("ij,ij->j", C, C)
+    cr = C.T @ r
+    gain = np.divide(cr**2, cc, out=np.zeros_like(cc), where=cc > 0)
+    best = int(np.argmax(gain))
+    rss = max(float(r @ r - gain[best]), 0.0)
     dof = max(len(du) - 4, 1)  # level, slope, o and D
-    if min(rss_off, rss_sca) - rss > EVIDENCE * rss / dof:
-        return Mode("ramp", float(coef[2]), {"rise_time": float(rises[best])})
+    if cc[best] > 0 and min(rss_off, rss_sca) - rss > EVIDENCE * rss / dof:
+        return Mode("ramp", float(cr[best] / cc[best]), {"rise_time": float(rises[best])})
     return None
 
 
@@ -322,13 +337,16 @@ def _fit(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
 def _decoupled(
     log: JointLog, e: np.ndarray, model: NominalModel, inertia: str, j: int, rows: np.ndarray
 ) -> np.ndarray:
-    """δu_j = [M̂ diag(M̂)⁻¹ e]_j on ``rows`` (e itself with the full-inertia observer); M̂ every
-    tenth sample (it varies smoothly with the configuration)."""
+    """δu_j = [M̂ diag(M̂)⁻¹ e]_j on ``rows`` (e itself with the full-inertia observer). The
+    weights M̂_ji / M̂_ii are taken every :data:`DECOUPLE_STRIDE` rows (M̂ varies smoothly with
+    the configuration), from Pinocchio's batch passes: diag(M̂), and M̂'s column j (= row j,
+    M̂ is symmetric) as the product M̂ e_j."""
     if inertia == "full":
         return e[rows, j].astype(float)
-    out = np.empty(len(rows))
-    for s in range(0, len(rows), 10):
-        M = model.inertia(log.position[rows[s]])
-        w = M[j] / np.diag(M)
-        out[s : s + 10] = e[rows[s : s + 10]] @ w
-    return out
+    q = log.position[rows[::DECOUPLE_STRIDE]]
+    diag = model.batch_terms(q, None, "none", "diagonal").inertia
+    unit = np.zeros_like(q)
+    unit[:, j] = 1.0
+    weights = model.batch_inertia_product(q, unit) / diag
+    weights = np.repeat(weights, DECOUPLE_STRIDE, axis=0)[: len(rows)]
+    return np.einsum("ij,ij->i", e[rows], weights)

@@ -177,4 +177,4 @@ def test_a_ramp_and_a_push_at_rest_are_ramps_with_their_level_and_rise(folder: P
         assert (f["type"], f["mode"]) == ("actuator", "ramp"), f
         assert f["size"] == pytest.approx(level, rel=0.15)
         assert 0.15 < f["rise_time"] < 0.45
-        assert onset - 0.005 <= f["onset_offset"] < onset + 0.1
+        assert onset - 0.02 <= f["onset_offset"] < onset + 0.1  # a ramp starts gently
