@@ -56,7 +56,6 @@ on simulated runs, through the command line.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -235,17 +234,13 @@ def _actuator(
     rows, after = _fit_rows(res, e, k0, stop, POST_SECONDS)
     if after.sum() < 3 or (~after).sum() < 3:
         return Mode("offset", fallback)
-    # δu once on the longest stretch a fit reads; each fit takes its rows from it
-    reach, _ = _fit_rows(res, e, k0, stop, max(POST_SECONDS, RAMP_SECONDS))
+    # δu once, on the ramp fit's longer stretch, whose first rows are the step's
+    reach, after_reach = _fit_rows(res, e, k0, stop, max(POST_SECONDS, RAMP_SECONDS))
     du_reach = _decoupled(log, e, model, inertia, j, reach)
-
-    def decouple(rows: np.ndarray) -> np.ndarray:
-        return du_reach[np.searchsorted(reach, rows)]
-
-    ramp = _ramp(res, e, log.torque[:, j], decouple, k0, stop)
+    ramp = _ramp(res, reach, after_reach, du_reach, log.torque[reach, j], k0)
     if ramp is not None:
         return ramp
-    du = decouple(rows)
+    du = du_reach[: len(rows)]
     u = log.torque[rows, j]
     t = res.time[rows] - res.time[k0]
     H = after.astype(float)
@@ -283,12 +278,7 @@ def _fit_rows(
 
 
 def _ramp(
-    res: Residuals,
-    e: np.ndarray,
-    u: np.ndarray,
-    decouple: Callable[[np.ndarray], np.ndarray],
-    k0: int,
-    stop: int,
+    res: Residuals, rows: np.ndarray, after: np.ndarray, du: np.ndarray, u: np.ndarray, k0: int
 ) -> Mode | None:
     """A ``ramp``: the torque error grows linearly from the onset to its level o over D s and
     then stays (a hand pushing the arm, a brake starting to drag, a drive losing torque
@@ -297,20 +287,19 @@ def _ramp(
     some rise time D of :data:`RAMP_TIMES` must fit the decoupled δu better than the step
     (offset) and the scale model, by :data:`EVIDENCE`, and D be at least
     :data:`RAMP_MIN_SECONDS` (a step takes a few periods to show in e, and that is no ramp).
-    Figures: ``size`` the level o (N m), ``rise_time`` D (s). ``u``: the joint's commanded
-    torque; ``decouple``: δu on given rows."""
-    rows, after = _fit_rows(res, e, k0, stop, RAMP_SECONDS)
+    Figures: ``size`` the level o (N m), ``rise_time`` D (s). ``rows``, ``after``: the rows
+    fitted (:func:`_fit_rows`) and which are after the onset; ``du`` and ``u``: the decoupled
+    torque error and the joint's commanded torque on them."""
     if after.sum() < 3 or (~after).sum() < 3:
         return None
     t = res.time[rows] - res.time[k0]
     rises = RAMP_TIMES[(RAMP_TIMES >= RAMP_MIN_SECONDS) & (RAMP_TIMES <= t.max())]
     if rises.size == 0:
         return None
-    du = decouple(rows)
     base = np.c_[np.ones_like(t), t]
     H = after.astype(float)
     _, rss_off = _fit(np.c_[base, H], du)
-    _, rss_sca = _fit(np.c_[base, H * u[rows]], du)
+    _, rss_sca = _fit(np.c_[base, H * u], du)
     # Every rise time at once: with the level and slope projected out (Q), the least-squares
     # fit of one more column c leaves rss = |r|² - (c·r)² / |c|² and has the coefficient c·r / |c|².
     Q, _ = np.linalg.qr(base)
