@@ -14,18 +14,21 @@ blocks of rows [s, e), s a multiple of the block size:
 - **Detection.** Each block's statistics are compared with the thresholds as they are made
   (the crossing rule, :func:`channels.crossings`); only the rows that cross and the peak of
   every column are kept. Events are the clusters of those rows (:func:`channels.find_events`
-  on the same numbers). Then each event's window, its rows plus :func:`event_margins` before
-  and after (every row the isolation, the onset placement and the mode read), is computed
-  again the same way, and :func:`tdofdi_cli.detect.report_events` runs on arrays that hold
-  those windows only (:func:`lazy_zeros`: pages never written take no memory).
-  An event of any length, up to the log's end, keeps its alarms and its window.
+  on the same numbers). The rows each event's window needs (its rows plus
+  :func:`event_margins` before and after: every row the isolation, the onset placement and
+  the mode read) are written, as the blocks go by, into arrays of the log's shape
+  (:func:`lazy_zeros`: pages never written take no memory) by :class:`WindowCapture`, which
+  holds the last rows of the block before; :func:`tdofdi_cli.detect.report_events` runs on those.
+  Nothing is computed, nor a streamed log read, a second time for an event, and an event of
+  any length, up to the log's end, keeps its alarms and its window.
 - **Residual export** (:func:`residual_pieces`): the same blocks, written one after the
   other (``tdofdi residuals``, ``detect --residuals-out``).
 
 What is held for the whole log: the time and grid index of every sample (16 bytes), the
-rows that cross and the event windows (about 0.4 MB an event at 1 kHz with 6 joints), when
-the log streams (a long CSV file, :mod:`tdofdi_cli.logs.stream`); otherwise the log itself
-(:class:`JointLog`: positions, torques, grid and time, 16 n + 16 bytes a sample) too. The
+rows that cross, the last rows of a block and the event windows (about 0.4 MB an event at
+1 kHz with 6 joints), when the log streams (a long CSV file, :mod:`tdofdi_cli.logs.stream`);
+otherwise the log itself (:class:`JointLog`: positions, torques, grid and time, 16 n + 16
+bytes a sample) too. The
 momentum observer (a recursive filter), ``--implementation reference`` (eq. 19 sample by
 sample) and ``--plot`` (a figure of the whole log) take the whole-log path; the report is
 the same either way.
@@ -107,6 +110,7 @@ class Block:
     stop: int
     residuals: Residuals
     stats: np.ndarray
+    readings: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None  # q, u, v
 
 
 class BlockPath:
@@ -165,7 +169,8 @@ class BlockPath:
             log_step=self.log_step,
             row0=start,
         )
-        return Block(start, stop, piece, stats[k:])
+        v = None if part.velocity is None else part.velocity[k:]
+        return Block(start, stop, piece, stats[k:], (part.position[k:], part.torque[k:], v))
 
     def blocks(self, start: int = 0, stop: int | None = None) -> Iterator[Block]:
         """The blocks covering rows [start, stop) (start rounded down to an anchor)."""
@@ -190,7 +195,7 @@ def detect_blocks(
     ``on_block``: called with every block as it is screened (a residual export that
     streams). Returns the report and the residuals and statistics that hold the event
     windows (rows elsewhere are zeros, never read)."""
-    from tdofdi_cli.detect import PRE, envelope_warnings, report_events, segment_start
+    from tdofdi_cli.detect import envelope_warnings, report_events
 
     log, n, groups = path.log, path.model.n, path.groups
     width = groups * n if groups >= 3 else 2 * n
@@ -198,50 +203,32 @@ def detect_blocks(
     hits: list[np.ndarray] = []
     window = filter_length(log.log_step)
     path.envelope = Envelope(log.grid, log.sample_time, window, n)
+    # Arrays of the whole log's shape holding the event windows only, written as the
+    # blocks go by (:class:`WindowCapture`).
+    N = log.samples
+    capture = WindowCapture(
+        log,
+        lazy_zeros((N, width)),
+        lazy_zeros((N, n)),
+        lazy_zeros((N, width), dtype=bool),
+        event_margins(path.config, log.sample_time, path.log_step),
+        quiet_seconds(path.log_step),
+    )
     for blk in path.blocks():
         over, top = crossings(blk.stats, th.lower, th.upper)
         np.maximum(peak, top, out=peak)
-        rows = np.flatnonzero(over.any(axis=1))
+        rows = np.flatnonzero(over.any(axis=1)) + blk.start
         if rows.size:
-            hits.append(rows + blk.start)
+            hits.append(rows)
+        capture.block(blk, over, rows)
         if on_block is not None:
             on_block(blk)
-        del over
+        del over, blk
     envelope = envelope_warnings(log, th, path.envelope.result())
     path.envelope = None
     idx = np.concatenate(hits) if hits else np.zeros(0, dtype=np.int64)
     events = _events(idx, log.time, quiet_seconds(path.log_step))
-
-    # Arrays of the whole log's shape holding the event windows only.
-    N = log.samples
-    values = lazy_zeros((N, width))
-    pred = lazy_zeros((N, n))
-    over_all = lazy_zeros((N, width), dtype=bool)
-    back, fwd = event_margins(path.config, log.sample_time, path.log_step)
-    windows = _merged([(max(0, a - back), min(N, b + fwd + 1)) for a, b in events])
-    if isinstance(log, StreamedLog):
-        # the readings before the run that holds a window's start (a jump's reference): first,
-        # in one pass (they may lie before earlier windows)
-        refs = []
-        for lo, _ in windows:
-            run = segment_start(log.grid, lo)
-            refs.append((int(np.searchsorted(log.grid, log.grid[run] - 3 * PRE)), run))
-        for lo, hi in _merged([r for r in refs if r[1] > r[0]]):
-            log.fill(lo, hi)
-    # Each window's blocks (computed from the anchor before it), written for its own rows
-    # only: the arrays hold the windows, whatever the blocks around them.
-    for lo, hi in windows:
-        for blk in path.blocks(lo, hi):
-            a, b = max(lo, blk.start), min(hi, blk.stop)
-            at, k = slice(a, b), slice(a - blk.start, b - blk.start)
-            values[at, : 2 * n] = blk.residuals.values[k]
-            if groups >= 3:
-                values[at, 2 * n :] = blk.stats[k, 2 * n :]
-            assert blk.residuals.prediction is not None
-            pred[at] = blk.residuals.prediction[k]
-            over_all[at] = crossings(blk.stats[k], th.lower, th.upper)[0]
-        if isinstance(log, StreamedLog):  # the window's readings and commands
-            log.fill(lo, hi)
+    values, pred, over_all = capture.finish(path, th, events)
     res = Residuals(
         joints=path.model.joints,
         time=log.time,
@@ -267,6 +254,281 @@ def detect_blocks(
         envelope=envelope,
     )
     return report, res, values
+
+
+@dataclass
+class _Rows:
+    """Rows [start, start + len) of the blocks: residuals (2n), statistics, the crossing
+    rule's result, prediction error and (a streamed log's) readings and commands."""
+
+    start: int
+    residuals: np.ndarray
+    stats: np.ndarray
+    over: np.ndarray
+    pred: np.ndarray
+    readings: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None
+
+    @property
+    def stop(self) -> int:
+        return self.start + len(self.residuals)
+
+    def cut(self, lo: int) -> _Rows:
+        """Rows [lo, stop), copied (a view would keep the whole block alive)."""
+        k = slice(lo - self.start, None)
+        r = self.readings
+        kept = None if r is None else tuple(None if x is None else x[k].copy() for x in r)
+        return _Rows(
+            lo,
+            self.residuals[k].copy(),
+            self.stats[k].copy(),
+            self.over[k].copy(),
+            self.pred[k].copy(),
+            kept,  # type: ignore[arg-type]
+        )
+
+
+class WindowCapture:
+    """The rows of the event windows, written into arrays of the log's shape while the
+    blocks go by: a long streamed log is read once for its values, and nothing is computed
+    twice.
+
+    Kept are the rows within the window margins (:func:`event_margins`) of every crossing,
+    3 PRE periods more before it (the readings a jump is measured from), the rows between two
+    crossings less than the quiet time apart (one event's own rows), and a streamed log's
+    readings before the run of rows that holds a window's start (a jump's reference: the
+    whole log's :func:`~tdofdi_cli.detect.segment_start`, however far back it lies). Rows of
+    earlier blocks are held in ``tail``, the last :attr:`retain` rows. Whatever an event's
+    window still lacks at the end (none, by construction; :attr:`recomputed` counts it) is
+    computed again from the log."""
+
+    def __init__(
+        self,
+        log: JointLog,
+        values: np.ndarray,
+        pred: np.ndarray,
+        over: np.ndarray,
+        margins: tuple[int, int],
+        quiet: float,
+    ) -> None:
+        from tdofdi_cli.detect import PRE
+
+        self.log, self.values, self.pred, self.over = log, values, pred, over
+        self.streamed = isinstance(log, StreamedLog)
+        self.back, self.fwd = margins
+        self.ref = 3 * PRE  # grid periods of readings before a run (detect._position_jump)
+        self.before = self.back + self.ref
+        self.quiet = quiet * (1 + 1e-9)  # channels.find_events' rule
+        # rows a quiet time can span: rows are about log_step apart, and never closer than a
+        # period less the stamps' jitter
+        per_quiet = int(np.ceil(quiet / (0.5 * min(log.sample_time, log.log_step))))
+        self.retain = self.before + per_quiet + 2
+        self.tail: _Rows | None = None
+        self.ahead: list[tuple[int, int]] = []  # wanted rows past the last block
+        self.done = np.zeros(0, dtype=bool)  # written, over the tail's and block's rows
+        self.written: list[tuple[int, int]] = []
+        self.last_hit: int | None = None
+        # the readings before a run that starts before the tail: run, first row, q, u, v
+        self.saved: tuple[int, int, tuple[np.ndarray, np.ndarray, np.ndarray | None]] | None = None
+        self.saved_run = 0
+        self.recomputed = 0  # rows of event windows computed again at the end
+
+    def block(self, blk: Block, over: np.ndarray, hits: np.ndarray) -> None:
+        """Write the wanted rows that ``blk`` and the tail hold; keep the new tail."""
+        cur = _Rows(
+            blk.start,
+            blk.residuals.values,
+            blk.stats,
+            over,
+            blk.residuals.prediction,  # type: ignore[arg-type]
+            blk.readings if self.streamed else None,
+        )
+        parts = [p for p in (self.tail, cur) if p is not None]
+        first, stop = parts[0].start, cur.stop
+        done = np.concatenate([self.done, np.zeros(len(cur.residuals), dtype=bool)])
+        wanted = [(a, b) for a, b in self.ahead if b > first]
+        wanted += self._wanted(hits, first)
+        want = np.zeros(stop - first, dtype=bool)
+        for a, b in wanted:
+            want[max(a, first) - first : min(b, stop) - first] = True
+        todo = want & ~done
+        for a, b in _runs(todo):
+            for p in parts:
+                lo, hi = max(a + first, p.start), min(b + first, p.stop)
+                if lo < hi:
+                    self._write(p, lo, hi)
+        done |= todo
+        self.ahead = [(a, b) for a, b in wanted if b > stop]
+        # the new tail: the last rows, and a jump's reference for the runs that start before
+        new_first = max(first, stop - self.retain)
+        if self.streamed:
+            self._save_reference(parts, new_first)
+        pieces = [p for p in parts if p.stop > new_first]
+        if len(pieces) == 2 and pieces[1].start > new_first:
+            self.tail = _joined(pieces[0].cut(new_first), pieces[1])
+        else:
+            self.tail = pieces[-1].cut(new_first)
+        self.done = done[new_first - first :].copy()
+
+    def _wanted(self, hits: np.ndarray, first: int) -> list[tuple[int, int]]:
+        """The rows the crossings ``hits`` (sorted) ask for."""
+        if hits.size == 0:
+            return []
+        N, t = self.log.samples, self.log.time
+        H = hits if self.last_hit is None else np.concatenate([[self.last_hit], hits])
+        close = np.diff(t[H]) <= self.quiet
+        out = [(max(0, int(h) - self.before), min(N, int(h) + self.fwd + 1)) for h in hits]
+        out += [(int(a), int(b)) for a, b in zip(H[:-1][close], H[1:][close])]
+        if self.streamed:  # the readings before the run that holds each new window's start
+            new = ~close if self.last_hit is not None else np.concatenate([[True], ~close])
+            for h in hits[new]:
+                out += self._reference(max(0, int(h) - self.back), first)
+        self.last_hit = int(hits[-1])
+        return out
+
+    def _reference(self, lo: int, first: int) -> list[tuple[int, int]]:
+        from tdofdi_cli.detect import segment_start
+
+        grid = self.log.grid
+        run = segment_start(grid, lo)
+        ref_lo = int(np.searchsorted(grid, grid[run] - self.ref))
+        if ref_lo >= run:
+            return []
+        if ref_lo >= first:
+            return [(ref_lo, run)]
+        if self.saved is not None and self.saved[0] == run:
+            _, a, readings = self.saved
+            self._write_readings(a, readings)
+            self.written.append((a, run))
+        return []
+
+    def _save_reference(self, parts: list[_Rows], new_first: int) -> None:
+        """Keep the readings before the last run that starts before the tail's rows may
+        hold its reference (3 PRE periods before it)."""
+        from tdofdi_cli.detect import segment_start
+
+        if new_first + self.ref - 1 < 0:
+            return
+        grid = self.log.grid
+        run = segment_start(grid, min(self.log.samples - 1, new_first + self.ref - 1))
+        if run == self.saved_run:
+            return
+        self.saved_run = run
+        a = int(np.searchsorted(grid, grid[run] - self.ref))
+        if a >= run:
+            self.saved = None
+            return
+        q: list[np.ndarray] = []
+        u: list[np.ndarray] = []
+        v: list[np.ndarray] = []
+        for p in parts:
+            lo, hi = max(a, p.start) - p.start, min(run, p.stop) - p.start
+            if lo < hi and p.readings is not None:
+                q.append(p.readings[0][lo:hi])
+                u.append(p.readings[1][lo:hi])
+                if p.readings[2] is not None:
+                    v.append(p.readings[2][lo:hi])
+        self.saved = (
+            run,
+            a,
+            (np.concatenate(q), np.concatenate(u), np.concatenate(v) if v else None),
+        )
+
+    def _write(self, p: _Rows, lo: int, hi: int) -> None:
+        n2 = self.pred.shape[1] * 2
+        at, k = slice(lo, hi), slice(lo - p.start, hi - p.start)
+        self.values[at, :n2] = p.residuals[k]
+        if self.values.shape[1] > n2:
+            self.values[at, n2:] = p.stats[k, n2:]
+        self.pred[at] = p.pred[k]
+        self.over[at] = p.over[k]
+        if p.readings is not None:
+            self._write_readings(lo, tuple(None if x is None else x[k] for x in p.readings))
+        self.written.append((lo, hi))
+
+    def _write_readings(self, lo: int, readings: tuple[np.ndarray | None, ...]) -> None:
+        q, u, v = readings
+        log = self.log
+        assert q is not None and u is not None
+        hi = lo + len(q)
+        log.position[lo:hi], log.torque[lo:hi] = q, u
+        if log.velocity is not None and v is not None:
+            log.velocity[lo:hi] = v
+
+    def finish(
+        self, path: BlockPath, th: Any, events: list[tuple[int, int]]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The arrays, with every event window's rows (computed again where the capture
+        lacks any: none, by construction)."""
+        self.tail, self.done = None, np.zeros(0, dtype=bool)
+        N = self.log.samples
+        windows = _merged([(max(0, a - self.back), min(N, b + self.fwd + 1)) for a, b in events])
+        have = _merged(self.written)
+        if self.streamed:  # the readings before the run that holds each window's start
+            from tdofdi_cli.detect import segment_start
+
+            grid = self.log.grid
+            refs = []
+            for lo, _ in windows:
+                run = segment_start(grid, lo)
+                refs.append((int(np.searchsorted(grid, grid[run] - self.ref)), run))
+            for lo, hi in _missing(_merged([r for r in refs if r[1] > r[0]]), have):
+                self.recomputed += hi - lo
+                self.log.fill(lo, hi)  # type: ignore[attr-defined]
+        for lo, hi in _missing(windows, have):
+            self.recomputed += hi - lo
+            for blk in path.blocks(lo, hi):
+                a, b = max(lo, blk.start), min(hi, blk.stop)
+                over = crossings(blk.stats, th.lower, th.upper)[0]
+                cur = _Rows(
+                    blk.start,
+                    blk.residuals.values,
+                    blk.stats,
+                    over,
+                    blk.residuals.prediction,  # type: ignore[arg-type]
+                    blk.readings if self.streamed else None,
+                )
+                self._write(cur, a, b)
+        return self.values, self.pred, self.over
+
+
+def _joined(a: _Rows, b: _Rows) -> _Rows:
+    """Rows of ``a`` then ``b`` (adjacent), copied."""
+    r = None
+    if a.readings is not None and b.readings is not None:
+        r = tuple(
+            None if x is None or y is None else np.concatenate([x, y])
+            for x, y in zip(a.readings, b.readings)
+        )
+    return _Rows(
+        a.start,
+        np.concatenate([a.residuals, b.residuals]),
+        np.concatenate([a.stats, b.stats]),
+        np.concatenate([a.over, b.over]),
+        np.concatenate([a.pred, b.pred]),
+        r,  # type: ignore[arg-type]
+    )
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of the runs of True in ``mask``."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def _missing(windows: list[tuple[int, int]], have: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """The parts of ``windows`` that ``have`` (both sorted, disjoint) does not cover."""
+    out: list[tuple[int, int]] = []
+    for lo, hi in windows:
+        at = lo
+        for a, b in have:
+            if b <= at or a >= hi:
+                continue
+            if a > at:
+                out.append((at, a))
+            at = max(at, b)
+        if at < hi:
+            out.append((at, hi))
+    return out
 
 
 def _events(idx: np.ndarray, time: np.ndarray, quiet: float) -> list[tuple[int, int]]:

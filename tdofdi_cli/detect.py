@@ -244,6 +244,20 @@ def segment_start(grid: np.ndarray, k: int) -> int:
     return lo
 
 
+def segment_end(grid: np.ndarray, k: int) -> int:
+    """Index of the last sample of the run of consecutive periods that holds sample k: the
+    mirror of :func:`segment_start`, O(log(N - k))."""
+    lo, hi = k, len(grid) - 1
+    gk = int(grid[k])
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if int(grid[mid]) - gk == mid - k:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
 def _position_jump(log: JointLog, seg_start: int, k0: int, j: int) -> float:
     """q_j(k0) minus the quadratic through the readings of the 3 PRE periods before the
     segment that holds k0 (the fault began somewhere in that segment), rad."""

@@ -146,13 +146,11 @@ def undoes(fault: dict[str, Any], later: dict[str, Any]) -> bool:
 
 
 def _run_bounds(grid: np.ndarray, k: int) -> tuple[int, int]:
-    """[first, last] index of the run of consecutive periods holding sample k."""
-    breaks = np.flatnonzero(np.diff(grid) != 1)
-    before = breaks[breaks < k]
-    after = breaks[breaks >= k]
-    first = int(before[-1] + 1) if before.size else 0
-    last = int(after[0]) if after.size else len(grid) - 1
-    return first, last
+    """[first, last] index of the run of consecutive periods holding sample k (binary
+    searches: the event's cost does not grow with the log)."""
+    from tdofdi_cli.detect import segment_end, segment_start
+
+    return segment_start(grid, k), segment_end(grid, k)
 
 
 def _sensor(

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tdofdi_cli.detect import segment_start
+from tdofdi_cli.detect import segment_end, segment_start
 
 
 def _segment_start_by_diff(grid: np.ndarray, k: int) -> int:
@@ -22,3 +22,5 @@ def test_segment_start_by_binary_search_is_the_last_break_before_the_sample():
         grid = np.concatenate([[0], np.cumsum(steps)])
         for k in range(len(grid)):
             assert segment_start(grid, k) == _segment_start_by_diff(grid, k)
+            breaks = np.flatnonzero(np.diff(grid[k:]) != 1)  # the first break after k
+            assert segment_end(grid, k) == (k + int(breaks[0]) if breaks.size else len(grid) - 1)

@@ -18,8 +18,10 @@ reads a CSV file of :data:`csvlog.CHUNKED_BYTES` or more this way:
    place the samples then).
 2. **Values** (:class:`StreamedLog`): the file is parsed again, chunk after chunk, and the kept
    rows' positions, torques (and velocities) are handed out as blocks of rows
-   (:meth:`StreamedLog.rows`); detection's event windows are read into arrays of the log's
-   shape that hold those rows only (:meth:`StreamedLog.fill`).
+   (:meth:`StreamedLog.rows`); detection writes its event windows' rows into the log's
+   arrays, which hold those rows only, as the blocks pass
+   (:class:`tdofdi_cli.blocks.WindowCapture`; :meth:`StreamedLog.fill` reads rows again, for
+   what the capture lacks).
 
 What stays per sample: the time and the grid index of each kept row (16 bytes).
 """

@@ -1,0 +1,121 @@
+"""Event windows captured during the block pass (issue 15, items 1 and 2): a long CSV file
+with many events is parsed twice (its time base, then its values once), never again for
+the events' windows, and nothing of an event is computed twice; the report is the whole
+log's.
+
+The cases the capture must get right: windows whose margin reaches back into the block
+before, events whose crossings are spread over several blocks, and a jump measured from the
+readings before a run of rows that began far back (more rows back than the capture holds).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from tdofdi_cli import blocks
+from tdofdi_cli.logs.csvlog import CsvReader
+from tdofdi_cli.logs.stream import StreamedLog
+from tdofdi_cli.pipeline import Analysis
+from tdofdi_cli.settings import Settings
+
+from .conftest import write_csv
+from .test_blocks import EDGE, _thresholds, kinematic_log, model, streaming
+
+__all__ = ["model", "streaming"]  # the fixtures, used by name
+
+ROWS = 5 * EDGE + 3000
+
+
+@pytest.fixture
+def spies(monkeypatch):
+    """Counts of the CSV parses and of the rows the capture computed again."""
+    seen = {"parses": 0, "recomputed": 0}
+    chunks, finish = CsvReader.chunks, blocks.WindowCapture.finish
+
+    def counted_chunks(self):
+        seen["parses"] += 1
+        yield from chunks(self)
+
+    def counted_finish(self, *args):
+        out = finish(self, *args)
+        seen["recomputed"] += self.recomputed
+        return out
+
+    monkeypatch.setattr(CsvReader, "chunks", counted_chunks)
+    monkeypatch.setattr(blocks.WindowCapture, "finish", counted_finish)
+    return seen
+
+
+def _many_events(model):
+    """A healthy log with a 20-period gap at row 2000, a torque pulse every 1500 rows from
+    row 3000 (about 25 events, 5 of them straddling block edges), and at row 4 EDGE + 700 a
+    sensor bias right before a 5-period gap: its size is the jump from the readings before
+    the run that began at row 2000, 30000 rows earlier."""
+    grid = np.arange(ROWS)
+    grid[2000:] += 20
+    k0 = 4 * EDGE + 700
+    grid[k0 + 3 :] += 5
+    log = kinematic_log(model, grid, 1e-3, seed=3)
+    u, q = log.torque, log.position
+    for a in range(3000, 4 * EDGE, 1500):
+        u[a : a + 150, 1 + (a // 1500) % 3] += 9.0
+    for a in (EDGE - 40, 2 * EDGE - 3, 3 * EDGE - 120):  # pulses across block edges
+        u[a : a + 150, 4] -= 9.0
+    q[k0:, 2] += 3e-4
+    return log, k0
+
+
+def test_a_streamed_log_with_many_events_is_parsed_twice(model, tmp_path, streaming, spies):
+    log, k0 = _many_events(model)
+    path = write_csv(tmp_path / "many-events.csv", log)
+    th = _thresholds(model, tmp_path, 1e-3)
+    spies["parses"] = 0
+    small = replace(Settings(), block_size=EDGE)
+    streamed = Analysis(small, thresholds=th).detect(str(path), raise_errors=True)
+    assert isinstance(streamed.log, StreamedLog)
+    assert spies["parses"] == 2  # the time base, then the values: no pass for the windows
+    assert spies["recomputed"] == 0
+    whole = Analysis(Settings(), thresholds=th).detect(str(path), whole=True, raise_errors=True)
+    assert json.dumps(streamed.report, sort_keys=True) == json.dumps(whole.report, sort_keys=True)
+    events = whole.report["faults"] + whole.report["alarms"]
+    assert len(events) >= 20
+    # the jump after the gap is measured from the readings before row 2000
+    bias = [f for f in whole.report["faults"] if f["type"] == "sensor" and f["joint"] == "joint3"]
+    assert bias and bias[0]["size"] == pytest.approx(3e-4, rel=0.3)
+    # the readings 3 PRE periods before that run were kept, 30000 rows back
+    held = np.flatnonzero(streamed.log.position[:2100].any(axis=1))
+    assert held.tolist() == list(range(1984, 2000))
+
+
+def test_the_block_path_in_memory_computes_no_window_again(model, tmp_path, spies):
+    """A log read whole takes the block path when long (here: blocks of EDGE rows) and
+    writes its windows from the blocks as they pass, too."""
+    log, _ = _many_events(model)
+    path = write_csv(tmp_path / "many-events.csv", log)
+    th = _thresholds(model, tmp_path, 1e-3)
+    small = replace(Settings(), block_size=EDGE)
+    got = Analysis(small, thresholds=th).detect(str(path), raise_errors=True)
+    assert got.blocks is not None and not isinstance(got.log, StreamedLog)
+    assert spies["recomputed"] == 0
+    whole = Analysis(Settings(), thresholds=th).detect(str(path), whole=True, raise_errors=True)
+    assert json.dumps(got.report, sort_keys=True) == json.dumps(whole.report, sort_keys=True)
+
+
+def test_windows_the_capture_lacks_are_computed_again(model, tmp_path, streaming, spies):
+    """The capture's safety net works: with nothing captured, every window is computed
+    again from the log, and the report is the same."""
+    log, _ = _many_events(model)
+    path = write_csv(tmp_path / "many-events.csv", log)
+    th = _thresholds(model, tmp_path, 1e-3)
+    small = replace(Settings(), block_size=EDGE)
+    want = Analysis(small, thresholds=th).detect(str(path), raise_errors=True).report
+    spies["recomputed"] = 0
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(blocks.WindowCapture, "block", lambda self, blk, over, hits: None)
+        got = Analysis(small, thresholds=th).detect(str(path), raise_errors=True).report
+    assert spies["recomputed"] > 3 * EDGE  # every window, and the reference rows
+    assert json.dumps(got, sort_keys=True) == json.dumps(want, sort_keys=True)
