@@ -268,6 +268,13 @@ class _Rows:
     pred: np.ndarray
     readings: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None
 
+    @classmethod
+    def of(cls, blk: Block, over: np.ndarray, readings: bool) -> _Rows:
+        """A block's rows (its readings too when ``readings``)."""
+        assert blk.residuals.prediction is not None
+        r = blk.readings if readings else None
+        return cls(blk.start, blk.residuals.values, blk.stats, over, blk.residuals.prediction, r)
+
     @property
     def stop(self) -> int:
         return self.start + len(self.residuals)
@@ -334,14 +341,7 @@ class WindowCapture:
 
     def block(self, blk: Block, over: np.ndarray, hits: np.ndarray) -> None:
         """Write the wanted rows that ``blk`` and the tail hold; keep the new tail."""
-        cur = _Rows(
-            blk.start,
-            blk.residuals.values,
-            blk.stats,
-            over,
-            blk.residuals.prediction,  # type: ignore[arg-type]
-            blk.readings if self.streamed else None,
-        )
+        cur = _Rows.of(blk, over, self.streamed)
         parts = [p for p in (self.tail, cur) if p is not None]
         first, stop = parts[0].start, cur.stop
         done = np.concatenate([self.done, np.zeros(len(cur.residuals), dtype=bool)])
@@ -479,15 +479,7 @@ class WindowCapture:
             for blk in path.blocks(lo, hi):
                 a, b = max(lo, blk.start), min(hi, blk.stop)
                 over = crossings(blk.stats, th.lower, th.upper)[0]
-                cur = _Rows(
-                    blk.start,
-                    blk.residuals.values,
-                    blk.stats,
-                    over,
-                    blk.residuals.prediction,  # type: ignore[arg-type]
-                    blk.readings if self.streamed else None,
-                )
-                self._write(cur, a, b)
+                self._write(_Rows.of(blk, over, self.streamed), a, b)
         return self.values, self.pred, self.over
 
 
