@@ -111,19 +111,40 @@ class _Blocks:
     """Rows appended one at a time (into fixed blocks) or many at once; the width may grow
     (new joint names), older rows then read NaN (``fill``) in the new columns."""
 
-    def __init__(self, width: int, dtype: DTypeLike = float, fill: float = np.nan) -> None:
+    def __init__(
+        self,
+        width: int,
+        dtype: DTypeLike = float,
+        fill: float = np.nan,
+        summary: _FullRows | None = None,
+    ) -> None:
         self.width = width
         self.dtype = dtype
         self.fill = fill
         self.parts: list[np.ndarray] = []
         self.cur: np.ndarray | None = None
         self.r = 0
+        # A long log's first pass (:mod:`.topicstream`): each full block is summarised, not kept
+        self.summary = summary
 
     def _flush(self) -> None:
         if self.cur is not None and self.r:
-            self.parts.append(self.cur[: self.r])
+            if self.summary is None:
+                self.parts.append(self.cur[: self.r])
+            else:
+                self.summary.see(self.cur[: self.r])
         self.cur = None
         self.r = 0
+
+    def rows(self) -> int:
+        """Rows held."""
+        return sum(p if isinstance(p, int) else len(p) for p in self.parts) + self.r
+
+    def take(self, cols: list[int] | None = None) -> np.ndarray:
+        """:meth:`array`, then the rows are dropped (later rows go on from here)."""
+        out = self.array(cols)
+        self.parts, self.cur, self.r = [], None, 0
+        return out
 
     def next_row(self) -> np.ndarray:
         if self.cur is None or self.r == _BLOCK:
@@ -202,10 +223,39 @@ class _Blocks:
         return out
 
 
-class TopicData:
-    """Count, times and (if decoded) the values of one topic."""
+class _FullRows:
+    """Whether some row has a finite value in each of ``names``' columns (``index``: the
+    topic's column of each name): :meth:`TopicData.has_values` of a topic whose values are
+    not kept."""
 
-    def __init__(self, channel: Channel, decode: bool, keep_effort: bool = True):
+    def __init__(self, names: tuple[str, ...], index: dict[str, int]) -> None:
+        self.names = names
+        self.index = index
+        self.full = False
+
+    def see(self, rows: np.ndarray) -> None:
+        if self.full:
+            return
+        cols = [self.index.get(nm, -1) for nm in self.names]
+        if not cols or min(cols) < 0 or max(cols) >= rows.shape[1]:
+            return
+        self.full = bool(np.isfinite(rows[:, cols]).all(axis=1).any())
+
+
+class TopicData:
+    """Count, times and (if decoded) the values of one topic.
+
+    ``track``: the values are not kept, only the times and, for these joints, whether some
+    message has all their positions (efforts) finite (:meth:`has_values`; a long log's first
+    pass, :mod:`.topicstream`)."""
+
+    def __init__(
+        self,
+        channel: Channel,
+        decode: bool,
+        keep_effort: bool = True,
+        track: tuple[str, ...] | None = None,
+    ):
         self.channel = channel
         self.msgtype = normalise_type(channel.msgtype)
         self.kind = KINDS.get(self.msgtype)
@@ -226,9 +276,14 @@ class TopicData:
         self.index: dict[str, int] = {}
         self._maps: dict[tuple[str, ...], np.ndarray] = {}
         self.times = _Blocks(2, dtype=np.int64, fill=-1)  # log ns, header stamp ns (-1: none)
-        self.pos = _Blocks(0)
-        self.vel = _Blocks(0)
-        self.eff = _Blocks(0)
+        self.track = track
+        summary = None
+        if track is not None:  # an array's columns are data[0..n-1]: named by their number
+            names = tuple(map(str, range(len(track)))) if self.kind == "array" else track
+            summary = _FullRows(names, self.index)
+        self.pos = _Blocks(0, summary=summary)
+        self.vel = _Blocks(0, summary=None if summary is None else _FullRows((), self.index))
+        self.eff = _Blocks(0, summary=None if summary is None else _FullRows(names, self.index))
         self.mismatched = 0  # messages whose arrays do not match their names
 
     def _map(self, names: tuple[str, ...]) -> np.ndarray:
@@ -342,6 +397,11 @@ class TopicData:
     def has_values(self, blk: _Blocks, joints: tuple[str, ...]) -> bool:
         if not self.covers(joints) or self.decoded == 0:
             return False
+        if blk.summary is not None:
+            if joints != blk.summary.names:
+                raise ValueError(f"values of {joints} were not tracked")
+            blk._flush()
+            return blk.summary.full
         cols = [self.index[j] for j in joints]
         for p in blk.all_parts():
             if isinstance(p, int):
@@ -366,56 +426,63 @@ def scan(
     only_topics: set[str] | None = None,
     effort_topics: set[str] | None = None,
     damage: Damage | None = None,
+    track: tuple[str, ...] | None = None,
 ) -> dict[str, TopicData]:
     """Consume a source's stream: ``("channel", (cid, Channel))``, ``("message", (cid,
     log_ns, data))`` and ``("batch", (cid, log_ns[], buffer, offsets[], lengths[]))`` items.
 
     Decodes the readable types, or only ``only_topics`` when given; counts every topic. The
     effort of JointState topics is kept for topics whose name says command/desired/... and
-    for ``effort_topics`` (a topic named with ``--torque-topic``)."""
-    by_cid: dict[Any, TopicData] = {}
+    for ``effort_topics`` (a topic named with ``--torque-topic``). ``track``: keep no values,
+    only what selection needs of them for these joints (:class:`TopicData`)."""
     by_topic: dict[str, TopicData] = {}
+    for _ in scan_steps(channels_and_messages, only_topics, effort_topics, damage, track, by_topic):
+        pass
+    return by_topic
+
+
+def scan_steps(
+    channels_and_messages: Iterator[tuple[str, Any]],
+    only_topics: set[str] | None,
+    effort_topics: set[str] | None,
+    damage: Damage | None,
+    track: tuple[str, ...] | None,
+    by_topic: dict[str, TopicData],
+) -> Iterator[None]:
+    """:func:`scan` into ``by_topic``, pausing after every item (a reader of a long log
+    takes the decoded rows as they come, :func:`topic_chunks`)."""
+    by_cid: dict[Any, TopicData] = {}
     try:
-        _scan(channels_and_messages, only_topics, effort_topics, by_cid, by_topic)
+        for what, item in channels_and_messages:
+            if what == "channel":
+                cid, ch = item
+                td = by_topic.get(ch.topic)
+                if td is None:
+                    decode = only_topics is None or ch.topic in only_topics
+                    keep = (
+                        KINDS.get(normalise_type(ch.msgtype)) != "joint_state"
+                        or bool(COMMAND_HINT.search(ch.topic))
+                        or ch.topic in (effort_topics or ())
+                    )
+                    td = TopicData(ch, decode, keep_effort=keep, track=track)
+                    by_topic[ch.topic] = td
+                by_cid[cid] = td
+            elif what == "batch":
+                cid, log_ns, buf, offs, lens = item
+                td = by_cid.get(cid)
+                if td is not None:
+                    td.add_batch(log_ns, buf, offs, lens)
+            else:
+                cid, log_ns, data = item
+                td = by_cid.get(cid)
+                if td is not None:
+                    td.add(log_ns, data)
+            yield
     except Exception as err:  # a reader tripped on bytes no check foresaw: keep what came
         if damage is None:
             raise
         damage.error = f"{damage.error}; " if damage.error else ""
         damage.error += f"reading stopped ({type(err).__name__}: {err})"
-    return by_topic
-
-
-def _scan(
-    channels_and_messages: Iterator[tuple[str, Any]],
-    only_topics: set[str] | None,
-    effort_topics: set[str] | None,
-    by_cid: dict[Any, TopicData],
-    by_topic: dict[str, TopicData],
-) -> None:
-    for what, item in channels_and_messages:
-        if what == "channel":
-            cid, ch = item
-            td = by_topic.get(ch.topic)
-            if td is None:
-                decode = only_topics is None or ch.topic in only_topics
-                keep = (
-                    KINDS.get(normalise_type(ch.msgtype)) != "joint_state"
-                    or bool(COMMAND_HINT.search(ch.topic))
-                    or ch.topic in (effort_topics or ())
-                )
-                td = TopicData(ch, decode, keep_effort=keep)
-                by_topic[ch.topic] = td
-            by_cid[cid] = td
-        elif what == "batch":
-            cid, log_ns, buf, offs, lens = item
-            td = by_cid.get(cid)
-            if td is not None:
-                td.add_batch(log_ns, buf, offs, lens)
-        else:
-            cid, log_ns, data = item
-            td = by_cid.get(cid)
-            if td is not None:
-                td.add(log_ns, data)
 
 
 def make_batch(cid: Any, msgs: list[tuple[int, bytes]]) -> tuple[str, Any]:
@@ -676,58 +743,87 @@ def _commands_per_interval(tp: np.ndarray, tc: np.ndarray, pairing: str) -> tupl
     return int((counts == 1).sum()), int((counts == 0).sum()), int((counts > 1).sum())
 
 
-def build_samples(
+@dataclass
+class SamplePlan:
+    """What :func:`build_samples` decides from the topics' times alone: which position
+    messages become samples, in which order, and which command each sample takes.
+
+    ``order``: the sort of the position messages by time (None when they are in order);
+    ``keep``: of the sorted messages, those kept (not repeating a stamp; None: all); ``cols``: the
+    position topic's column of each joint; ``command_order``, ``command``: the sort of the
+    command messages (None in order) and each sample's command among the sorted ones (-1:
+    none), None when the torque is the position topic's own effort; ``velocity``: whether
+    the logged velocities are read (asked for, or a jittery clock: placement may need them).
+    """
+
+    cols: list[int]
+    command_cols: list[int]
+    order: np.ndarray | None
+    keep: np.ndarray | None
+    command_order: np.ndarray | None
+    command: np.ndarray | None
+    velocity: bool
+    raw: RawSamples  # times, warnings, defects and signals; no values yet
+
+    @property
+    def samples(self) -> int:
+        return len(self.raw.time)
+
+    def positions(self, x: np.ndarray) -> np.ndarray:
+        """Position-message rows (file order) -> sample rows."""
+        x = x[self.order] if self.order is not None else x
+        return x if self.keep is None else x[self.keep]
+
+    def torques(self, eff: np.ndarray) -> np.ndarray:
+        """The command topic's rows (file order, the plan's columns) -> each sample's command
+        (NaN without one)."""
+        assert self.command is not None
+        if self.command_order is not None:
+            eff = eff[self.command_order]
+        has = self.command >= 0
+        u = eff[np.where(has, self.command, 0)]
+        u[~has] = np.nan
+        return u
+
+
+def plan_samples(
     pos: TopicData,
     tq: TopicData,
     joints: tuple[str, ...],
     time_source: str,
     torque_pairing: str,
-    consume: bool = False,
     want_velocity: bool = True,
-) -> RawSamples:
-    """Position samples with their paired command, in the model's joint order.
-
-    With ``consume`` the topics' rows are released as they are converted (a long log then
-    does not hold two copies). Logged velocities are kept when ``want_velocity`` or when the
-    clock is jittery (the grid placement needs them then)."""
+) -> SamplePlan:
+    """:func:`build_samples`' decisions, from the topics' times (see :class:`SamplePlan`)."""
     if time_source not in ("header", "log"):
         raise BadLog(f"time source must be header or log, not {time_source!r}")
     if torque_pairing not in ("next", "previous"):
         raise BadLog(f"torque pairing must be next or previous, not {torque_pairing!r}")
     warnings: list[str] = []
     cols = [pos.index[j] for j in joints]
-    q = pos.pos.array(cols)
-    if consume:
-        pos.pos.release()
     tp_ns, p_header = _times(pos, time_source)
-    v = None
-    if want_velocity or not _clean_stamps(tp_ns):
-        v = pos.vel.array(cols)
-        if not np.isfinite(v).any():
-            v = None
-    if consume:
-        pos.vel.release()
+    velocity = want_velocity or not _clean_stamps(tp_ns)
     log_ns = pos.times.array()[:, 0]
     # Messages recorded out of order: sorted by their time before they are paired.
     back = int(np.sum(tp_ns[1:] < tp_ns[:-1]))
+    order = None
     if back:
         order = np.argsort(tp_ns, kind="stable")
-        q, tp_ns, log_ns = q[order], tp_ns[order], log_ns[order]
-        v = v[order] if v is not None else None
+        tp_ns, log_ns = tp_ns[order], log_ns[order]
     # A message repeating the stamp of the one before is the same sample published twice:
     # dropped before pairing, so that it does not take the command of the sample it repeats.
     rep = np.zeros(len(tp_ns), dtype=bool)
     rep[1:] = tp_ns[1:] == tp_ns[:-1]
     n_rep = int(rep.sum())
+    keep = None
     if n_rep:
         keep = ~rep
-        q, tp_ns, log_ns = q[keep], tp_ns[keep], log_ns[keep]
-        v = v[keep] if v is not None else None
+        tp_ns, log_ns = tp_ns[keep], log_ns[keep]
     if time_source == "header" and not p_header:
         warnings.append(f"{pos.channel.topic} has no header stamps: its log times are used")
+    command = command_order = None
+    command_cols: list[int] = cols
     if tq is pos:
-        u = pos.eff.array(cols)
-        u = (u[order] if back else u)[~rep]
         pairing = "same message"
         missing = 0
     else:
@@ -742,15 +838,13 @@ def build_samples(
             tp_pair = log_ns
             tc_ns = tq.times.array()[:, 0]
             basis = "log times"
-        eff = tq.eff.array(_command_columns(tq, joints))
-        if consume:
-            tq.eff.release()
+        command_cols = _command_columns(tq, joints)
         if np.all(tc_ns[1:] >= tc_ns[:-1]):
             tc_sorted = tc_ns
         else:
-            order = np.argsort(tc_ns, kind="stable")
-            tc_sorted, eff = tc_ns[order], eff[order]
-        idx, missing, lenient = pair_commands(tp_pair, tc_sorted, torque_pairing)
+            command_order = np.argsort(tc_ns, kind="stable")
+            tc_sorted = tc_ns[command_order]
+        command, missing, lenient = pair_commands(tp_pair, tc_sorted, torque_pairing)
         one, none_, several = _commands_per_interval(tp_pair, tc_sorted, torque_pairing)
         pairing_detail = {
             "rule": torque_pairing,
@@ -760,10 +854,6 @@ def build_samples(
             "no_command": none_,
             "several_commands": several,
         }
-        has = idx >= 0
-        u = eff[np.where(has, idx, 0)]
-        u[~has] = np.nan
-        del eff
         pairing = f"{torque_pairing} command by {basis}"
         if lenient:
             rule = (
@@ -784,7 +874,8 @@ def build_samples(
             )
     t0 = int(tp_ns.min()) if len(tp_ns) else 0
     t_rel = (tp_ns - t0).astype(float) * 1e-9
-    raw = RawSamples(time=t_rel, t0=t0 * 1e-9, position=q, torque=u, velocity=v, warnings=warnings)
+    none = np.empty((len(t_rel), 0))
+    raw = RawSamples(time=t_rel, t0=t0 * 1e-9, position=none, torque=none, warnings=warnings)
     raw.defects["missing_commands"] = missing
     raw.defects["repeated_stamps"] = n_rep
     raw.defects["out_of_order"] = back
@@ -801,8 +892,53 @@ def build_samples(
         },
         "time": "header stamps" if p_header else "log times",
         "pairing": pairing,
-        "velocity": f"{pos.channel.topic} velocity" if v is not None else None,
+        "velocity": None,  # set once the velocities are read
     }
+    return SamplePlan(cols, command_cols, order, keep, command_order, command, velocity, raw)
+
+
+def build_samples(
+    pos: TopicData,
+    tq: TopicData,
+    joints: tuple[str, ...],
+    time_source: str,
+    torque_pairing: str,
+    consume: bool = False,
+    want_velocity: bool = True,
+) -> RawSamples:
+    """Position samples with their paired command, in the model's joint order.
+
+    With ``consume`` the topics' rows are released as they are converted (a long log then
+    does not hold two copies). Logged velocities are kept when ``want_velocity`` or when the
+    clock is jittery (the grid placement needs them then)."""
+    plan = plan_samples(pos, tq, joints, time_source, torque_pairing, want_velocity)
+    q = plan.positions(pos.pos.array(plan.cols))
+    if consume:
+        pos.pos.release()
+    v = None
+    if plan.velocity:
+        v = pos.vel.array(plan.cols)
+        v = plan.positions(v) if np.isfinite(v).any() else None
+    if consume:
+        pos.vel.release()
+    if tq is pos:
+        u = plan.positions(pos.eff.array(plan.cols))
+    else:
+        eff = tq.eff.array(plan.command_cols)
+        if consume:
+            tq.eff.release()
+        u = plan.torques(eff)
+        del eff
+    return with_values(plan, pos, q, u, v)
+
+
+def with_values(
+    plan: SamplePlan, pos: TopicData, q: np.ndarray, u: np.ndarray, v: np.ndarray | None
+) -> RawSamples:
+    """The plan's samples with these values (``v``: None without logged velocities)."""
+    raw = plan.raw
+    raw.position, raw.torque, raw.velocity = q, u, v
+    raw.signals["velocity"] = f"{pos.channel.topic} velocity" if v is not None else None
     return raw
 
 
