@@ -27,6 +27,7 @@ from tdofdi_cli.wallclock import iso_or_none, plural
 
 if TYPE_CHECKING:
     from tdofdi_cli.logs.topics import TopicLog
+    from tdofdi_cli.logs.topicstream import TopicPlan
 
 _log = logging.getLogger(__name__)
 
@@ -34,22 +35,35 @@ __all__ = ["JointLog", "read_log", "inspect_log"]
 
 
 def _read_topics(
-    path: str, fmt: str, only_topics: set[str] | None, effort_topics: set[str] | None = None
+    path: str,
+    fmt: str,
+    only_topics: set[str] | None,
+    effort_topics: set[str] | None = None,
+    track: tuple[str, ...] | None = None,
 ) -> TopicLog:
-    from tdofdi_cli.logs.bags import open_bag1, open_db3, open_rosbag2
-    from tdofdi_cli.logs.mcaplog import open_mcap
+    """The topics of a topic-based log (``track``: their values not kept, :func:`scan`)."""
     from tdofdi_cli.logs.source import as_file
-    from tdofdi_cli.logs.topics import Damage, TopicLog, batched, scan
+    from tdofdi_cli.logs.topics import Damage, TopicLog, scan
+    from tdofdi_cli.logs.topicstream import open_source
 
     damage = Damage()
-    opener = {"mcap": open_mcap, "bag": open_bag1, "rosbag2": open_rosbag2, "db3": open_db3}[fmt]
     # bags and SQLite need a real file: a stream's bytes go to a temporary one
     with as_file(path, f".{fmt}") if fmt in ("bag", "db3") else nullcontext(path) as real:
-        items = opener(real, damage)
-        if fmt == "bag":  # ROS 1 readers give single messages: decode them in batches too
-            items = batched(items)
-        topics = scan(items, only_topics, effort_topics, damage)
+        topics = scan(open_source(real, fmt, damage), only_topics, effort_topics, damage, track)
     return TopicLog(topics, damage)
+
+
+def topic_filter(
+    position_topic: str | None, torque_topic: str | None
+) -> tuple[set[str] | None, set[str] | None]:
+    """The topics to decode (None: every readable one) and those whose JointState effort
+    is kept, for ``--position-topic`` / ``--torque-topic``."""
+    only = (
+        {t for t in (position_topic, torque_topic) if t}
+        if position_topic and torque_topic
+        else None
+    )
+    return only, {torque_topic} if torque_topic else None
 
 
 def _topic_joint_log(
@@ -64,7 +78,9 @@ def _topic_joint_log(
     time_source: str,
     torque_pairing: str,
     consume: bool = False,
+    plan: TopicPlan | None = None,
 ) -> JointLog:
+    """The JointLog of a topic-based log's topics (``plan``: streamed, :mod:`.topicstream`)."""
     from tdofdi_cli.logs.defects import condition
     from tdofdi_cli.logs.plausible import screen
     from tdofdi_cli.logs.topics import build_samples, damage_warning, select_signals
@@ -74,9 +90,12 @@ def _topic_joint_log(
         pos, tq, notes, picks = select_signals(
             tlog.topics, joints, position_topic, torque_topic, path
         )
-        raw = build_samples(
-            pos, tq, joints, time_source, torque_pairing, consume, want_velocity=want_velocity
-        )
+        if plan is None:
+            raw = build_samples(
+                pos, tq, joints, time_source, torque_pairing, consume, want_velocity=want_velocity
+            )
+        else:
+            raw = plan.samples(pos, tq)
         errors = [
             f"{plural(td.errors, 'message')} on {td.channel.topic} could not be decoded "
             f"({td.first_error})"
@@ -91,7 +110,12 @@ def _topic_joint_log(
         raw.defects["undecodable_messages"] = sum(
             td.errors for td in {id(pos): pos, id(tq): tq}.values()
         )
-        log = condition(screen(raw, path, joints), path, fmt, joints, sample_time, want_velocity)
+        if plan is None:
+            log = condition(
+                screen(raw, path, joints), path, fmt, joints, sample_time, want_velocity
+            )
+        else:
+            log = plan.log(raw)
     except BadLog as err:
         if lost:  # the cause first: the damage, then what is missing from what remains
             detail = str(err).removeprefix(f"{path}: ")
@@ -133,17 +157,20 @@ def read_log(
 ) -> JointLog:
     """Read the log at ``path`` (``-``: a CSV log on stdin) for ``joints`` (model order).
 
-    ``stream``: a CSV file of ``csvlog.CHUNKED_BYTES`` or more is read for its time base only,
-    its values then block by block (:class:`.stream.StreamedLog`, :mod:`tdofdi_cli.blocks`),
-    where its time base allows (:mod:`.stream`); otherwise, and for every other log, the
-    whole log is read.
+    ``stream``: a CSV file of ``csvlog.CHUNKED_BYTES`` or more, an MCAP file or bag of
+    ``topicstream.STREAMED_BYTES`` or more, is read for its time base only, its values then
+    block by block (:class:`.stream.StreamedLog`, :mod:`tdofdi_cli.blocks`), where its time
+    base allows (:mod:`.stream`, :mod:`.topicstream`); otherwise, and for every other log
+    (stdin too), the whole log is read.
 
     Topic, time-source and pairing choices apply to MCAP and bags; ``columns`` (a column
     mapping, see :mod:`.csvlog`) to CSV. Warnings (what was picked, defects found, damage)
     are in ``JointLog.warnings``, counts in ``JointLog.defects``, the signals used in
     ``JointLog.signals``.
     """
+    from tdofdi_cli.logs import topicstream
     from tdofdi_cli.logs.detect import sniff
+    from tdofdi_cli.logs.source import is_stream
 
     joints = tuple(joints)
     fmt = sniff(path)
@@ -151,7 +178,6 @@ def read_log(
         from tdofdi_cli.logs.csvlog import CHUNKED_BYTES, read_csv_samples
         from tdofdi_cli.logs.defects import condition
         from tdofdi_cli.logs.plausible import screen
-        from tdofdi_cli.logs.source import is_stream
 
         if stream and not is_stream(path) and os.path.getsize(path) >= CHUNKED_BYTES:
             from tdofdi_cli.logs.stream import read_streamed
@@ -164,12 +190,23 @@ def read_log(
         raw, layout = read_csv_samples(path, joints, sample_time, want_velocity, columns, time_unit)
         raw = screen(raw, path, joints)
         return condition(raw, path, layout, joints, sample_time, want_velocity)
-    only = (
-        {t for t in (position_topic, torque_topic) if t}
-        if position_topic and torque_topic
-        else None
-    )
-    tlog = _read_topics(path, fmt, only, {torque_topic} if torque_topic else None)
+    if stream and not is_stream(path) and (_size(path) or 0) >= topicstream.STREAMED_BYTES:
+        streamed = topicstream.read_streamed(
+            path,
+            fmt,
+            joints,
+            sample_time,
+            want_velocity,
+            position_topic,
+            torque_topic,
+            time_source,
+            torque_pairing,
+        )
+        if streamed is not None:
+            return streamed
+        _log.info("%s: read whole (its time base needs its values)", path)
+    only, effort = topic_filter(position_topic, torque_topic)
+    tlog = _read_topics(path, fmt, only, effort)
     return _topic_joint_log(
         tlog,
         path,

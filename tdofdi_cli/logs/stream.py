@@ -1,7 +1,8 @@
-"""A long CSV log read twice: once for its time base, then block by block.
+"""A long log read twice: once for its time base, then block by block.
 
 :func:`read_log` with ``stream=True`` (detection and residuals, :mod:`tdofdi_cli.blocks`)
-reads a CSV file of :data:`csvlog.CHUNKED_BYTES` or more this way:
+reads a CSV file of :data:`csvlog.CHUNKED_BYTES` or more this way (an MCAP file or a bag:
+:mod:`.topicstream`, the same steps):
 
 1. **Time base** (:func:`plan_csv`): the file is parsed chunk after chunk; each chunk's
    implausible fields are marked (:class:`plausible.Tally`, the warning and refusal of
@@ -16,8 +17,9 @@ reads a CSV file of :data:`csvlog.CHUNKED_BYTES` or more this way:
    moves rows across the file), short runs of repeated positions (whether the arm moved
    needs the readings), and a log whose stamps fit no grid and that has velocities (they
    place the samples then).
-2. **Values** (:class:`StreamedLog`): the file is parsed again, chunk after chunk, and the kept
-   rows' positions, torques (and velocities) are handed out as blocks of rows
+2. **Values** (:class:`StreamedLog`): the file is parsed again, chunk after chunk (its
+   :class:`RawRows`: the rows :func:`defects.condition` was given, in its order), and the
+   kept rows' positions, torques (and velocities) are handed out as blocks of rows
    (:meth:`StreamedLog.rows`); detection's event windows are read into arrays of the log's
    shape that hold those rows only (:meth:`StreamedLog.fill`).
 
@@ -28,7 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -41,14 +43,40 @@ class Unstreamable(Exception):
     """The log needs its values for a log-wide decision: read it whole."""
 
 
+Chunk = tuple[int, np.ndarray, np.ndarray, np.ndarray | None]
+
+
+class RawRows(Protocol):
+    """Where a streamed log's values come from: the raw rows (those :func:`defects.condition`
+    was given, in that order), read again from the file on every call."""
+
+    def chunks(self) -> Iterator[Chunk]:
+        """(first raw row, positions, torques, velocities or None), chunk after chunk in
+        order, in the model's joint order."""
+        ...
+
+
+class CsvRows:
+    """The raw rows of a CSV file (:meth:`CsvReader.chunks`)."""
+
+    def __init__(self, reader: CsvReader) -> None:
+        self.reader = reader
+
+    def chunks(self) -> Iterator[Chunk]:
+        for r0, arrays in self.reader.chunks():
+            q, u = arrays[0], arrays[1]
+            assert q is not None and u is not None
+            yield r0, q, u, arrays[2]
+
+
 @dataclass
 class StreamedLog(JointLog):
     """A JointLog whose ``position``, ``torque`` (and ``velocity``) are arrays of the log's
     shape that hold only the rows read into them (:meth:`fill`; zeros elsewhere, in pages
     that take no memory until written: :func:`lazy_zeros`); :meth:`rows` reads any rows
-    from the file."""
+    from the file (``source``)."""
 
-    reader: CsvReader | None = None
+    source: RawRows | None = None
     dropped: np.ndarray | None = None  # raw rows not kept (NaN rows, repeated stamps)
     want_velocity: bool = False
     _cursor: _Cursor | None = None
@@ -172,11 +200,9 @@ def _kept_chunks(
     log: StreamedLog,
 ) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray | None]]:
     """(first kept row, positions, torques, velocities) of the kept rows, chunk by chunk."""
-    assert log.reader is not None and log.dropped is not None
+    assert log.source is not None and log.dropped is not None
     kept = 0
-    for r0, arrays in log.reader.chunks():
-        q, u, v = arrays[0], arrays[1], arrays[2]
-        assert q is not None and u is not None
+    for r0, q, u, v in log.source.chunks():
         n = len(q)
         a, b = np.searchsorted(log.dropped, [r0, r0 + n])
         keep = np.ones(n, dtype=bool)
@@ -204,7 +230,7 @@ def plan_csv(
     ints: list[np.ndarray] = []
     floats: list[np.ndarray] = []
     usable: list[np.ndarray] = []
-    runs = _RepeatRuns(n)
+    runs = RepeatRuns(n)
     has_vel = False
     try:
         for _, arrays in reader.chunks():
@@ -237,18 +263,12 @@ def plan_csv(
     tg = t[good]
     if tg.size > 1 and bool(np.any(np.diff(tg) < 0)):
         raise Unstreamable("out-of-order timestamps")
-    # A short run of repeated rows is dropped only where the arm moved, which needs the
-    # readings; a run of rows that repeat their stamp too is the stamps' business alone.
-    for a, b in runs.short:
-        if not np.all(tg[a:b] == tg[a - 1 : b - 1]):
-            raise Unstreamable("short runs of repeated positions")
+    runs.check(tg)
     del tg
-    stand_in = np.arange(rows, dtype=float)
-    stand_in[~good] = np.nan
     raw = RawSamples(
         time=t,
         t0=t0,
-        position=stand_in[:, None],
+        position=stand_ins(good),
         torque=np.broadcast_to(np.zeros(1), (rows, 1)),
         velocity=None,
         warnings=warnings,
@@ -259,13 +279,26 @@ def plan_csv(
         plan = condition(raw, path, reader.cmap.name, joints, sample_time, False, stand_in=has_vel)
     except NeedsValues as err:
         raise Unstreamable("placed from its velocities") from err
-    del raw, stand_in, t, good
+    del raw, t, good
+    return streamed_log(plan, rows, CsvRows(reader), want_velocity and has_vel)
+
+
+def stand_ins(good: np.ndarray) -> np.ndarray:
+    """(rows, 1): each raw row's number as its only "position", NaN where it is not usable."""
+    stand_in = np.arange(len(good), dtype=float)
+    stand_in[~good] = np.nan
+    return stand_in[:, None]
+
+
+def streamed_log(plan: JointLog, rows: int, source: RawRows, velocity: bool) -> StreamedLog:
+    """The streamed log of ``plan`` (:func:`defects.condition` on :func:`stand_ins` of
+    ``rows`` raw rows): its time base, and its values to be read from ``source``."""
     kept = plan.position[:, 0].astype(np.int64)
     mask = np.ones(rows, dtype=bool)
     mask[kept] = False
     dropped = np.flatnonzero(mask)
     del mask, kept
-    N = plan.samples
+    N, n = plan.samples, len(plan.joints)
     return StreamedLog(
         path=plan.path,
         format=plan.format,
@@ -277,17 +310,17 @@ def plan_csv(
         sample_time=plan.sample_time,
         grid=plan.grid,
         max_step=plan.max_step,
-        velocity=lazy_zeros((N, n)) if (want_velocity and has_vel) else None,
+        velocity=lazy_zeros((N, n)) if velocity else None,
         warnings=plan.warnings,
         defects=plan.defects,
         signals=plan.signals,
-        reader=reader,
+        source=source,
         dropped=dropped,
-        want_velocity=want_velocity,
+        want_velocity=velocity,
     )
 
 
-class _RepeatRuns:
+class RepeatRuns:
     """The short runs (at most MAX_REPEAT_RUN rows) of rows that repeat the row before (all
     joints but the faulty ones read the same: ``defects._repeat_mask``'s rule), over a log's
     usable rows chunk after chunk, as [start, stop) in usable-row numbers."""
@@ -334,6 +367,14 @@ class _RepeatRuns:
         if self.run_start is not None:
             self._close(self.run_start, self.rows)
             self.run_start = None
+
+    def check(self, tg: np.ndarray) -> None:
+        """Unstreamable where a short run of repeated rows needs the readings: it is dropped
+        only where the arm moved (a run of rows that repeat their stamp too, ``tg`` the
+        usable rows' times, is the stamps' business alone)."""
+        for a, b in self.short:
+            if not np.all(tg[a:b] == tg[a - 1 : b - 1]):
+                raise Unstreamable("short runs of repeated positions")
 
 
 def read_streamed(

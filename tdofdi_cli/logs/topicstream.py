@@ -1,0 +1,348 @@
+"""A long MCAP file or bag read for its time base first, then block by block.
+
+:func:`read_log` with ``stream=True`` reads an MCAP file, a ROS 1 bag, a ROS 2 bag folder or
+a ``.db3`` of :data:`STREAMED_BYTES` or more (on disk: not stdin) the way :mod:`.stream`
+reads a long CSV file:
+
+1. **Topics and times** (:func:`read_streamed`): the file is scanned as for the whole log
+   (:func:`topics.scan`: every topic counted, the readable ones decoded), but the values are
+   not kept: per message only its log time and header stamp (16 bytes), and per topic
+   whether some message has a finite value for every joint, which is all that
+   :func:`topics.select_signals` asks of them. :func:`topics.plan_samples` then makes, from
+   the times alone, every decision of the whole-log path: the clock, repeated stamps, the
+   command each sample takes.
+2. **Usable samples**: the position and the command topics are decoded again, each in its
+   own pass over the file (:func:`topic_chunks`, 65536 messages at a time), and the
+   samples are assembled as the whole-log path assembles them (:class:`TopicRows`); each
+   chunk is screened (:class:`plausible.Tally`) and only whether each sample is usable is
+   kept. :func:`defects.condition` runs on the stand-ins of :func:`stream.stand_ins`, as
+   for a CSV file.
+3. **Values** (:class:`~.stream.StreamedLog`, source :class:`TopicRows`): the samples are
+   assembled again, chunk after chunk, as the blocks ask for them.
+
+Read whole instead (:class:`~.stream.Unstreamable`; the same report, memory that grows with
+the log): position or command messages recorded out of order (sorting moves them across the
+file), short runs of repeated positions (whether the arm moved needs the readings), a log
+whose stamps fit no grid and that has logged velocities (they place the samples then), and
+a file that gives other messages on the second reading.
+
+What stays per sample: the time and the grid index of each kept sample (16 bytes), as for
+CSV; the first pass holds both topics' times too (32 bytes a sample) while the plan is made.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.stream import Chunk, RepeatRuns, StreamedLog, Unstreamable, stand_ins
+from tdofdi_cli.logs.stream import streamed_log as _streamed_log
+
+if TYPE_CHECKING:
+    from tdofdi_cli.logs.defects import RawSamples
+    from tdofdi_cli.logs.plausible import Tally
+    from tdofdi_cli.logs.topics import SamplePlan, TopicData
+    from tdofdi_cli.logs.types import JointLog
+
+# An MCAP file or bag of this size or more streams (on disk: a 6-joint 1 kHz MCAP log of
+# tdofdi's writer, zstd chunks, is about 100 bytes a sample: 16 MB are some 160,000
+# samples, where the whole log's arrays start to outweigh the first pass's times).
+STREAMED_BYTES = 16 * 2**20
+# Messages decoded between two hand-overs of rows (a pass's memory, besides the file's chunk).
+CHUNK_MESSAGES = 65536
+
+
+def open_source(path: str, fmt: str, damage: Any) -> Iterator[tuple[str, Any]]:
+    """The channels and messages of a topic-based log file (``fmt``: mcap, bag, rosbag2,
+    db3; :func:`topics.scan`'s items)."""
+    from tdofdi_cli.logs.bags import open_bag1, open_db3, open_rosbag2
+    from tdofdi_cli.logs.mcaplog import open_mcap
+    from tdofdi_cli.logs.topics import batched
+
+    opener = {"mcap": open_mcap, "bag": open_bag1, "rosbag2": open_rosbag2, "db3": open_db3}[fmt]
+    items = opener(path, damage)
+    if fmt == "bag":  # ROS 1 readers give single messages: decode them in batches too
+        items = batched(items)
+    return items
+
+
+def topic_chunks(
+    path: str,
+    fmt: str,
+    topic: str,
+    effort_topics: set[str] | None,
+    cols: list[int],
+    velocity: bool,
+    effort: bool,
+) -> Iterator[tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None]]:
+    """One topic's messages decoded again, :data:`CHUNK_MESSAGES` at a time, as
+    :func:`topics.scan` decodes them: (messages, positions, velocities, efforts) in the
+    columns ``cols`` (NaN where a message lacks one); velocities and efforts only if asked."""
+    from tdofdi_cli.logs.topics import Damage, scan_steps
+
+    by_topic: dict[str, TopicData] = {}
+    damage = Damage()  # the first pass stated the damage; this one stops where it stopped
+
+    def take(td: TopicData) -> tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        m = len(td.times.take())
+        q = td.pos.take(cols)
+        v = td.vel.take(cols) if velocity else td.vel.take([])
+        e = td.eff.take(cols) if effort else td.eff.take([])
+        return m, q, v if velocity else None, e if effort else None
+
+    items = open_source(path, fmt, damage)
+    for _ in scan_steps(items, {topic}, effort_topics, damage, None, by_topic):
+        td = by_topic.get(topic)
+        if td is not None and td.times.rows() >= CHUNK_MESSAGES:
+            yield take(td)
+    td = by_topic.get(topic)
+    if td is not None and td.times.rows():
+        yield take(td)
+
+
+class TopicRows:
+    """The raw samples of a topic-based log (those :func:`defects.condition` is given, in its
+    order; :class:`~.stream.RawRows`), read again from the file: the position topic's
+    messages in file order less those that repeat a stamp, each with its command (a second
+    reading of the command topic, its messages kept from the earliest a sample still needs)
+    or the position topic's own effort."""
+
+    def __init__(
+        self,
+        path: str,
+        fmt: str,
+        plan: SamplePlan,
+        pos: TopicData,
+        tq: TopicData,
+        effort_topics: set[str] | None,
+        velocity: bool,
+    ) -> None:
+        self.path, self.fmt, self.plan = path, fmt, plan
+        self.pos_topic, self.tq_topic = pos.channel.topic, tq.channel.topic
+        self.same = tq is pos
+        self.messages = pos.decoded
+        self.effort_topics = effort_topics
+        self.velocity = velocity
+
+    def chunks(self) -> Iterator[Chunk]:
+        plan = self.plan
+        cols = plan.cols
+        pos = topic_chunks(
+            self.path, self.fmt, self.pos_topic, self.effort_topics, cols, self.velocity, self.same
+        )
+        commands = None
+        if not self.same:
+            commands = _Commands(
+                topic_chunks(
+                    self.path,
+                    self.fmt,
+                    self.tq_topic,
+                    self.effort_topics,
+                    plan.command_cols,
+                    False,
+                    True,
+                ),
+                len(cols),
+                self.path,
+            )
+        msg0 = raw0 = 0
+        for m, q, v, e in pos:
+            if plan.keep is not None:
+                keep = plan.keep[msg0 : msg0 + m]
+                q = q[keep]
+                v = None if v is None else v[keep]
+                e = None if e is None else e[keep]
+            msg0 += m
+            k = len(q)
+            if commands is None:
+                assert e is not None
+                u = e
+            else:
+                assert plan.command is not None
+                u = commands.take(plan.command[raw0 : raw0 + k])
+            yield raw0, q, u, v
+            raw0 += k
+        if msg0 != self.messages:
+            raise BadLog(f"{self.path}: the file changed while it was read")
+
+
+class _Commands:
+    """The command topic's rows, read in order: each sample's command from the rows held
+    (those from the earliest command a sample still needs)."""
+
+    def __init__(self, chunks: Iterator[Any], width: int, path: str) -> None:
+        self.chunks = chunks
+        self.base = 0  # command row of held[0]
+        self.held = np.empty((0, width))
+        self.path = path
+
+    def take(self, idx: np.ndarray) -> np.ndarray:
+        has = idx >= 0
+        u = np.full((len(idx), self.held.shape[1]), np.nan)
+        if not has.any():
+            return u
+        at = idx[has]
+        lo, hi = int(at[0]), int(at[-1])  # in order (checked when the plan was made)
+        if lo > self.base:  # no later sample needs the rows before lo
+            self.held = self.held[lo - self.base :]
+            self.base = lo
+        while self.base + len(self.held) <= hi:
+            try:
+                _, _, _, e = next(self.chunks)
+            except StopIteration:
+                raise BadLog(f"{self.path}: the file changed while it was read") from None
+            assert e is not None
+            self.held = np.concatenate([self.held, e]) if len(self.held) else e
+            if lo > self.base:
+                self.held = self.held[lo - self.base :]
+                self.base = lo
+        u[has] = self.held[at - self.base]
+        return u
+
+
+class TopicPlan:
+    """The streamed reading of one topic-based log (see the module docstring): given the
+    position and command topics picked from the first pass, :meth:`samples` gives the raw
+    samples with stand-ins for the values, :meth:`log` the streamed log from them."""
+
+    def __init__(
+        self,
+        path: str,
+        fmt: str,
+        joints: tuple[str, ...],
+        sample_time: float | None,
+        want_velocity: bool,
+        time_source: str,
+        torque_pairing: str,
+        effort_topics: set[str] | None,
+    ) -> None:
+        self.path, self.fmt, self.joints = path, fmt, joints
+        self.sample_time, self.want_velocity = sample_time, want_velocity
+        self.time_source, self.torque_pairing = time_source, torque_pairing
+        self.effort_topics = effort_topics
+        self.tally: Tally | None = None
+        self.has_vel = False
+        self.rows = 0
+        self.source: TopicRows | None = None
+
+    def samples(self, pos: TopicData, tq: TopicData) -> RawSamples:
+        """The raw samples, with :func:`~.stream.stand_ins` for the values (pass 2)."""
+        from tdofdi_cli.logs.plausible import Tally
+        from tdofdi_cli.logs.topics import plan_samples, with_values
+
+        plan = plan_samples(
+            pos, tq, self.joints, self.time_source, self.torque_pairing, self.want_velocity
+        )
+        if plan.order is not None or plan.command_order is not None:
+            raise Unstreamable("messages out of order")
+        if plan.command is not None:
+            c = plan.command[plan.command >= 0]
+            if c.size > 1 and bool(np.any(np.diff(c) < 0)):
+                raise Unstreamable("commands paired out of order")
+        n, N = len(self.joints), plan.samples
+        rows = TopicRows(self.path, self.fmt, plan, pos, tq, self.effort_topics, plan.velocity)
+        # Velocities screened and used only when some are finite (build_samples): both
+        # screens are kept until the pass has seen them all.
+        tally, tally_v = Tally(), Tally() if plan.velocity else None
+        with_v = self.want_velocity and plan.velocity
+        runs, runs_v = RepeatRuns(n), RepeatRuns(n) if with_v else None
+        usable = np.zeros(N, dtype=bool)
+        usable_v = np.zeros(N, dtype=bool) if with_v else None
+        any_v = False
+        t = plan.raw.time
+        got = 0
+        for r0, q, u, v in rows.chunks():
+            tt = t[r0 : r0 + len(q)]
+            if tally_v is not None:
+                assert v is not None
+                any_v = any_v or bool(np.isfinite(v).any())
+                tally_v.chunk(tt, {"position": q.copy(), "torque": u.copy(), "velocity": v})
+            tally.chunk(tt, {"position": q, "torque": u})
+            ok = np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1)
+            usable[r0 : r0 + len(q)] = ok
+            runs.chunk(q[ok])
+            if runs_v is not None and usable_v is not None:
+                assert v is not None
+                ok_v = ok & np.isfinite(v).all(axis=1)
+                usable_v[r0 : r0 + len(q)] = ok_v
+                runs_v.chunk(q[ok_v])
+            got = r0 + len(q)
+        if got != N:
+            raise Unstreamable("the file gave other messages on its second reading")
+        self.has_vel = plan.velocity and any_v
+        if self.has_vel and with_v:
+            assert runs_v is not None and usable_v is not None
+            runs, usable = runs_v, usable_v
+        runs.finish()
+        runs.check(t[usable])
+        self.tally = tally_v if self.has_vel else tally
+        self.rows = N
+        self.source = TopicRows(
+            self.path,
+            self.fmt,
+            plan,
+            pos,
+            tq,
+            self.effort_topics,
+            self.want_velocity and self.has_vel,
+        )
+        raw = with_values(plan, pos, stand_ins(usable), np.broadcast_to(np.zeros(1), (N, 1)), None)
+        if self.has_vel:
+            raw.signals["velocity"] = f"{pos.channel.topic} velocity"
+        return raw
+
+    def log(self, raw: RawSamples) -> StreamedLog:
+        """The streamed log of :meth:`samples`' raw samples (their warnings completed)."""
+        from tdofdi_cli.logs.defects import NeedsValues, condition
+
+        assert self.tally is not None and self.source is not None
+        self.tally.finish(raw, self.path, self.joints)
+        try:
+            plan: JointLog = condition(
+                raw, self.path, self.fmt, self.joints, self.sample_time, False, self.has_vel
+            )
+        except NeedsValues as err:
+            raise Unstreamable("placed from its velocities") from err
+        return _streamed_log(plan, self.rows, self.source, self.want_velocity and self.has_vel)
+
+
+def read_streamed(
+    path: str,
+    fmt: str,
+    joints: tuple[str, ...],
+    sample_time: float | None,
+    want_velocity: bool,
+    position_topic: str | None,
+    torque_topic: str | None,
+    time_source: str,
+    torque_pairing: str,
+) -> StreamedLog | None:
+    """The streamed log of a long topic-based file, or None when it must be read whole."""
+    from tdofdi_cli.logs import _read_topics, _topic_joint_log, topic_filter
+
+    only, effort = topic_filter(position_topic, torque_topic)
+    tlog = _read_topics(path, fmt, only, effort, track=joints)
+    plan = TopicPlan(
+        path, fmt, joints, sample_time, want_velocity, time_source, torque_pairing, effort
+    )
+    try:
+        log = _topic_joint_log(
+            tlog,
+            path,
+            fmt,
+            joints,
+            sample_time,
+            want_velocity,
+            position_topic,
+            torque_topic,
+            time_source,
+            torque_pairing,
+            plan=plan,
+        )
+    except Unstreamable:
+        return None
+    assert isinstance(log, StreamedLog)
+    return log
