@@ -108,7 +108,7 @@ def url_aware(reader: Callable[..., R]) -> Callable[..., R]:
             return renamed(out, tmp, path)
         changed = {f.name: renamed(getattr(out, f.name), tmp, path) for f in fields(out)}
         new = replace(out, **changed)
-        if getattr(out, "reader", None) is not None:
+        if getattr(out, "source", None) is not None:
             # A streamed log reads its values from the copy later, block by block
             # (:class:`~tdofdi_cli.logs.stream.StreamedLog`): the copy lives as long as it.
             weakref.finalize(new, _unlink, tmp)
