@@ -187,7 +187,7 @@ def _message_index(buf: Buffer, o: int) -> tuple[int, np.ndarray]:
     return cid, pairs[:, 1].astype(np.int64)
 
 
-_DROP_EVERY = 64 << 20
+_DROP_EVERY = 4 << 20
 
 
 def _forget(buf: Buffer, start: int, end: int) -> int:

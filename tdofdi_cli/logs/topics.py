@@ -140,6 +140,20 @@ class _Blocks:
         """Rows held."""
         return sum(p if isinstance(p, int) else len(p) for p in self.parts) + self.r
 
+    def column(self, c: int) -> np.ndarray:
+        """Column ``c`` of every row, as one array (:meth:`array`'s, without the others)."""
+        parts = self.all_parts()
+        out = np.full(self.rows(), self.fill, dtype=self.dtype)
+        r = 0
+        for p in parts:
+            if isinstance(p, int):
+                r += p
+                continue
+            if c < p.shape[1]:
+                out[r : r + len(p)] = p[:, c]
+            r += len(p)
+        return out
+
     def take(self, cols: list[int] | None = None) -> np.ndarray:
         """:meth:`array`, then the rows are dropped (later rows go on from here)."""
         out = self.array(cols)
@@ -661,19 +675,35 @@ def _clean_stamps(t_ns: np.ndarray) -> bool:
 
     if len(t_ns) < 3:
         return False
-    rel = (t_ns - t_ns.min()).astype(float) * 1e-9
+    rel = _seconds(t_ns, int(t_ns.min()))
     steps = np.diff(rel)
     steps = steps[steps > 0]
-    return bool(steps.size) and clean_clock(rel, float(np.median(steps)))
+    if not steps.size:
+        return False
+    T = float(np.median(steps, overwrite_input=True))
+    del steps
+    return clean_clock(rel, T)
+
+
+def _seconds(t_ns: np.ndarray, t0: int) -> np.ndarray:
+    """``(t_ns - t0) * 1e-9`` as floats (one temporary at a time: a long log's times)."""
+    rel = t_ns - t0
+    out = rel.astype(float)
+    del rel
+    out *= 1e-9
+    return out
+
+
+_CHUNK = 65536  # rows of the elementwise steps below, done in pieces to bound temporaries
 
 
 def _times(td: TopicData, time_source: str) -> tuple[np.ndarray, bool]:
     """Chosen times (ns) and whether they are header stamps."""
-    t = td.times.array()
-    log_ns, stamp = t[:, 0], t[:, 1]
+    stamp = td.times.column(1)
     if time_source == "header" and len(stamp) and (stamp >= 0).all() and (stamp > 0).any():
         return stamp, True
-    return log_ns, False
+    del stamp
+    return td.times.column(0), False
 
 
 def pair_commands(tp: np.ndarray, tc: np.ndarray, pairing: str) -> tuple[np.ndarray, int, bool]:
@@ -683,24 +713,30 @@ def pair_commands(tp: np.ndarray, tc: np.ndarray, pairing: str) -> tuple[np.ndar
     rule (nearest command in the pairing direction) was used.
     """
     n = len(tp)
-    if pairing == "next":
-        j = np.searchsorted(tc, tp, side="left")
-        ok = j < len(tc)
-        jj = np.minimum(j, len(tc) - 1)
-        nxt = np.concatenate([tp[1:], [np.iinfo(np.int64).max]])
-        strict = ok & (tc[jj] < nxt)
-    else:
-        j = np.searchsorted(tc, tp, side="right") - 1
-        ok = j >= 0
-        jj = np.maximum(j, 0)
-        prv = np.concatenate([[np.iinfo(np.int64).min], tp[:-1]])
-        strict = ok & (tc[jj] > prv)
+    jj = np.empty(n, dtype=np.int64)
+    ok = np.empty(n, dtype=bool)
+    strict = np.empty(n, dtype=bool)
+    for a in range(0, n, _CHUNK):
+        b = min(n, a + _CHUNK)
+        if pairing == "next":
+            j = np.searchsorted(tc, tp[a:b], side="left")
+            ok[a:b] = j < len(tc)
+            jj[a:b] = np.minimum(j, len(tc) - 1)
+            nxt = tp[a + 1 : b + 1] if b < n else np.r_[tp[a + 1 : b], np.iinfo(np.int64).max]
+            strict[a:b] = ok[a:b] & (tc[jj[a:b]] < nxt)
+        else:
+            j = np.searchsorted(tc, tp[a:b], side="right") - 1
+            ok[a:b] = j >= 0
+            jj[a:b] = np.maximum(j, 0)
+            prv = tp[a - 1 : b - 1] if a > 0 else np.r_[np.iinfo(np.int64).min, tp[: b - 1]]
+            strict[a:b] = ok[a:b] & (tc[jj[a:b]] > prv)
     lenient = False
     if n and (~strict).sum() > 0.1 * n:
         strict = ok
         lenient = True
-    idx = np.where(strict, jj, -1)
-    return idx, int((~strict).sum()), lenient
+    del ok
+    jj[~strict] = -1
+    return jj, int((~strict).sum()), lenient
 
 
 def _on_header_clock(
@@ -709,15 +745,28 @@ def _on_header_clock(
     """Unstamped commands beside stamped positions (see the module docstring): the command
     times on the stamp clock, the position times that start each sample's interval, and
     what was estimated (ms)."""
-    offset = int(np.median(log_ns - tp_ns))  # the recorder's clock minus the stamps
-    tc = np.asarray(tc_log, dtype=np.int64) - offset
+    diff = log_ns - tp_ns
+    offset = int(np.median(diff, overwrite_input=True))  # the recorder's clock minus the stamps
+    del diff
+    tc = tc_log  # the caller's own array: moved onto the stamp clock in place
+    tc -= offset
     steps = np.diff(tp_ns)
-    T = float(np.median(steps[steps > 0])) if (steps > 0).any() else 1.0
-    j = np.clip(np.searchsorted(tp_ns, tc), 1, len(tp_ns) - 1)
-    before, after = tp_ns[j - 1], tp_ns[j]
-    near = np.where(tc - before <= after - tc, before, after)
-    d = (tc - near).astype(float)
-    z = np.exp(2j * np.pi * d / T).mean()
+    steps = steps[steps > 0]
+    T = float(np.median(steps, overwrite_input=True)) if steps.size else 1.0
+    del steps
+    d = np.empty(len(tc))
+    for a in range(0, len(tc), _CHUNK):
+        c = tc[a : a + _CHUNK]
+        j = np.clip(np.searchsorted(tp_ns, c), 1, len(tp_ns) - 1)
+        before, after = tp_ns[j - 1], tp_ns[j]
+        near = np.where(c - before <= after - c, before, after)
+        d[a : a + _CHUNK] = (c - near).astype(float)
+    w = 2j * np.pi * d  # the phase of each command in the period: exp(2πi d / T)
+    del d
+    w /= T
+    np.exp(w, out=w)
+    z = w.mean()
+    del w
     lag = float(np.angle(z) / (2 * np.pi) * T)  # typical command time after its sample
     start = tp_ns + int(round(lag - T / 2))
     return (
@@ -734,13 +783,20 @@ def _commands_per_interval(tp: np.ndarray, tc: np.ndarray, pairing: str) -> tupl
         return 0, 0, 0
     last = tp[-1] + (tp[-1] - tp[-2] if len(tp) > 1 else 1)
     first = tp[0] - (tp[1] - tp[0] if len(tp) > 1 else 1)
-    if pairing == "next":  # [t_k, t_k+1)
-        edges = np.concatenate([tp, [last]])
-        counts = np.diff(np.searchsorted(tc, edges, side="left"))
-    else:  # (t_k-1, t_k]
-        edges = np.concatenate([[first], tp])
-        counts = np.diff(np.searchsorted(tc, edges, side="right"))
-    return int((counts == 1).sum()), int((counts == 0).sum()), int((counts > 1).sum())
+    n = len(tp)
+    one = none_ = several = 0
+    for a in range(0, n, _CHUNK):
+        b = min(n, a + _CHUNK)
+        if pairing == "next":  # [t_k, t_k+1)
+            edges = tp[a : b + 1] if b < n else np.r_[tp[a:b], last]
+            counts = np.diff(np.searchsorted(tc, edges, side="left"))
+        else:  # (t_k-1, t_k]
+            edges = tp[a - 1 : b] if a > 0 else np.r_[first, tp[:b]]
+            counts = np.diff(np.searchsorted(tc, edges, side="right"))
+        one += int((counts == 1).sum())
+        none_ += int((counts == 0).sum())
+        several += int((counts > 1).sum())
+    return one, none_, several
 
 
 @dataclass
@@ -793,8 +849,10 @@ def plan_samples(
     time_source: str,
     torque_pairing: str,
     want_velocity: bool = True,
+    consume: bool = False,
 ) -> SamplePlan:
-    """:func:`build_samples`' decisions, from the topics' times (see :class:`SamplePlan`)."""
+    """:func:`build_samples`' decisions, from the topics' times (see :class:`SamplePlan`);
+    with ``consume`` the topics' times are released once read."""
     if time_source not in ("header", "log"):
         raise BadLog(f"time source must be header or log, not {time_source!r}")
     if torque_pairing not in ("next", "previous"):
@@ -803,13 +861,17 @@ def plan_samples(
     cols = [pos.index[j] for j in joints]
     tp_ns, p_header = _times(pos, time_source)
     velocity = want_velocity or not _clean_stamps(tp_ns)
-    log_ns = pos.times.array()[:, 0]
+    # the position messages' log times: only where the pairing reads them
+    log_ns = pos.times.column(0) if p_header and tq is not pos else None
+    if consume:
+        pos.times.release()
     # Messages recorded out of order: sorted by their time before they are paired.
     back = int(np.sum(tp_ns[1:] < tp_ns[:-1]))
     order = None
     if back:
         order = np.argsort(tp_ns, kind="stable")
-        tp_ns, log_ns = tp_ns[order], log_ns[order]
+        tp_ns = tp_ns[order]
+        log_ns = None if log_ns is None else log_ns[order]
     # A message repeating the stamp of the one before is the same sample published twice:
     # dropped before pairing, so that it does not take the command of the sample it repeats.
     rep = np.zeros(len(tp_ns), dtype=bool)
@@ -818,7 +880,9 @@ def plan_samples(
     keep = None
     if n_rep:
         keep = ~rep
-        tp_ns, log_ns = tp_ns[keep], log_ns[keep]
+        tp_ns = tp_ns[keep]
+        log_ns = None if log_ns is None else log_ns[keep]
+    del rep
     if time_source == "header" and not p_header:
         warnings.append(f"{pos.channel.topic} has no header stamps: its log times are used")
     command = command_order = None
@@ -832,12 +896,19 @@ def plan_samples(
         if p_header and c_header:
             tp_pair, basis = tp_ns, "header stamps"
         elif p_header and len(tp_ns) > 2:
-            tc_ns, tp_pair, detail = _on_header_clock(tp_ns, log_ns, tq.times.array()[:, 0])
+            assert log_ns is not None  # and tc_ns the commands' log times (no stamps)
+            tc_ns, tp_pair, detail = _on_header_clock(tp_ns, log_ns, tc_ns)
             basis = "the position topic's header clock"
         else:
-            tp_pair = log_ns
-            tc_ns = tq.times.array()[:, 0]
+            # the positions' log times (their own stamps when they have none)
+            tp_pair = tp_ns if log_ns is None else log_ns
+            if c_header:
+                del tc_ns
+                tc_ns = tq.times.column(0)
             basis = "log times"
+        del log_ns
+        if consume:
+            tq.times.release()
         command_cols = _command_columns(tq, joints)
         if np.all(tc_ns[1:] >= tc_ns[:-1]):
             tc_sorted = tc_ns
@@ -873,7 +944,7 @@ def plan_samples(
                 f"{tq.channel.topic}: treated as gaps"
             )
     t0 = int(tp_ns.min()) if len(tp_ns) else 0
-    t_rel = (tp_ns - t0).astype(float) * 1e-9
+    t_rel = _seconds(tp_ns, t0)
     none = np.empty((len(t_rel), 0))
     raw = RawSamples(time=t_rel, t0=t0 * 1e-9, position=none, torque=none, warnings=warnings)
     raw.defects["missing_commands"] = missing
@@ -911,7 +982,7 @@ def build_samples(
     With ``consume`` the topics' rows are released as they are converted (a long log then
     does not hold two copies). Logged velocities are kept when ``want_velocity`` or when the
     clock is jittery (the grid placement needs them then)."""
-    plan = plan_samples(pos, tq, joints, time_source, torque_pairing, want_velocity)
+    plan = plan_samples(pos, tq, joints, time_source, torque_pairing, want_velocity, consume)
     q = plan.positions(pos.pos.array(plan.cols))
     if consume:
         pos.pos.release()

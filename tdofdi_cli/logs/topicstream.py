@@ -120,7 +120,13 @@ class TopicRows:
         effort_topics: set[str] | None,
         velocity: bool,
     ) -> None:
-        self.path, self.fmt, self.plan = path, fmt, plan
+        self.path, self.fmt = path, fmt
+        # what the samples' assembly reads of the plan (not its times: the log has them)
+        self.cols, self.command_cols, self.keep = plan.cols, plan.command_cols, plan.keep
+        self.command = None
+        if plan.command is not None:
+            small = int(plan.command.max(initial=0)) < 2**31 - 1
+            self.command = plan.command.astype(np.int32) if small else plan.command
         self.pos_topic, self.tq_topic = pos.channel.topic, tq.channel.topic
         self.same = tq is pos
         self.messages = pos.decoded
@@ -128,8 +134,7 @@ class TopicRows:
         self.velocity = velocity
 
     def chunks(self) -> Iterator[Chunk]:
-        plan = self.plan
-        cols = plan.cols
+        cols = self.cols
         pos = topic_chunks(
             self.path, self.fmt, self.pos_topic, self.effort_topics, cols, self.velocity, self.same
         )
@@ -141,7 +146,7 @@ class TopicRows:
                     self.fmt,
                     self.tq_topic,
                     self.effort_topics,
-                    plan.command_cols,
+                    self.command_cols,
                     False,
                     True,
                 ),
@@ -150,8 +155,8 @@ class TopicRows:
             )
         msg0 = raw0 = 0
         for m, q, v, e in pos:
-            if plan.keep is not None:
-                keep = plan.keep[msg0 : msg0 + m]
+            if self.keep is not None:
+                keep = self.keep[msg0 : msg0 + m]
                 q = q[keep]
                 v = None if v is None else v[keep]
                 e = None if e is None else e[keep]
@@ -161,8 +166,8 @@ class TopicRows:
                 assert e is not None
                 u = e
             else:
-                assert plan.command is not None
-                u = commands.take(plan.command[raw0 : raw0 + k])
+                assert self.command is not None
+                u = commands.take(self.command[raw0 : raw0 + k])
             yield raw0, q, u, v
             raw0 += k
         if msg0 != self.messages:
@@ -234,7 +239,7 @@ class TopicPlan:
         from tdofdi_cli.logs.topics import plan_samples, with_values
 
         plan = plan_samples(
-            pos, tq, self.joints, self.time_source, self.torque_pairing, self.want_velocity
+            pos, tq, self.joints, self.time_source, self.torque_pairing, self.want_velocity, True
         )
         if plan.order is not None or plan.command_order is not None:
             raise Unstreamable("messages out of order")
@@ -280,15 +285,8 @@ class TopicPlan:
         runs.check(t[usable])
         self.tally = tally_v if self.has_vel else tally
         self.rows = N
-        self.source = TopicRows(
-            self.path,
-            self.fmt,
-            plan,
-            pos,
-            tq,
-            self.effort_topics,
-            self.want_velocity and self.has_vel,
-        )
+        rows.velocity = self.want_velocity and self.has_vel  # what the blocks read
+        self.source = rows
         raw = with_values(plan, pos, stand_ins(usable), np.broadcast_to(np.zeros(1), (N, 1)), None)
         if self.has_vel:
             raw.signals["velocity"] = f"{pos.channel.topic} velocity"
