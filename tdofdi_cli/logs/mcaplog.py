@@ -253,8 +253,10 @@ def mcap_stream(buf: Buffer, damage: Damage) -> Iterator[tuple[str, Any]]:
                         break
             o = nxt
             damage.bytes_read = o
-            if o - dropped > _DROP_EVERY:
-                dropped = _forget(buf, dropped, o)
+            # (not the pages of a chunk still to be read: read again, they would stay)
+            done = o if pending is None else pending
+            if done - dropped > _DROP_EVERY:
+                dropped = _forget(buf, dropped, done)
         if pending is not None:
             yield from r.chunk(buf, pending, index)
     except (ValueError, struct.error, IndexError) as err:

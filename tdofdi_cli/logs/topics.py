@@ -124,8 +124,10 @@ class _Blocks:
         self.parts: list[np.ndarray] = []
         self.cur: np.ndarray | None = None
         self.r = 0
-        # A long log's first pass (:mod:`.topicstream`): each full block is summarised, not kept
+        # A long log's first pass (:mod:`.topicstream`): each full block is summarised, not
+        # kept (and small blocks do)
         self.summary = summary
+        self.block = _BLOCK if summary is None else 4096
 
     def _flush(self) -> None:
         if self.cur is not None and self.r:
@@ -161,9 +163,9 @@ class _Blocks:
         return out
 
     def next_row(self) -> np.ndarray:
-        if self.cur is None or self.r == _BLOCK:
+        if self.cur is None or self.r == self.block:
             self._flush()
-            self.cur = np.full((_BLOCK, self.width), self.fill, dtype=self.dtype)
+            self.cur = np.full((self.block, self.width), self.fill, dtype=self.dtype)
         row = self.cur[self.r]
         self.r += 1
         return row
@@ -192,10 +194,10 @@ class _Blocks:
             return
         done = 0
         while done < m:
-            if self.cur is None or self.r == _BLOCK:
+            if self.cur is None or self.r == self.block:
                 self._flush()
-                self.cur = np.full((_BLOCK, self.width), self.fill, dtype=self.dtype)
-            take = min(m - done, _BLOCK - self.r)
+                self.cur = np.full((self.block, self.width), self.fill, dtype=self.dtype)
+            take = min(m - done, self.block - self.r)
             if len(cols):
                 self.cur[self.r : self.r + take, cols] = values[done : done + take]
             self.r += take
@@ -739,32 +741,33 @@ def pair_commands(tp: np.ndarray, tc: np.ndarray, pairing: str) -> tuple[np.ndar
     return jj, int((~strict).sum()), lenient
 
 
+def _log_offset(log_ns: np.ndarray, tp_ns: np.ndarray) -> int:
+    """The recorder's clock minus the stamps (median, ns); ``log_ns`` is overwritten."""
+    np.subtract(log_ns, tp_ns, out=log_ns)
+    return int(np.median(log_ns, overwrite_input=True))
+
+
 def _on_header_clock(
-    tp_ns: np.ndarray, log_ns: np.ndarray, tc_log: np.ndarray
+    tp_ns: np.ndarray, offset: int, tc_log: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Unstamped commands beside stamped positions (see the module docstring): the command
     times on the stamp clock, the position times that start each sample's interval, and
-    what was estimated (ms)."""
-    diff = log_ns - tp_ns
-    offset = int(np.median(diff, overwrite_input=True))  # the recorder's clock minus the stamps
-    del diff
-    tc = tc_log  # the caller's own array: moved onto the stamp clock in place
+    what was estimated (ms). ``offset``: :func:`_log_offset`; ``tc_log``, the commands' log
+    times, is moved onto the stamp clock in place."""
+    tc = tc_log
     tc -= offset
     steps = np.diff(tp_ns)
     steps = steps[steps > 0]
     T = float(np.median(steps, overwrite_input=True)) if steps.size else 1.0
     del steps
-    d = np.empty(len(tc))
+    w = np.empty(len(tc), dtype=complex)  # each command's phase in the period: exp(2πi d / T)
     for a in range(0, len(tc), _CHUNK):
         c = tc[a : a + _CHUNK]
         j = np.clip(np.searchsorted(tp_ns, c), 1, len(tp_ns) - 1)
         before, after = tp_ns[j - 1], tp_ns[j]
         near = np.where(c - before <= after - c, before, after)
-        d[a : a + _CHUNK] = (c - near).astype(float)
-    w = 2j * np.pi * d  # the phase of each command in the period: exp(2πi d / T)
-    del d
-    w /= T
-    np.exp(w, out=w)
+        d = (c - near).astype(float)
+        w[a : a + _CHUNK] = np.exp(2j * np.pi * d / T)
     z = w.mean()
     del w
     lag = float(np.angle(z) / (2 * np.pi) * T)  # typical command time after its sample
@@ -892,23 +895,26 @@ def plan_samples(
         missing = 0
     else:
         tc_ns, c_header = _times(tq, time_source)
+        header_clock = p_header and not c_header and len(tp_ns) > 2
+        if not (p_header and c_header) and c_header:  # paired on log times
+            del tc_ns
+            tc_ns = tq.times.column(0)
+        if consume:
+            tq.times.release()
         detail: dict[str, Any] = {}
         if p_header and c_header:
             tp_pair, basis = tp_ns, "header stamps"
-        elif p_header and len(tp_ns) > 2:
+        elif header_clock:
             assert log_ns is not None  # and tc_ns the commands' log times (no stamps)
-            tc_ns, tp_pair, detail = _on_header_clock(tp_ns, log_ns, tc_ns)
+            offset = _log_offset(log_ns, tp_ns)
+            log_ns = None
+            tc_ns, tp_pair, detail = _on_header_clock(tp_ns, offset, tc_ns)
             basis = "the position topic's header clock"
         else:
             # the positions' log times (their own stamps when they have none)
             tp_pair = tp_ns if log_ns is None else log_ns
-            if c_header:
-                del tc_ns
-                tc_ns = tq.times.column(0)
             basis = "log times"
         del log_ns
-        if consume:
-            tq.times.release()
         command_cols = _command_columns(tq, joints)
         if np.all(tc_ns[1:] >= tc_ns[:-1]):
             tc_sorted = tc_ns

@@ -236,11 +236,12 @@ class TopicPlan:
     def samples(self, pos: TopicData, tq: TopicData) -> RawSamples:
         """The raw samples, with :func:`~.stream.stand_ins` for the values (pass 2)."""
         from tdofdi_cli.logs.plausible import Tally
-        from tdofdi_cli.logs.topics import plan_samples, with_values
+        from tdofdi_cli.logs.topics import _trim, plan_samples, with_values
 
         plan = plan_samples(
             pos, tq, self.joints, self.time_source, self.torque_pairing, self.want_velocity, True
         )
+        _trim()  # the first pass's blocks and the pairing's temporaries: given back
         if plan.order is not None or plan.command_order is not None:
             raise Unstreamable("messages out of order")
         if plan.command is not None:
@@ -275,6 +276,7 @@ class TopicPlan:
                 usable_v[r0 : r0 + len(q)] = ok_v
                 runs_v.chunk(q[ok_v])
             got = r0 + len(q)
+        _trim()
         if got != N:
             raise Unstreamable("the file gave other messages on its second reading")
         self.has_vel = plan.velocity and any_v
@@ -295,6 +297,7 @@ class TopicPlan:
     def log(self, raw: RawSamples) -> StreamedLog:
         """The streamed log of :meth:`samples`' raw samples (their warnings completed)."""
         from tdofdi_cli.logs.defects import NeedsValues, condition
+        from tdofdi_cli.logs.topics import _trim
 
         assert self.tally is not None and self.source is not None
         self.tally.finish(raw, self.path, self.joints)
@@ -304,6 +307,7 @@ class TopicPlan:
             )
         except NeedsValues as err:
             raise Unstreamable("placed from its velocities") from err
+        _trim()
         return _streamed_log(plan, self.rows, self.source, self.want_velocity and self.has_vel)
 
 
