@@ -21,6 +21,12 @@ Sections (``--only a,b``; all by default):
   each beside pandas.read_csv of the same file; the same for detect on the 4x log with a
   recurring fault (about 240 events: the event windows). The files of 64 MB and more stream
   (issue 15, item 2: ``tdofdi_cli.blocks``, ``logs/stream.py``).
+- ``mcap-rss``: peak RSS of ``tdofdi detect`` on 6-joint ROS 2 MCAP logs of 1x, 4x and 16x
+  ``--rss-samples`` samples (tdofdi's writer: JointState + Float64MultiArray, zstd chunks),
+  beside the same logs as CSV in the same run; with ``--baseline DIR`` (a source tree of
+  another tdofdi, e.g. ``git archive main | tar -x -C DIR``) also that tdofdi's detect on
+  the MCAP logs. MCAP files of ``logs.topicstream.STREAMED_BYTES`` and more stream (issue 15,
+  item 2: ``logs/topicstream.py``).
 - ``dask``: ``tdofdi detect --scheduler ADDRESS`` over the ``jobs`` section's logs on a local
   Dask cluster (``distributed.LocalCluster``, one thread per worker) of 1 and 2 workers,
   beside ``--jobs 1`` and ``--jobs 2`` (needs ``pip install tdofdi[dask]``).
@@ -29,7 +35,8 @@ Every command runs in a fresh process (imports included), best of ``--repeat``. 
 made in a temporary folder (benchmarks/_logs.py: smooth motion, model-consistent torques,
 epoch timestamps) with tdofdi's own writers.
 
-    python benchmarks/end_to_end.py [--only csv,residuals,mcap,memory,scaling,jobs,events,rss,dask]
+    python benchmarks/end_to_end.py [--only csv,residuals,mcap,memory,scaling,jobs,events,rss,
+                                             mcap-rss,dask] [--baseline DIR]
 """
 
 from __future__ import annotations
@@ -57,7 +64,18 @@ from _logs import (  # noqa: E402
     write,
 )
 
-SECTIONS = ("csv", "residuals", "mcap", "memory", "scaling", "jobs", "events", "rss", "dask")
+SECTIONS = (
+    "csv",
+    "residuals",
+    "mcap",
+    "memory",
+    "scaling",
+    "jobs",
+    "events",
+    "rss",
+    "mcap-rss",
+    "dask",
+)
 
 # rosbags deserialising every message of an MCAP file (messages read with the mcap library);
 # prints the messages and the seconds spent in deserialize_cdr alone.
@@ -119,6 +137,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--hour-samples", type=int, default=3_600_000)
     ap.add_argument("--rss-samples", type=int, default=150_000)
+    ap.add_argument(
+        "--baseline", help="source tree of another tdofdi: mcap-rss runs its detect too"
+    )
     args = ap.parse_args()
     only = [s for s in args.only.split(",") if s]
     for s in only:
@@ -301,8 +322,48 @@ def main() -> None:
                     f"  {what}: peak 4x / 1x {p[1] / p[0]:.2f}, 16x / 4x {p[2] / p[1]:.2f} "
                     f"(target <= 1.3); largest peak {p[2] * 2**20 / 1e6:.0f} MB (target < 600)"
                 )
+        if "mcap-rss" in only:
+            mcap_rss_section(model, d, detect, args.rss_samples, args.baseline)
         if "dask" in only:
             dask_section(detect, logs, k, rep)
+
+
+def mcap_rss_section(model, d: Path, detect: list[str], base: int, baseline: str | None) -> None:
+    """Peak RSS of detect on MCAP logs of 1x, 4x, 16x ``base`` samples, beside the same logs
+    as CSV (and ``baseline``'s detect on the MCAP logs)."""
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"mcap-rss: peak RSS of tdofdi detect on 6-joint logs, 1x/4x/16x {base} samples")
+    print(f"  load average at the start {load}")
+    if baseline:
+        print(f"  baseline: the tdofdi in {baseline}")
+    peaks: dict[str, list[float]] = {"mcap": [], "csv": [], "baseline": []}
+    for x in (1, 4, 16):
+        log = synthetic_log(model, base * x)
+        mcap, csv = write(log, d / f"m{x}.mcap"), write(log, d / f"m{x}.csv")
+        del log
+        t_m, rss_m = peak_rss([*detect, str(mcap)], env=ENV)
+        t_c, rss_c = peak_rss([*detect, str(csv)], env=ENV)
+        peaks["mcap"].append(rss_m)
+        peaks["csv"].append(rss_c)
+        line = (
+            f"  {x:2d}x {base * x:9d} samples: MCAP ({mcap.stat().st_size / 1e6:4.0f} MB) "
+            f"{t_m:6.2f} s, peak {rss_m:5.0f} MiB;  CSV ({csv.stat().st_size / 1e6:4.0f} MB) "
+            f"{t_c:6.2f} s, peak {rss_c:5.0f} MiB"
+        )
+        if baseline:
+            t_b, rss_b = peak_rss([*detect, str(mcap)], env=ENV, cwd=baseline)
+            peaks["baseline"].append(rss_b)
+            line += f";  baseline MCAP {t_b:6.2f} s, peak {rss_b:5.0f} MiB"
+        print(line)
+        mcap.unlink()
+        csv.unlink()
+    print(f"  load average at the end {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    for what, p in peaks.items():
+        if p:
+            print(
+                f"  {what:8s}: peak 4x / 1x {p[1] / p[0]:.2f}, 16x / 4x {p[2] / p[1]:.2f} "
+                f"(target <= 1.3); largest peak {p[2] * 2**20 / 1e6:.0f} MB (target < 600)"
+            )
 
 
 def dask_section(detect: list[str], logs: list[str], k: int, rep: int) -> None:
