@@ -64,15 +64,16 @@ def _detect(config: Path, th: Path, path: Path, *opts: str) -> tuple[int, str]:
     return r.exit_code, r.stdout
 
 
-def _both(monkeypatch, tmp: Path, th: Path, path: Path, *opts: str):
+def _both(monkeypatch, tmp: Path, th: Path, path: Path, *opts: str, settings=None):
     """(streamed, whole): exit code and stdout of ``tdofdi detect`` each way, and whether
-    the streamed run's log streamed."""
+    the streamed run's log streamed (read with ``settings``, those of ``opts``)."""
     small, plain = _configs(tmp)
     monkeypatch.setattr(topicstream, "STREAMED_BYTES", 0)
     monkeypatch.setattr(topicstream, "CHUNK_MESSAGES", 5000)
     streamed = _detect(small, th, path, *opts)
     try:
-        did = isinstance(Analysis(Settings()).read(str(path), stream=True), StreamedLog)
+        analysis = Analysis(settings or Settings())
+        did = isinstance(analysis.read(str(path), stream=True), StreamedLog)
     except BadLog:
         did = False
     monkeypatch.setattr(topicstream, "STREAMED_BYTES", 2**62)
@@ -277,3 +278,32 @@ def test_a_streamed_mcap_logs_values_are_the_whole_logs(model, tmp_path, monkeyp
     assert np.array_equal(streamed.position[100:200], whole.position[100:200])
     assert not streamed.position[300:400].any()  # rows not read hold zeros
     assert streamed.first_change(2, 5, 50) == whole.first_change(2, 5, 50)
+
+
+def _with_velocity(log: JointLog) -> JointLog:
+    return replace(log, velocity=np.gradient(log.position, log.time, axis=0))
+
+
+def test_logged_velocities_stream(model, tmp_path, monkeypatch):
+    """``--velocity logged``: a sample whose velocity is missing or implausible is a gap, in
+    both paths (the velocities' own screen and usable rows in the streamed one)."""
+    healthy = tmp_path / "healthy.mcap"
+    write_log(_with_velocity(kinematic_log(model, np.arange(20000), seed=11)), healthy)
+    th = tmp_path / "th.json"
+    args = ["-q", "calibrate", "--velocity", "logged", str(healthy), "-o", str(th)]
+    r = CliRunner().invoke(cli, args, catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    log, _, _ = _case(model, "onsets at edges")
+    log = _with_velocity(log)
+    log.velocity[[EDGE - 2, 2 * EDGE + 5], 3] = np.nan
+    log.velocity[3 * EDGE + 11, 0] = 1e300
+    path = tmp_path / "velocity.mcap"
+    write_log(log, path)
+    logged = replace(Settings(), velocity="logged")
+    streamed, whole, did = _both(
+        monkeypatch, tmp_path, th, path, "--velocity", "logged", settings=logged
+    )
+    assert did and streamed == whole
+    report = json.loads(whole[1])[0]
+    assert report["status"] == "fault"
+    assert any("velocity beyond" in w for w in report["warnings"])
