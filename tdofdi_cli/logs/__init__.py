@@ -191,20 +191,28 @@ def read_log(
         raw = screen(raw, path, joints)
         return condition(raw, path, layout, joints, sample_time, want_velocity)
     if stream and not is_stream(path) and (_size(path) or 0) >= topicstream.STREAMED_BYTES:
-        streamed = topicstream.read_streamed(
-            path,
-            fmt,
-            joints,
-            sample_time,
-            want_velocity,
-            position_topic,
-            torque_topic,
-            time_source,
-            torque_pairing,
+        only, effort = topic_filter(position_topic, torque_topic)
+        tlog = _read_topics(path, fmt, only, effort, track=joints)  # no values kept
+        plan = topicstream.TopicPlan(
+            path, fmt, joints, sample_time, want_velocity, time_source, torque_pairing, effort
         )
-        if streamed is not None:
-            return streamed
-        _log.info("%s: read whole (its time base needs its values)", path)
+        try:
+            return _topic_joint_log(
+                tlog,
+                path,
+                fmt,
+                joints,
+                sample_time,
+                want_velocity,
+                position_topic,
+                torque_topic,
+                time_source,
+                torque_pairing,
+                plan=plan,
+            )
+        except topicstream.Unstreamable:
+            _log.info("%s: read whole (its time base needs its values)", path)
+        del tlog, plan
     only, effort = topic_filter(position_topic, torque_topic)
     tlog = _read_topics(path, fmt, only, effort)
     return _topic_joint_log(

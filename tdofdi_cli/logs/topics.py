@@ -88,7 +88,7 @@ class Damage:
 _LIBC: Any = None
 
 
-def _trim() -> None:
+def trim_heap() -> None:
     """Give freed heap memory back to the system (glibc ``malloc_trim``).
 
     The blocks are a few MB each; once glibc's adaptive mmap threshold has grown past that,
@@ -129,7 +129,7 @@ class _Blocks:
         self.summary = summary
         self.block = _BLOCK if summary is None else 4096
 
-    def _flush(self) -> None:
+    def flush(self) -> None:
         if self.cur is not None and self.r:
             if self.summary is None:
                 self.parts.append(self.cur[: self.r])
@@ -164,7 +164,7 @@ class _Blocks:
 
     def next_row(self) -> np.ndarray:
         if self.cur is None or self.r == self.block:
-            self._flush()
+            self.flush()
             self.cur = np.full((self.block, self.width), self.fill, dtype=self.dtype)
         row = self.cur[self.r]
         self.r += 1
@@ -195,7 +195,7 @@ class _Blocks:
         done = 0
         while done < m:
             if self.cur is None or self.r == self.block:
-                self._flush()
+                self.flush()
                 self.cur = np.full((self.block, self.width), self.fill, dtype=self.dtype)
             take = min(m - done, self.block - self.r)
             if len(cols):
@@ -217,7 +217,7 @@ class _Blocks:
     def release(self) -> None:
         """Drop the rows (after :meth:`array`), to keep the peak memory of long logs down."""
         self.parts, self.cur, self.r = [], None, 0
-        _trim()
+        trim_heap()
 
     def array(self, cols: list[int] | None = None) -> np.ndarray:
         parts = self.all_parts()
@@ -416,7 +416,7 @@ class TopicData:
         if blk.summary is not None:
             if joints != blk.summary.names:
                 raise ValueError(f"values of {joints} were not tracked")
-            blk._flush()
+            blk.flush()
             return blk.summary.full
         cols = [self.index[j] for j in joints]
         for p in blk.all_parts():

@@ -2,21 +2,21 @@
 
 :func:`read_log` with ``stream=True`` reads an MCAP file, a ROS 1 bag, a ROS 2 bag folder or
 a ``.db3`` of :data:`STREAMED_BYTES` or more (on disk: not stdin) the way :mod:`.stream`
-reads a long CSV file:
+reads a long CSV file (:class:`TopicPlan`):
 
-1. **Topics and times** (:func:`read_streamed`): the file is scanned as for the whole log
-   (:func:`topics.scan`: every topic counted, the readable ones decoded), but the values are
-   not kept: per message only its log time and header stamp (16 bytes), and per topic
-   whether some message has a finite value for every joint, which is all that
+1. **Topics and times**: the file is scanned as for the whole log (:func:`topics.scan`:
+   every topic counted, the readable ones decoded), but the values are not kept: per
+   message only its log time and header stamp (16 bytes), and per topic whether some
+   message has a finite value for every joint, which is all that
    :func:`topics.select_signals` asks of them. :func:`topics.plan_samples` then makes, from
    the times alone, every decision of the whole-log path: the clock, repeated stamps, the
    command each sample takes.
 2. **Usable samples**: the position and the command topics are decoded again, each in its
-   own pass over the file (:func:`topic_chunks`, 65536 messages at a time), and the
-   samples are assembled as the whole-log path assembles them (:class:`TopicRows`); each
-   chunk is screened (:class:`plausible.Tally`) and only whether each sample is usable is
-   kept. :func:`defects.condition` runs on the stand-ins of :func:`stream.stand_ins`, as
-   for a CSV file.
+   own pass over the file (:func:`topic_chunks`, :data:`CHUNK_MESSAGES` messages at a
+   time), and the samples are assembled as the whole-log path assembles them
+   (:class:`TopicRows`); each chunk is screened (:class:`plausible.Tally`) and only whether
+   each sample is usable is kept. :func:`defects.condition` runs on the stand-ins of
+   :func:`stream.stand_ins`, as for a CSV file.
 3. **Values** (:class:`~.stream.StreamedLog`, source :class:`TopicRows`): the samples are
    assembled again, chunk after chunk, as the blocks ask for them.
 
@@ -24,10 +24,13 @@ Read whole instead (:class:`~.stream.Unstreamable`; the same report, memory that
 the log): position or command messages recorded out of order (sorting moves them across the
 file), short runs of repeated positions (whether the arm moved needs the readings), a log
 whose stamps fit no grid and that has logged velocities (they place the samples then), and
-a file that gives other messages on the second reading.
+a file that gives other messages on the second reading. A log that is not usable at all
+(no position topic, nothing left of a damaged file) fails in the first pass with the whole
+log's error.
 
 What stays per sample: the time and the grid index of each kept sample (16 bytes), as for
-CSV; the first pass holds both topics' times too (32 bytes a sample) while the plan is made.
+CSV, and the command each sample takes (4 bytes); the first pass holds both topics' times
+(32 bytes a sample) while the plan is made.
 """
 
 from __future__ import annotations
@@ -236,12 +239,12 @@ class TopicPlan:
     def samples(self, pos: TopicData, tq: TopicData) -> RawSamples:
         """The raw samples, with :func:`~.stream.stand_ins` for the values (pass 2)."""
         from tdofdi_cli.logs.plausible import Tally
-        from tdofdi_cli.logs.topics import _trim, plan_samples, with_values
+        from tdofdi_cli.logs.topics import plan_samples, trim_heap, with_values
 
         plan = plan_samples(
             pos, tq, self.joints, self.time_source, self.torque_pairing, self.want_velocity, True
         )
-        _trim()  # the first pass's blocks and the pairing's temporaries: given back
+        trim_heap()  # the first pass's blocks and the pairing's temporaries: given back
         if plan.order is not None or plan.command_order is not None:
             raise Unstreamable("messages out of order")
         if plan.command is not None:
@@ -276,7 +279,7 @@ class TopicPlan:
                 usable_v[r0 : r0 + len(q)] = ok_v
                 runs_v.chunk(q[ok_v])
             got = r0 + len(q)
-        _trim()
+        trim_heap()
         if got != N:
             raise Unstreamable("the file gave other messages on its second reading")
         self.has_vel = plan.velocity and any_v
@@ -297,7 +300,7 @@ class TopicPlan:
     def log(self, raw: RawSamples) -> StreamedLog:
         """The streamed log of :meth:`samples`' raw samples (their warnings completed)."""
         from tdofdi_cli.logs.defects import NeedsValues, condition
-        from tdofdi_cli.logs.topics import _trim
+        from tdofdi_cli.logs.topics import trim_heap
 
         assert self.tally is not None and self.source is not None
         self.tally.finish(raw, self.path, self.joints)
@@ -307,44 +310,5 @@ class TopicPlan:
             )
         except NeedsValues as err:
             raise Unstreamable("placed from its velocities") from err
-        _trim()
+        trim_heap()
         return _streamed_log(plan, self.rows, self.source, self.want_velocity and self.has_vel)
-
-
-def read_streamed(
-    path: str,
-    fmt: str,
-    joints: tuple[str, ...],
-    sample_time: float | None,
-    want_velocity: bool,
-    position_topic: str | None,
-    torque_topic: str | None,
-    time_source: str,
-    torque_pairing: str,
-) -> StreamedLog | None:
-    """The streamed log of a long topic-based file, or None when it must be read whole."""
-    from tdofdi_cli.logs import _read_topics, _topic_joint_log, topic_filter
-
-    only, effort = topic_filter(position_topic, torque_topic)
-    tlog = _read_topics(path, fmt, only, effort, track=joints)
-    plan = TopicPlan(
-        path, fmt, joints, sample_time, want_velocity, time_source, torque_pairing, effort
-    )
-    try:
-        log = _topic_joint_log(
-            tlog,
-            path,
-            fmt,
-            joints,
-            sample_time,
-            want_velocity,
-            position_topic,
-            torque_topic,
-            time_source,
-            torque_pairing,
-            plan=plan,
-        )
-    except Unstreamable:
-        return None
-    assert isinstance(log, StreamedLog)
-    return log
