@@ -190,44 +190,21 @@ def read_log(
         raw, layout = read_csv_samples(path, joints, sample_time, want_velocity, columns, time_unit)
         raw = screen(raw, path, joints)
         return condition(raw, path, layout, joints, sample_time, want_velocity)
+    only, effort = topic_filter(position_topic, torque_topic)
+    args = (path, fmt, joints, sample_time, want_velocity, position_topic, torque_topic)
+    choices = (time_source, torque_pairing)
     if stream and not is_stream(path) and (_size(path) or 0) >= topicstream.STREAMED_BYTES:
-        only, effort = topic_filter(position_topic, torque_topic)
         tlog = _read_topics(path, fmt, only, effort, track=joints)  # no values kept
         plan = topicstream.TopicPlan(
             path, fmt, joints, sample_time, want_velocity, time_source, torque_pairing, effort
         )
         try:
-            return _topic_joint_log(
-                tlog,
-                path,
-                fmt,
-                joints,
-                sample_time,
-                want_velocity,
-                position_topic,
-                torque_topic,
-                time_source,
-                torque_pairing,
-                plan=plan,
-            )
+            return _topic_joint_log(tlog, *args, *choices, plan=plan)
         except topicstream.Unstreamable:
             _log.info("%s: read whole (its time base needs its values)", path)
         del tlog, plan
-    only, effort = topic_filter(position_topic, torque_topic)
     tlog = _read_topics(path, fmt, only, effort)
-    return _topic_joint_log(
-        tlog,
-        path,
-        fmt,
-        joints,
-        sample_time,
-        want_velocity,
-        position_topic,
-        torque_topic,
-        time_source,
-        torque_pairing,
-        consume=True,
-    )
+    return _topic_joint_log(tlog, *args, *choices, consume=True)
 
 
 def _csv_joints(path: str) -> tuple[str, ...]:
