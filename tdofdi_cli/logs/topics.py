@@ -258,6 +258,20 @@ class _FullRows:
         self.full = bool(np.isfinite(rows[:, cols]).all(axis=1).any())
 
 
+def _rows(arr: np.ndarray, offs: np.ndarray, length: int) -> np.ndarray:
+    """(m, length) bytes ``arr[offs[i] : offs[i] + length]``: a strided view when the
+    messages are evenly spaced (two topics of fixed layouts interleaved), else a copy."""
+    m = len(offs)
+    if m > 1:
+        stride = int(offs[1] - offs[0])
+        if stride > 0 and bool((np.diff(offs) == stride).all()):
+            from numpy.lib.stride_tricks import as_strided
+
+            start = int(offs[0])
+            return as_strided(arr[start:], shape=(m, length), strides=(stride, 1), writeable=False)
+    return arr[offs[:, None] + np.arange(length)]
+
+
 class TopicData:
     """Count, times and (if decoded) the values of one topic.
 
@@ -343,7 +357,7 @@ class TopicData:
             return
         arr = np.frombuffer(buf, dtype=np.uint8)
         if self.decoder.fast and (lens == lens[0]).all():  # type: ignore[union-attr]
-            mat = arr[offs[:, None] + np.arange(int(lens[0]))]
+            mat = _rows(arr, offs, int(lens[0]))
             b = self.decoder.decode_batch(mat)  # type: ignore[union-attr]
             if b is not None:
                 self._store_batch(log_ns, b)
