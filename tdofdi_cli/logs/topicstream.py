@@ -11,9 +11,9 @@ reads a long CSV file (:class:`TopicPlan`):
    :func:`topics.select_signals` asks of them. :func:`topics.plan_samples` then makes, from
    the times alone, every decision of the whole-log path: the clock, repeated stamps, the
    command each sample takes.
-2. **Usable samples**: the position and the command topics are decoded again, each in its
-   own pass over the file (:func:`topic_chunks`, :data:`CHUNK_MESSAGES` messages at a
-   time), and the samples are assembled as the whole-log path assembles them
+2. **Usable samples**: the position and the command topics are decoded again, in one
+   pass over the file (:func:`topic_chunks`, :data:`CHUNK_MESSAGES` messages at a time),
+   and the samples are assembled as the whole-log path assembles them
    (:class:`TopicRows`); each chunk is screened (:class:`plausible.Tally`) and only whether
    each sample is usable is kept. :func:`defects.condition` runs on the stand-ins of
    :func:`stream.stand_ins`, as for a CSV file.
@@ -35,6 +35,7 @@ CSV, and the command each sample takes (4 bytes); the first pass holds both topi
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
@@ -72,46 +73,53 @@ def open_source(path: str, fmt: str, damage: Any) -> Iterator[tuple[str, Any]]:
     return items
 
 
+# What one topic's reading hands over: messages, positions, velocities, efforts.
+Decoded = tuple[int, np.ndarray, "np.ndarray | None", "np.ndarray | None"]
+
+
 def topic_chunks(
     path: str,
     fmt: str,
-    topic: str,
+    wanted: dict[str, tuple[list[int], bool, bool]],
     effort_topics: set[str] | None,
-    cols: list[int],
-    velocity: bool,
-    effort: bool,
-) -> Iterator[tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None]]:
-    """One topic's messages decoded again, :data:`CHUNK_MESSAGES` at a time, as
-    :func:`topics.scan` decodes them: (messages, positions, velocities, efforts) in the
-    columns ``cols`` (NaN where a message lacks one); velocities and efforts only if asked."""
+) -> Iterator[tuple[str, Decoded]]:
+    """The ``wanted`` topics' messages decoded again in one pass over the file, as
+    :func:`topics.scan` decodes them, handed over per topic :data:`CHUNK_MESSAGES` at a time
+    (in file order within each topic): (topic, (messages, positions, velocities, efforts)).
+    ``wanted[topic]`` = (columns, velocities?, efforts?): the values in those columns (NaN
+    where a message lacks one), velocities and efforts only if asked."""
     from tdofdi_cli.logs.topics import Damage, scan_steps
 
     by_topic: dict[str, TopicData] = {}
     damage = Damage()  # the first pass stated the damage; this one stops where it stopped
 
-    def take(td: TopicData) -> tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    def take(topic: str, td: TopicData) -> tuple[str, Decoded]:
+        cols, velocity, effort = wanted[topic]
         m = len(td.times.take())
         q = td.pos.take(cols)
         v = td.vel.take(cols) if velocity else td.vel.take([])
         e = td.eff.take(cols) if effort else td.eff.take([])
-        return m, q, v if velocity else None, e if effort else None
+        return topic, (m, q, v if velocity else None, e if effort else None)
 
     items = open_source(path, fmt, damage)
-    for _ in scan_steps(items, {topic}, effort_topics, damage, None, by_topic):
+    for _ in scan_steps(items, set(wanted), effort_topics, damage, None, by_topic):
+        for topic in wanted:
+            td = by_topic.get(topic)
+            if td is not None and td.times.rows() >= CHUNK_MESSAGES:
+                yield take(topic, td)
+    for topic in wanted:
         td = by_topic.get(topic)
-        if td is not None and td.times.rows() >= CHUNK_MESSAGES:
-            yield take(td)
-    td = by_topic.get(topic)
-    if td is not None and td.times.rows():
-        yield take(td)
+        if td is not None and td.times.rows():
+            yield take(topic, td)
 
 
 class TopicRows:
     """The raw samples of a topic-based log (those :func:`defects.condition` is given, in its
     order; :class:`~.stream.RawRows`), read again from the file: the position topic's
-    messages in file order less those that repeat a stamp, each with its command (a second
-    reading of the command topic, its messages kept from the earliest a sample still needs)
-    or the position topic's own effort."""
+    messages in file order less those that repeat a stamp, each with its command (the
+    command topic read in the same pass, its messages held from the earliest a sample still
+    needs) or the position topic's own effort. What is held beyond a chunk of each topic is
+    what the file's order puts between a sample and its command (nothing, in a recording)."""
 
     def __init__(
         self,
@@ -137,27 +145,31 @@ class TopicRows:
         self.velocity = velocity
 
     def chunks(self) -> Iterator[Chunk]:
-        cols = self.cols
-        pos = topic_chunks(
-            self.path, self.fmt, self.pos_topic, self.effort_topics, cols, self.velocity, self.same
-        )
-        commands = None
+        wanted = {self.pos_topic: (self.cols, self.velocity, self.same)}
         if not self.same:
-            commands = _Commands(
-                topic_chunks(
-                    self.path,
-                    self.fmt,
-                    self.tq_topic,
-                    self.effort_topics,
-                    self.command_cols,
-                    False,
-                    True,
-                ),
-                len(cols),
-                self.path,
-            )
+            wanted[self.tq_topic] = (self.command_cols, False, True)
+        source = topic_chunks(self.path, self.fmt, wanted, self.effort_topics)
+        positions: deque[Decoded] = deque()
+        commands = _Commands(len(self.cols))
+
+        def pull() -> bool:
+            """The next hand-over of the reading, to its topic's queue; False at the end."""
+            got = next(source, None)
+            if got is None:
+                return False
+            topic, item = got
+            if topic == self.pos_topic:
+                positions.append(item)
+            else:
+                assert item[3] is not None
+                commands.add(item[3])
+            return True
+
         msg0 = raw0 = 0
-        for m, q, v, e in pos:
+        while positions or pull():
+            if not positions:
+                continue
+            m, q, v, e = positions.popleft()
             if self.keep is not None:
                 keep = self.keep[msg0 : msg0 + m]
                 q = q[keep]
@@ -165,12 +177,16 @@ class TopicRows:
                 e = None if e is None else e[keep]
             msg0 += m
             k = len(q)
-            if commands is None:
+            if self.same:
                 assert e is not None
                 u = e
             else:
                 assert self.command is not None
-                u = commands.take(self.command[raw0 : raw0 + k])
+                idx = self.command[raw0 : raw0 + k]
+                while commands.end <= int(idx.max(initial=-1)):
+                    if not pull():
+                        raise BadLog(f"{self.path}: the file changed while it was read")
+                u = commands.take(idx)
             yield raw0, q, u, v
             raw0 += k
         if msg0 != self.messages:
@@ -178,35 +194,32 @@ class TopicRows:
 
 
 class _Commands:
-    """The command topic's rows, read in order: each sample's command from the rows held
-    (those from the earliest command a sample still needs)."""
+    """The command topic's rows as the reading hands them over: each sample's command from
+    the rows held (those from the earliest command a sample still needs)."""
 
-    def __init__(self, chunks: Iterator[Any], width: int, path: str) -> None:
-        self.chunks = chunks
+    def __init__(self, width: int) -> None:
         self.base = 0  # command row of held[0]
         self.held = np.empty((0, width))
-        self.path = path
+
+    @property
+    def end(self) -> int:
+        """The command row after the last held."""
+        return self.base + len(self.held)
+
+    def add(self, e: np.ndarray) -> None:
+        self.held = np.concatenate([self.held, e]) if len(self.held) else e
 
     def take(self, idx: np.ndarray) -> np.ndarray:
+        """Commands ``idx`` (-1: none, NaN; the others in order and held)."""
         has = idx >= 0
         u = np.full((len(idx), self.held.shape[1]), np.nan)
         if not has.any():
             return u
         at = idx[has]
-        lo, hi = int(at[0]), int(at[-1])  # in order (checked when the plan was made)
+        lo = int(at[0])  # in order (checked when the plan was made)
         if lo > self.base:  # no later sample needs the rows before lo
             self.held = self.held[lo - self.base :]
             self.base = lo
-        while self.base + len(self.held) <= hi:
-            try:
-                _, _, _, e = next(self.chunks)
-            except StopIteration:
-                raise BadLog(f"{self.path}: the file changed while it was read") from None
-            assert e is not None
-            self.held = np.concatenate([self.held, e]) if len(self.held) else e
-            if lo > self.base:
-                self.held = self.held[lo - self.base :]
-                self.base = lo
         u[has] = self.held[at - self.base]
         return u
 
