@@ -51,9 +51,12 @@ if TYPE_CHECKING:
     from tdofdi_cli.logs.topics import SamplePlan, TopicData
     from tdofdi_cli.logs.types import JointLog
 
-# An MCAP file or bag of this size or more streams (on disk: a 6-joint 1 kHz MCAP log of
-# tdofdi's writer, zstd chunks, is about 100 bytes a sample: 16 MB are some 160,000
-# samples, where the whole log's arrays start to outweigh the first pass's times).
+# An MCAP file or bag of this size or more streams (on disk). tdofdi's writer makes about
+# 145 bytes a sample of a 6-joint log (zstd chunks): 16 MiB are some 115,000 samples. The
+# whole log costs less below about 400,000 samples (detect's peak RSS, measured: 162 MiB
+# whole, 189 streamed at 150,000 samples; 291 and 228 at 600,000), but from here on the
+# peak stays within 30 % of the streamed path's, whatever the length (benchmarks/
+# end_to_end.py --only mcap-rss). Tests lower it (monkeypatch), as csvlog.CHUNKED_BYTES.
 STREAMED_BYTES = 16 * 2**20
 # Messages decoded between two hand-overs of rows (a pass's memory, besides the file's chunk).
 CHUNK_MESSAGES = 65536
@@ -143,6 +146,7 @@ class TopicRows:
         self.messages = pos.decoded
         self.effort_topics = effort_topics
         self.velocity = velocity
+        self.any_velocity = False  # whether a position message read had a finite velocity
 
     def chunks(self) -> Iterator[Chunk]:
         wanted = {self.pos_topic: (self.cols, self.velocity, self.same)}
@@ -170,6 +174,8 @@ class TopicRows:
             if not positions:
                 continue
             m, q, v, e = positions.popleft()
+            if v is not None and not self.any_velocity:  # (build_samples: before the repeats go)
+                self.any_velocity = bool(np.isfinite(v).any())
             if self.keep is not None:
                 keep = self.keep[msg0 : msg0 + m]
                 q = q[keep]
@@ -250,7 +256,7 @@ class TopicPlan:
         self.source: TopicRows | None = None
 
     def samples(self, pos: TopicData, tq: TopicData) -> RawSamples:
-        """The raw samples, with :func:`~.stream.stand_ins` for the values (pass 2)."""
+        """The raw samples, with :func:`~.stream.stand_ins` for the values (steps 1 and 2)."""
         from tdofdi_cli.logs.plausible import Tally
         from tdofdi_cli.logs.topics import plan_samples, trim_heap, with_values
 
@@ -273,14 +279,12 @@ class TopicPlan:
         runs, runs_v = RepeatRuns(n), RepeatRuns(n) if with_v else None
         usable = np.zeros(N, dtype=bool)
         usable_v = np.zeros(N, dtype=bool) if with_v else None
-        any_v = False
         t = plan.raw.time
         got = 0
         for r0, q, u, v in rows.chunks():
             tt = t[r0 : r0 + len(q)]
             if tally_v is not None:
                 assert v is not None
-                any_v = any_v or bool(np.isfinite(v).any())
                 tally_v.chunk(tt, {"position": q.copy(), "torque": u.copy(), "velocity": v})
             tally.chunk(tt, {"position": q, "torque": u})
             ok = np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1)
@@ -295,7 +299,7 @@ class TopicPlan:
         trim_heap()
         if got != N:
             raise Unstreamable("the file gave other messages on its second reading")
-        self.has_vel = plan.velocity and any_v
+        self.has_vel = plan.velocity and rows.any_velocity
         if self.has_vel and with_v:
             assert runs_v is not None and usable_v is not None
             runs, usable = runs_v, usable_v
