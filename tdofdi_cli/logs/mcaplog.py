@@ -187,7 +187,7 @@ def _message_index(buf: Buffer, o: int) -> tuple[int, np.ndarray]:
     return cid, pairs[:, 1].astype(np.int64)
 
 
-_DROP_EVERY = 64 << 20
+_DROP_EVERY = 4 << 20
 
 
 def _forget(buf: Buffer, start: int, end: int) -> int:
@@ -253,8 +253,10 @@ def mcap_stream(buf: Buffer, damage: Damage) -> Iterator[tuple[str, Any]]:
                         break
             o = nxt
             damage.bytes_read = o
-            if o - dropped > _DROP_EVERY:
-                dropped = _forget(buf, dropped, o)
+            # (not the pages of a chunk still to be read: read again, they would stay)
+            done = o if pending is None else pending
+            if done - dropped > _DROP_EVERY:
+                dropped = _forget(buf, dropped, done)
         if pending is not None:
             yield from r.chunk(buf, pending, index)
     except (ValueError, struct.error, IndexError) as err:
