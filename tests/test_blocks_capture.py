@@ -1,7 +1,8 @@
 """Event windows captured during the block pass (issue 15, items 1 and 2): a long CSV file
-with many events is parsed twice (its time base, then its values once), never again for
-the events' windows, and nothing of an event is computed twice; the report is the whole
-log's.
+with many events is parsed once (its time base; the values it parsed are spilled to a
+temporary file for the block pass, ``logs/spill.py``), or twice when the temporary folder
+has no room, never again for the events' windows, and nothing of an event is computed
+twice; the report is the whole log's.
 
 The cases the capture must get right: windows whose margin reaches back into the block
 before, events whose crossings are spread over several blocks, and a jump measured from the
@@ -69,7 +70,14 @@ def _many_events(model):
     return log, k0
 
 
-def test_a_streamed_log_with_many_events_is_parsed_twice(model, tmp_path, streaming, spies):
+@pytest.mark.parametrize("room", [True, False], ids=["spilled", "no room to spill"])
+def test_a_streamed_log_with_many_events_is_parsed_once(
+    model, tmp_path, streaming, spies, monkeypatch, room
+):
+    from tdofdi_cli.logs import stream
+
+    if not room:
+        monkeypatch.setattr(stream, "spill_budget", lambda: 1_000_000)  # a few chunks' worth
     log, k0 = _many_events(model)
     path = write_csv(tmp_path / "many-events.csv", log)
     th = _thresholds(model, tmp_path, 1e-3)
@@ -77,7 +85,8 @@ def test_a_streamed_log_with_many_events_is_parsed_twice(model, tmp_path, stream
     small = replace(Settings(), block_size=EDGE)
     streamed = Analysis(small, thresholds=th).detect(str(path), raise_errors=True)
     assert isinstance(streamed.log, StreamedLog)
-    assert spies["parses"] == 2  # the time base, then the values: no pass for the windows
+    # the time base; then the values from the spill, or from the file again: never the windows
+    assert spies["parses"] == (1 if room else 2)
     assert spies["recomputed"] == 0
     whole = Analysis(Settings(), thresholds=th).detect(str(path), whole=True, raise_errors=True)
     assert json.dumps(streamed.report, sort_keys=True) == json.dumps(whole.report, sort_keys=True)

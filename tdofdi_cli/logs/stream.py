@@ -1,4 +1,4 @@
-"""A long log read twice: once for its time base, then block by block.
+"""A long log read once for its time base, then handed out block by block.
 
 :func:`read_log` with ``stream=True`` (detection and residuals, :mod:`tdofdi_cli.blocks`)
 reads a CSV file of :data:`csvlog.CHUNKED_BYTES` or more this way (an MCAP file or a bag:
@@ -17,11 +17,12 @@ reads a CSV file of :data:`csvlog.CHUNKED_BYTES` or more this way (an MCAP file 
    moves rows across the file), short runs of repeated positions (whether the arm moved
    needs the readings), and a log whose stamps fit no grid and that has velocities (they
    place the samples then).
-2. **Values** (:class:`StreamedLog`): the file is parsed again, chunk after chunk (its
-   :class:`RawRows`: the rows :func:`defects.condition` was given, in its order), and the
-   kept rows' positions, torques (and velocities) are handed out as blocks of rows
-   (:meth:`StreamedLog.rows`); detection writes its event windows' rows into the log's
-   arrays, which hold those rows only, as the blocks pass
+2. **Values** (:class:`StreamedLog`): the values the first pass parsed, kept in a temporary
+   file (:class:`.spill.Spill`; the file parsed again, chunk after chunk, when the temporary
+   folder has no room), are read back (its :class:`RawRows`: the rows :func:`defects.condition`
+   was given, in its order), and the kept rows' positions, torques (and velocities) are handed
+   out as blocks of rows (:meth:`StreamedLog.rows`); detection writes its event windows' rows
+   into the log's arrays, which hold those rows only, as the blocks pass
    (:class:`tdofdi_cli.blocks.WindowCapture`; :meth:`StreamedLog.fill` reads rows again, for
    what the capture lacks).
 
@@ -38,6 +39,7 @@ import numpy as np
 
 from tdofdi_cli.logs.csvlog import CsvReader, MixedTime
 from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, faulty_joints
+from tdofdi_cli.logs.spill import Spill, spill_budget
 from tdofdi_cli.logs.types import JointLog, lazy_zeros
 
 
@@ -234,11 +236,13 @@ def plan_csv(
     usable: list[np.ndarray] = []
     runs = RepeatRuns(n)
     has_vel = False
+    spill = Spill(spill_budget())  # the values, for the second pass (parsed once)
     try:
         for _, arrays in reader.chunks():
             q, u, v, ti, tf = arrays
             assert q is not None and u is not None
             has_vel = v is not None
+            spill.add(q, u, v)
             # the time column as the screen sees it: finite, or NaN where infinite
             tt = tf if tf is not None else np.zeros(len(q))
             tally.chunk(tt, {"position": q, "torque": u, "velocity": v})
@@ -282,7 +286,8 @@ def plan_csv(
     except NeedsValues as err:
         raise Unstreamable("placed from its velocities") from err
     del raw, t, good
-    return streamed_log(plan, rows, CsvRows(reader), want_velocity and has_vel)
+    source: RawRows = spill if spill.complete else CsvRows(reader)
+    return streamed_log(plan, rows, source, want_velocity and has_vel)
 
 
 def stand_ins(good: np.ndarray) -> np.ndarray:
