@@ -253,18 +253,26 @@ def test_residuals_stream_from_an_mcap_log(model, tmp_path, monkeypatch):
     assert out["streamed"] == out["whole"]
 
 
-def test_a_streamed_mcap_logs_values_are_the_whole_logs(model, tmp_path, monkeypatch):
-    """rows, fill, first_change and materialize read the values the whole log holds."""
+@pytest.mark.parametrize("room", [True, False], ids=["spilled", "decoded again"])
+def test_a_streamed_mcap_logs_values_are_the_whole_logs(model, tmp_path, monkeypatch, room):
+    """rows, fill, first_change and materialize read the values the whole log holds: from
+    the temporary file the second reading spilled them to, or, without room for it, from
+    the file decoded again."""
+    from tdofdi_cli.logs.spill import Spill
+
     log, _, _ = _case(model, "gaps at edges")
     log = _defective(log, "nan rows")
     path = tmp_path / "log.mcap"
     write_log(log, path)
     monkeypatch.setattr(topicstream, "CHUNK_MESSAGES", 3000)
     monkeypatch.setattr(topicstream, "STREAMED_BYTES", 0)
+    if not room:
+        monkeypatch.setattr(topicstream, "spill_budget", lambda: 0)
     analysis = Analysis(Settings())
     streamed = analysis.read(str(path), stream=True)
     whole = analysis.read(str(path))
     assert isinstance(streamed, StreamedLog) and not isinstance(whole, StreamedLog)
+    assert isinstance(streamed.source, Spill) == room
     assert np.array_equal(streamed.time, whole.time) and np.array_equal(streamed.grid, whole.grid)
     assert streamed.warnings == whole.warnings
     assert json.dumps(streamed.defects, sort_keys=True) == json.dumps(whole.defects, sort_keys=True)

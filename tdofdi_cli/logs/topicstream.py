@@ -15,10 +15,12 @@ reads a long CSV file (:class:`TopicPlan`):
    pass over the file (:func:`topic_chunks`, :data:`CHUNK_MESSAGES` messages at a time),
    and the samples are assembled as the whole-log path assembles them
    (:class:`TopicRows`); each chunk is screened (:class:`plausible.Tally`) and only whether
-   each sample is usable is kept. :func:`defects.condition` runs on the stand-ins of
+   each sample is usable is kept, the samples' values going to a temporary file
+   (:class:`.spill.Spill`). :func:`defects.condition` runs on the stand-ins of
    :func:`stream.stand_ins`, as for a CSV file.
-3. **Values** (:class:`~.stream.StreamedLog`, source :class:`TopicRows`): the samples are
-   assembled again, chunk after chunk, as the blocks ask for them.
+3. **Values** (:class:`~.stream.StreamedLog`): read back from the spill, chunk after chunk,
+   as the blocks ask for them; without room for a spill (source :class:`TopicRows`) the
+   samples are decoded and assembled again.
 
 Read whole instead (:class:`~.stream.Unstreamable`; the same report, memory that grows with
 the log): position or command messages recorded out of order (sorting moves them across the
@@ -42,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.spill import Spill, spill_budget
 from tdofdi_cli.logs.stream import Chunk, RepeatRuns, StreamedLog, Unstreamable, stand_ins
 from tdofdi_cli.logs.stream import streamed_log as _streamed_log
 
@@ -253,7 +256,7 @@ class TopicPlan:
         self.tally: Tally | None = None
         self.has_vel = False
         self.rows = 0
-        self.source: TopicRows | None = None
+        self.source: TopicRows | Spill | None = None
 
     def samples(self, pos: TopicData, tq: TopicData) -> RawSamples:
         """The raw samples, with :func:`~.stream.stand_ins` for the values (steps 1 and 2)."""
@@ -281,7 +284,9 @@ class TopicPlan:
         usable_v = np.zeros(N, dtype=bool) if with_v else None
         t = plan.raw.time
         got = 0
+        spill = Spill(spill_budget())  # the values, for the block pass (decoded twice, not 3x)
         for r0, q, u, v in rows.chunks():
+            spill.add(q, u, v)  # as read, before the screen marks them
             tt = t[r0 : r0 + len(q)]
             if tally_v is not None:
                 assert v is not None
@@ -308,7 +313,7 @@ class TopicPlan:
         self.tally = tally_v if self.has_vel else tally
         self.rows = N
         rows.velocity = self.want_velocity and self.has_vel  # what the blocks read
-        self.source = rows
+        self.source = spill if spill.complete else rows
         raw = with_values(plan, pos, stand_ins(usable), np.broadcast_to(np.zeros(1), (N, 1)), None)
         if self.has_vel:
             raw.signals["velocity"] = f"{pos.channel.topic} velocity"
