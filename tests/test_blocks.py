@@ -25,6 +25,7 @@ from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
+from tdofdi_cli.thresholds import Thresholds
 
 from .conftest import write_csv
 
@@ -64,6 +65,33 @@ def _thresholds(model: NominalModel, tmp: Path, T: float, every: int = 1):
     healthy = kinematic_log(model, np.arange(20000) * every, T, seed=11)
     path = write_csv(tmp / f"healthy-{T}-{every}.csv", healthy)
     return Analysis(Settings()).calibrate([str(path)])
+
+
+class Shared:
+    """The module's logs and thresholds, each written to disk (or calibrated from a file on
+    disk) once, in one folder, and read back by every test that uses it: the cases are
+    deterministic, so every test sees the file it would have written itself. Both
+    calibrations (1 ms; 2 ms logged every 5) are made here, before any test streams."""
+
+    def __init__(self, model: NominalModel, folder: Path) -> None:
+        self.model, self.folder = model, folder
+        self._logs: dict[str, tuple[Path, float, int]] = {}
+        self._thresholds = {
+            (T, every): _thresholds(model, folder, T, every) for T, every in ((1e-3, 1), (2e-3, 5))
+        }
+
+    def written(self, name: str) -> tuple[Path, float, int]:
+        if name not in self._logs:
+            self._logs[name] = _written(self.model, self.folder, name)
+        return self._logs[name]
+
+    def thresholds(self, T: float, every: int = 1) -> Thresholds:
+        return self._thresholds[T, every]
+
+
+@pytest.fixture(scope="module")
+def shared(model: NominalModel, tmp_path_factory: pytest.TempPathFactory) -> Shared:
+    return Shared(model, tmp_path_factory.mktemp("blocks"))
 
 
 def _gaps_at_edges() -> np.ndarray:
@@ -121,9 +149,9 @@ def _both(settings: Settings, th, path: Path):
 
 
 @pytest.mark.parametrize("name", CASES)
-def test_block_path_gives_the_whole_logs_report_and_numbers(model, tmp_path, name):
-    path, T, every = _written(model, tmp_path, name)
-    th = _thresholds(model, tmp_path, T, every)
+def test_block_path_gives_the_whole_logs_report_and_numbers(model, shared, name):
+    path, T, every = shared.written(name)
+    th = shared.thresholds(T, every)
     whole, blocks = _both(Settings(), th, path)
     assert blocks.residuals is None and blocks.blocks is not None  # the block path ran
     assert whole.residuals is not None and whole.log is not None
@@ -142,8 +170,8 @@ def test_block_path_gives_the_whole_logs_report_and_numbers(model, tmp_path, nam
     assert np.array_equal(pred, whole.residuals.prediction, equal_nan=True)
 
 
-def test_the_residual_csv_is_the_same_text_block_by_block(model, tmp_path):
-    path, _, _ = _written(model, tmp_path, "gaps at edges")
+def test_the_residual_csv_is_the_same_text_block_by_block(shared):
+    path, _, _ = shared.written("gaps at edges")
     analysis = Analysis(replace(Settings(), block_size=EDGE))
     jlog = analysis.read(str(path))
     pieces = analysis.residual_pieces(jlog)
@@ -157,7 +185,7 @@ def test_the_residual_csv_is_the_same_text_block_by_block(model, tmp_path):
     assert a.getvalue().count("\n") == jlog.samples + 1
 
 
-def test_repeated_samples_at_block_edges(model, tmp_path):
+def test_repeated_samples_at_block_edges(model, shared, tmp_path):
     """Rows logged twice (the same stamp and values) around the edges: the reader drops
     them, and the edges fall on the rows that remain."""
     log, T, _ = _case(model, "onsets at edges")
@@ -165,7 +193,7 @@ def test_repeated_samples_at_block_edges(model, tmp_path):
     twice = np.sort(np.r_[rows, [EDGE - 1, EDGE, 2 * EDGE - 2, 2 * EDGE + 3, 2 * EDGE + 3]])
     dup = replace(log, time=log.time[twice], position=log.position[twice], torque=log.torque[twice])
     path = write_csv(tmp_path / "repeated.csv", dup)
-    th = _thresholds(model, tmp_path, T)
+    th = shared.thresholds(T)
     whole, blocks = _both(Settings(), th, path)
     assert blocks.blocks is not None
     assert "repeat" in " ".join(whole.report["warnings"])
@@ -184,7 +212,7 @@ def test_long_logs_take_the_block_path_by_default_and_short_ones_the_whole(model
     assert reference.block_path(log) is None  # eq. (19) sample by sample: the whole log
 
 
-def test_detect_and_residuals_commands_with_a_small_block_size(model, tmp_path):
+def test_detect_and_residuals_commands_with_a_small_block_size(shared, tmp_path):
     """Through the command line: a settings file with ``block_size = 8192`` against the
     default (the whole-log path for this log): the same report on stdout, the same residual
     MCAP and CSV files."""
@@ -192,8 +220,8 @@ def test_detect_and_residuals_commands_with_a_small_block_size(model, tmp_path):
 
     from tdofdi_cli.cli.main import cli
 
-    path, _, _ = _written(model, tmp_path, "onsets at edges")
-    healthy = write_csv(tmp_path / "healthy.csv", kinematic_log(model, np.arange(20000), seed=3))
+    path, _, _ = shared.written("onsets at edges")
+    healthy = shared.folder / "healthy-0.001-1.csv"  # the 1 ms calibration's log, on disk
     th = tmp_path / "th.json"
     runner = CliRunner()
     r = runner.invoke(cli, ["-q", "calibrate", str(healthy), "-o", str(th)], catch_exceptions=False)
@@ -261,11 +289,11 @@ WHOLE = ["out of order", "repeated positions"]
 
 
 @pytest.mark.parametrize("name", STREAMED + WHOLE)
-def test_a_streamed_log_gives_the_whole_logs_report(model, tmp_path, streaming, name):
+def test_a_streamed_log_gives_the_whole_logs_report(model, shared, tmp_path, streaming, name):
     from tdofdi_cli.logs.stream import StreamedLog
 
     base = name if name in CASES else "onsets at edges"
-    path, T, every = _written(model, tmp_path, base)
+    path, T, every = shared.written(base)
     if name not in CASES:
         log, T, every = _case(model, base)
         path = write_csv(tmp_path / "defective.csv", _defective(log, name))
@@ -275,7 +303,7 @@ def test_a_streamed_log_gives_the_whole_logs_report(model, tmp_path, streaming, 
         gz = tmp_path / "log.csv.gz"
         gz.write_bytes(gzip.compress(path.read_bytes()))
         path = gz
-    th = _thresholds(model, tmp_path, T, every)
+    th = shared.thresholds(T, every)
     whole, blocks = _both(Settings(), th, path)
     assert isinstance(blocks.log, StreamedLog) == (name in STREAMED)
     assert blocks.blocks is not None
