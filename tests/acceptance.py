@@ -14,7 +14,7 @@ import numpy as np
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
-from tdofdi_cli.simulate import PAPER_DQ, PAPER_Q0, SimConfig, simulate
+from tdofdi_cli.simulate import PAPER_DQ, PAPER_Q0, SimConfig, SimResult, simulate
 from tdofdi_cli.thresholds import Thresholds
 
 JOINTS = tuple(f"joint{i}" for i in range(1, 7))
@@ -33,8 +33,33 @@ def random_trajectory(rng: np.random.Generator, duration=(1.2, 4.0)) -> dict:
     return {"q0": tuple(q0), "dq": tuple(dq), "duration": float(rng.uniform(*duration))}
 
 
+_RUNS: dict[SimConfig, SimResult] = {}
+
+
+def simulated(config: SimConfig) -> SimResult:
+    """The run of ``config``, simulated once per session: the paper's runs and the fault-free
+    calibration runs are the same configurations in tests/test_acceptance_cli.py (through
+    tests/cli_acceptance.py, which writes them to disk), test_detect_acceptance.py and
+    test_momentum_acceptance.py. Nobody changes a result: logs are copies
+    (:meth:`SimResult.to_joint_log`) or files written from it."""
+    if config not in _RUNS:
+        _RUNS[config] = simulate(config, model())
+    return _RUNS[config]
+
+
+def remember(config: SimConfig, sim: SimResult) -> None:
+    """Keep ``sim``, the run of ``config`` simulated elsewhere (a worker process), for
+    :func:`simulated`."""
+    _RUNS[config] = sim
+
+
+def known(config: SimConfig) -> SimResult | None:
+    """The run of ``config`` if this session has simulated it already."""
+    return _RUNS.get(config)
+
+
 def run(T: float, seed: int, faults=(), **traj) -> tuple:
-    sim = simulate(SimConfig(sample_time=T, seed=seed, faults=tuple(faults), **traj), model())
+    sim = simulated(SimConfig(sample_time=T, seed=seed, faults=tuple(faults), **traj))
     return sim, sim.to_joint_log(f"sim-{seed}")
 
 

@@ -300,12 +300,12 @@ def random_trajectory(rng: np.random.Generator, duration: tuple[float, float]) -
 
 
 def _sim(path: Path, T: float, seed: int, faults: tuple[str, ...], traj: dict[str, Any]) -> Any:
-    from tdofdi_cli.simulate import SimConfig, simulate
+    from tdofdi_cli.simulate import simulate
     from tdofdi_cli.writers import write_log
 
     if path.exists():  # benchmarks/detection.py --keep DIR: the same seeds, the same log
         return None
-    sim = simulate(SimConfig(sample_time=T, seed=seed, faults=faults, **traj), _puma())
+    sim = simulate(_config(T, seed, faults, traj), _puma())
     write_log(sim, path)
     return sim
 
@@ -320,31 +320,79 @@ def _puma() -> Any:
 
 
 _PUMA_MODEL = None
+_MODELS: dict[str, Any] = {}
+
+
+def _write_run(path: Path, config: Any, keep: bool) -> Any:
+    """Simulate ``config`` and write the run to ``path``; the run itself when ``keep``."""
+    from tdofdi_cli.model import NominalModel
+    from tdofdi_cli.simulate import simulate
+    from tdofdi_cli.writers import write_log
+
+    robot = config.robot or "puma560"
+    if robot not in _MODELS:
+        _MODELS[robot] = _puma() if config.robot is None else NominalModel.load(robot=robot)
+    sim = simulate(config, _MODELS[robot])
+    write_log(sim, path)
+    return sim if keep else None
+
+
+def simulate_runs(jobs: list[tuple[Path, Any, bool]]) -> None:
+    """Simulate every (path, SimConfig, shared) job and write its log to ``path``: the same
+    runs and files as one after the other, made in one worker process per core
+    (:func:`tests.workers.in_workers`). A path on disk already is kept (``--keep DIR``); a
+    ``shared`` run (one that other test modules simulate too,
+    :func:`tests.acceptance.simulated`) is simulated once per session."""
+    from tdofdi_cli.writers import write_log
+
+    from .acceptance import known, remember
+    from .workers import in_workers
+
+    todo = []
+    for path, config, shared in jobs:
+        if path.exists():
+            continue
+        sim = known(config) if shared else None
+        if sim is not None:
+            write_log(sim, path)
+        else:
+            todo.append((path, config, shared))
+    sims = in_workers(_write_run, todo)
+    for (_, config, shared), sim in zip(todo, sims):
+        if shared:
+            remember(config, sim)
+
+
+def _config(T: float, seed: int, faults: tuple[str, ...], traj: dict[str, Any]) -> Any:
+    from tdofdi_cli.simulate import SimConfig
+
+    return SimConfig(sample_time=T, seed=seed, faults=faults, **traj)
 
 
 def sim_calibration(folder: Path, T: float, runs: int = 8) -> list[Path]:
     """``runs`` fault-free runs on random trajectories (seeds 1000+), 1.2-4 s moves, and a
     1 s hold at rest after some of them."""
     rng = np.random.default_rng(1000)
-    out = []
+    jobs = []
     for i in range(runs):
         traj = random_trajectory(rng, (1.2, 4.0))
         traj["hold"] = 1.0 if i % 2 else 0.0
-        path = folder / f"cal-{i}.csv"
-        _sim(path, T, 1000 + i, (), traj)
-        out.append(path)
-    return out
+        jobs.append((folder / f"cal-{i}.csv", _config(T, 1000 + i, (), traj), True))
+    simulate_runs(jobs)
+    return [path for path, _, _ in jobs]
 
 
 def sim_healthy(folder: Path, T: float, runs: int = 5) -> dict[str, tuple[Path, Truth]]:
     rng = np.random.default_rng(11)
     out = {}
+    jobs = []
     for i in range(runs):
         traj = random_trajectory(rng, (1.6, 3.0))
         traj["hold"] = 0.5
         path = folder / f"healthy-{i}.csv"
-        _sim(path, T, 3000 + i, (), traj)
+        jobs.append((path, _config(T, 3000 + i, (), traj), False))
         out[f"healthy {i}"] = (path, Truth(None, None, None, f"healthy {i}"))
+    simulate_runs(jobs)
     return out
 
 
@@ -356,6 +404,7 @@ def sim_matrix(
     rng = np.random.default_rng(7)
     orng = np.random.default_rng(5000)
     out = {}
+    jobs: list[tuple[Path, Any, bool]] = []
     for j in joints:
         for mode in modes:
             kind, text = SIM_MODES[mode]
@@ -372,8 +421,9 @@ def sim_matrix(
                 spec = f"{kind}:{j + 1}:{text}@{onset:g}"
             label = f"joint{j + 1} {mode} ({spec})"
             path = folder / f"j{j + 1}-{mode.replace(' ', '-')}.csv"
-            _sim(path, T, 5000 + 100 * j + len(out), (spec,), traj)
+            jobs.append((path, _config(T, 5000 + 100 * j + len(out), (spec,), traj), False))
             out[label] = (path, Truth(PUMA[j], kind, onset, label))
+    simulate_runs(jobs)
     return out
 
 
@@ -412,14 +462,21 @@ class ClassPlant:
 
     def sim(self, path: Path, seed: int, faults: tuple[str, ...], traj: dict[str, Any]) -> Path:
         from tdofdi_cli.model import NominalModel
-        from tdofdi_cli.simulate import SimConfig, simulate
+        from tdofdi_cli.simulate import simulate
         from tdofdi_cli.writers import write_log
 
         if path.exists():  # --keep DIR: the logs of an earlier run with the same arguments
             return path
         if self.model is None:
             self.model = NominalModel.load(robot="ur5e")
-        cfg = SimConfig(
+        write_log(simulate(self.config(seed, faults, traj), self.model), path)
+        return path
+
+    def config(self, seed: int, faults: tuple[str, ...], traj: dict[str, Any]) -> Any:
+        """The SimConfig of one run of this plant."""
+        from tdofdi_cli.simulate import SimConfig
+
+        return SimConfig(
             robot="ur5e",
             sample_time=self.T,
             seed=seed,
@@ -432,8 +489,6 @@ class ClassPlant:
             friction_velocity=self.friction_velocity,
             **traj,
         )
-        write_log(simulate(cfg, self.model), path)
-        return path
 
 
 def class_cases(
@@ -449,16 +504,22 @@ def class_cases(
     joint of ``joints`` a push at rest (:data:`CLASS_PUSH`, 0.3 s rise) and a torque ramp
     (:data:`CLASS_RAMP` over 0.3 s) on other trajectories; every run a CSV file."""
     rng = np.random.default_rng(seed)
+    jobs: list[tuple[Path, Any, bool]] = []
+
+    def sim(path: Path, seed: int, faults: tuple[str, ...], traj: dict[str, Any]) -> Path:
+        jobs.append((path, plant.config(seed, faults, traj), False))
+        return path
+
     cal = []
     for i in range(calibration):
         traj = class_trajectory(rng, (1.5, 4.0))
         traj["hold"] = 1.0 if i % 2 else 0.3
-        cal.append(plant.sim(folder / f"cal-{i}.csv", seed * 100 + i, (), traj))
+        cal.append(sim(folder / f"cal-{i}.csv", seed * 100 + i, (), traj))
     out: dict[str, Any] = {}
     for i in range(healthy):
         traj = class_trajectory(rng, (1.6, 3.0))
         traj["hold"] = 1.0
-        p = plant.sim(folder / f"healthy-{i}.csv", seed * 100 + 20 + i, (), traj)
+        p = sim(folder / f"healthy-{i}.csv", seed * 100 + 20 + i, (), traj)
         out[f"healthy {i}"] = (p, Truth(None, None, None, f"healthy {i}"))
     for j in joints:
         for mode in modes:
@@ -475,13 +536,14 @@ def class_cases(
                 onset = round(rng.uniform(0.5, 1.1) / plant.T) * plant.T
                 spec = f"actuator:{j + 1}:ramp={sign * CLASS_RAMP[j]:g}/0.3@{onset:g}"
             label = f"{UR5E[j]} {mode} ({spec})"
-            p = plant.sim(
+            p = sim(
                 folder / f"j{j + 1}-{mode.replace(' ', '-')}.csv",
                 seed * 100 + 40 + 10 * j + len(out),
                 (spec,),
                 traj,
             )
             out[label] = (p, Truth(UR5E[j], "actuator", onset, label))
+    simulate_runs(jobs)  # one worker process per core
     return cal, out
 
 
@@ -532,11 +594,13 @@ def sim_paper(folder: Path, T: float) -> dict[str, tuple[Path, Truth]]:
     for j in ("joint5", "joint2"):
         out[f"paper null {j}"] = ((f"actuator:{j}:null@2.0",), Truth(j, "actuator", 2.0, j))
     cases = {}
+    jobs = []
     for label, (faults, truth) in out.items():
         path = folder / f"{label.replace(' ', '-')}.csv"
-        _sim(path, T, 1, faults, {})
+        jobs.append((path, _config(T, 1, faults, {}), True))
         truth.label = label
         cases[label] = (path, truth)
+    simulate_runs(jobs)
     return cases
 
 

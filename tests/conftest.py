@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +66,16 @@ def write_csv(path: Path, log: JointLog, velocity: bool = False) -> Path:
 def closed_loop_log(
     duration=1.0, T=1e-3, payload=1.5, seed=0, substeps=10, sensor=None, actuator=None, scale=0.3
 ) -> JointLog:
-    """A 6-DOF PUMA log with model mismatch, made here independently of the simulator.
+    """A 6-DOF PUMA log with model mismatch, made here independently of the simulator
+    (:func:`_closed_loop`). Each distinct log is simulated once per session (several test
+    modules use the same ones); every call gets its own copy of the arrays."""
+    qs, us = _closed_loop(duration, T, payload, seed, substeps, sensor, actuator, scale)
+    return make_log(qs.copy(), us.copy(), T)
+
+
+@functools.cache
+def _closed_loop(duration, T, payload, seed, substeps, sensor, actuator, scale):
+    """The measured positions and commanded torques (N, 6) of :func:`closed_loop_log`.
 
     True robot: the nominal PUMA plus a payload on link 6 and viscous friction; RK4 with
     ``substeps`` per period; computed-torque control on the nominal model; positions
@@ -125,7 +135,8 @@ def closed_loop_log(
             q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
             v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
         qm_prev = qm
-    return make_log(qs, us, T)
+    qs.flags.writeable = us.flags.writeable = False  # the cached arrays: copied, never changed
+    return qs, us
 
 
 @pytest.fixture(scope="session")

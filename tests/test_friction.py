@@ -29,6 +29,8 @@ from tdofdi_cli.simulate import SimConfig, simulate
 from tdofdi_cli.simulate.plant import Plant
 from tdofdi_cli.thresholds import Thresholds, check_match, configuration
 
+from .acceptance import simulated
+
 MOVE = dict(
     q0=(1.2, -1.9, 0.3, -1.4, 1.2, 0.2),
     dq=(-0.5, 0.6, -0.4, 0.3, 0.8, -1.0),
@@ -73,7 +75,12 @@ def test_friction_setting_is_checked_and_recorded(model: NominalModel) -> None:
 
 
 def _log(T: float, seed: int, model: NominalModel, **traj: object):
-    return simulate(SimConfig(sample_time=T, seed=seed, **traj), model).to_joint_log()  # type: ignore[arg-type]
+    """The run's log; seed 1 with no ``traj`` is the paper's run, which the acceptance tests
+    simulate too: simulated once per session (:func:`tests.acceptance.simulated`)."""
+    config = SimConfig(sample_time=T, seed=seed, **traj)  # type: ignore[arg-type]
+    if seed == 1 and not traj:
+        return simulated(config).to_joint_log()
+    return simulate(config, model).to_joint_log()
 
 
 @pytest.mark.parametrize("dynamics, inertia", [("gravity", "diagonal"), ("full", "full")])

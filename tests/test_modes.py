@@ -18,6 +18,8 @@ from click.testing import CliRunner
 
 from tdofdi_cli.cli.main import cli
 
+from .workers import in_workers, tdofdi
+
 DURATION = "3"
 FAULTS = {
     "bias": "sensor:3:bias=0.002@1.2-1.8",
@@ -37,19 +39,20 @@ def run(*args: str) -> object:
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("modes")
+    simulations = []  # the tdofdi simulate commands, run in one worker process per core
     for seed, dq in [(1, "0.7,0.7,-0.7,0,-1.4,1.4"), (2, "-0.6,0.5,0.6,0.2,1.2,-1.2"),
                      (3, "0.55,-0.6,-0.5,-0.2,-1.0,1.5")]:  # fmt: skip
-        r = run("-q", "simulate", "-o", str(d / f"cal{seed}.mcap"), "--seed", str(seed),
-                "--dq", dq, "--duration", DURATION)  # fmt: skip
-        assert r.exit_code == 0, r.stderr
+        simulations.append(("-q", "simulate", "-o", str(d / f"cal{seed}.mcap"), "--seed",
+                            str(seed), "--dq", dq, "--duration", DURATION))  # fmt: skip
+    for name, spec in FAULTS.items():
+        out = d / (f"{name}.csv" if name == "bias" else f"{name}.mcap")
+        simulations.append(("-q", "simulate", "-o", str(out), "--seed", "9", "--fault", spec,
+                            "--duration", DURATION))  # fmt: skip
+    for code, stderr in in_workers(tdofdi, simulations):
+        assert code == 0, stderr
     cal = [str(d / f"cal{s}.mcap") for s in (1, 2, 3)]
     r = run("-q", "calibrate", *cal, "-o", str(d / "th.json"))
     assert r.exit_code == 0, r.stderr
-    for name, spec in FAULTS.items():
-        out = d / (f"{name}.csv" if name == "bias" else f"{name}.mcap")
-        r = run("-q", "simulate", "-o", str(out), "--seed", "9", "--fault", spec,
-                "--duration", DURATION)  # fmt: skip
-        assert r.exit_code == 0, r.stderr
     return d
 
 

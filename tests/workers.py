@@ -1,0 +1,38 @@
+"""Fixtures made in worker processes: the same runs and files as one after the other, made
+in one process per core (CI has two).
+
+Workers are children of a ``forkserver``, as ``tdofdi detect --jobs`` uses (Pinocchio's
+OpenMP is not safe in a plain fork of a process that used it). A job is a module-level
+function and its arguments, so that it can be sent to a worker; what it returns comes back
+in the order of the jobs.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
+
+
+def in_workers(fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]]) -> list[Any]:
+    """``[fn(*job) for job in jobs]``, in one worker process per core (none for one job or
+    one core)."""
+    workers = min(len(jobs), len(os.sched_getaffinity(0)))
+    if workers <= 1:
+        return [fn(*job) for job in jobs]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("forkserver")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        return list(pool.map(fn, *zip(*jobs)))
+
+
+def tdofdi(*args: str) -> tuple[int, str]:
+    """``tdofdi ARGS`` through click's CliRunner, as the tests run it: (exit code, stderr)."""
+    from click.testing import CliRunner
+
+    from tdofdi_cli.cli.main import cli
+
+    result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
+    return result.exit_code, result.stderr
