@@ -397,14 +397,22 @@ def sim_healthy(folder: Path, T: float, runs: int = 5) -> dict[str, tuple[Path, 
 
 
 def sim_matrix(
-    folder: Path, T: float, modes: tuple[str, ...] = tuple(SIM_MODES), joints: range = range(6)
+    folder: Path,
+    T: float,
+    modes: tuple[str, ...] = tuple(SIM_MODES),
+    joints: range = range(6),
+    only: tuple[int, ...] | None = None,
 ) -> dict[str, tuple[Path, Truth]]:
     """One run per joint x mode, on random trajectories (1.6-2 s moves) with the onset
-    spread over the motion; "push at rest" on an arm holding still after its move."""
+    spread over the motion; "push at rest" on an arm holding still after its move.
+
+    ``only`` (0-based joints of ``joints``): simulate and return only these joints' cases,
+    each the very run (trajectory, onset, size, seed) it is in the whole matrix."""
     rng = np.random.default_rng(7)
     orng = np.random.default_rng(5000)
     out = {}
     jobs: list[tuple[Path, Any, bool]] = []
+    index = 0  # the case's place in the whole matrix, for its seed
     for j in joints:
         for mode in modes:
             kind, text = SIM_MODES[mode]
@@ -421,7 +429,11 @@ def sim_matrix(
                 spec = f"{kind}:{j + 1}:{text}@{onset:g}"
             label = f"joint{j + 1} {mode} ({spec})"
             path = folder / f"j{j + 1}-{mode.replace(' ', '-')}.csv"
-            jobs.append((path, _config(T, 5000 + 100 * j + len(out), (spec,), traj), False))
+            seed = 5000 + 100 * j + index
+            index += 1
+            if only is not None and j not in only:
+                continue
+            jobs.append((path, _config(T, seed, (spec,), traj), False))
             out[label] = (path, Truth(PUMA[j], kind, onset, label))
     simulate_runs(jobs)
     return out

@@ -5,9 +5,10 @@ cases with the paper's rule beside ours, delays and the calibrate summary:
 ``python benchmarks/detection.py``).
 
 - the simulated matrix, T = 1 ms and 5 ms: 8 fault-free calibration runs on random
-  trajectories; 5 unseen fault-free runs; every joint x 9 fault modes (bias, drift, slow
-  drift, freeze, null, scale, offset, a 0.3 s ramp, a push on the arm at rest) on other
-  trajectories and seeds; the paper's experiments;
+  trajectories; 5 unseen fault-free runs; every joint (at 5 ms: joints 1, 5 and 6, see
+  :data:`AT_5MS`) x 9 fault modes (bias, drift, slow drift, freeze, null, scale, offset, a
+  0.3 s ramp, a push on the arm at rest) on other trajectories and seeds; the paper's
+  experiments;
 - the real Panda log as two files: the first half calibrates, the second is detected as
   recorded and with a sensor bias, a sensor drift and a torque offset written into it;
 - the real Kinova Gen3 recordings: four calibrate, three are detected as recorded and with
@@ -31,6 +32,19 @@ def _by_label(outs: list[acc.Outcome]) -> dict[str, acc.Outcome]:
 
 
 # -- simulated -------------------------------------------------------------------------------
+# The matrix's joints at 5 ms (0-based), each case the same run as in the whole matrix: every
+# joint runs at 1 ms, through the same code at both sample times (T is a parameter of the
+# observer, the channels' windows and the thresholds, none of which is per joint). Kept at
+# 5 ms: the base (joint 1, the most load; its ramp is among the claims), joint 5 (where 5 ms
+# differs: a 1 N m offset is missed and a push is found at its release) and joint 6 (the
+# other claimed ramp, the least load).
+AT_5MS = (0, 4, 5)
+
+
+def joints_at(T: float) -> tuple[int, ...]:
+    return tuple(range(6)) if T < 2e-3 else AT_5MS
+
+
 @pytest.fixture(scope="module", params=[1e-3, 5e-3], ids=["T=1ms", "T=5ms"])
 def sim(request: Any, tmp_path_factory: Any) -> tuple[float, dict[str, Any], str, list[Any]]:
     T = float(request.param)
@@ -38,7 +52,8 @@ def sim(request: Any, tmp_path_factory: Any) -> tuple[float, dict[str, Any], str
     cal = acc.sim_calibration(folder, T)
     th = folder / "thresholds.json"
     data, err = acc.calibrate(cal, th)
-    cases = {**acc.sim_healthy(folder, T), **acc.sim_matrix(folder, T), **acc.sim_paper(folder, T)}
+    matrix = acc.sim_matrix(folder, T, only=joints_at(T))
+    cases = {**acc.sim_healthy(folder, T), **matrix, **acc.sim_paper(folder, T)}
     return T, data, err, acc.outcomes(th, cases)
 
 
@@ -89,10 +104,12 @@ def test_the_matrix_finds_and_isolates_the_faults(sim: Any) -> None:
     joints 2-5 (the healthy slow channel carries the unknown payload's torque), 5 mrad/s drifts
     on most joints (where the arm holds still, the drift's velocity passes through the
     identified Coulomb term F_c tanh(v/v_ε) and a drift on joints 1 and 6 is reported as that
-    joint's actuator fault, on s_tau), scale=0.4 on joint 4 at rest, 1 N m on joint 5 at 5 ms."""
+    joint's actuator fault, on s_tau), scale=0.4 on joint 4 at rest, 1 N m on joint 5 at 5 ms.
+    At 5 ms the test runs joints 1, 5 and 6 (:data:`AT_5MS`), 27 cases, and allows half the
+    misses."""
     T, _, _, outs = sim
     cases = [o for o in outs if o.truth.joint is not None and not o.truth.label.startswith("paper")]
-    assert len(cases) == 54
+    assert len(cases) == 9 * len(joints_at(T))
     wrong = [(o.truth.label, o.first) for o in cases if not o.correct]
     firm = [w for w in wrong if w[0].split(" (")[0].split(" ", 1)[1] in FIRM]
     assert firm == [], firm
@@ -104,7 +121,7 @@ def test_the_matrix_finds_and_isolates_the_faults(sim: Any) -> None:
             "slow drift" in o.truth.label
             and all(f["joint"] == o.truth.joint for f in o.report["faults"])
         ), acc.summary([o])
-    assert len(wrong) <= 12, wrong
+    assert len(wrong) <= 12 * len(cases) // 54, wrong  # 12 of 54 cases
     for o in cases:
         if not o.correct:
             continue
@@ -116,13 +133,14 @@ def test_the_matrix_finds_and_isolates_the_faults(sim: Any) -> None:
 
 
 def test_pushes_at_rest_and_ramps_are_caught_with_the_defaults(sim: Any) -> None:
-    """Issue 12: a push on the arm at rest (4x the joint's load over 0.3 s) on every joint,
-    and the 0.3 s ramps on the base joint (10 N m) and joint 6, found with the command-line
-    defaults, on the slow or filtered channel, onset at the start of the change."""
+    """Issue 12: a push on the arm at rest (4x the joint's load over 0.3 s) on every joint
+    (at 5 ms: every joint of :data:`AT_5MS`), and the 0.3 s ramps on the base joint (10 N m)
+    and joint 6, found with the command-line defaults, on the slow or filtered channel, onset
+    at the start of the change."""
     T, _, _, outs = sim
     slow = [o for o in outs if "push at rest" in o.truth.label or "ramp" in o.truth.label]
     found = {o.truth.label.split(" (")[0] for o in slow if o.correct and not o.false_alarm}
-    want = {f"joint{j} push at rest" for j in range(1, 7)} | {"joint1 ramp", "joint6 ramp"}
+    want = {f"joint{j + 1} push at rest" for j in joints_at(T)} | {"joint1 ramp", "joint6 ramp"}
     assert want <= found, sorted(want - found)
     for o in slow:
         if o.correct:
