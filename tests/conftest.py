@@ -142,3 +142,46 @@ def _closed_loop(duration, T, payload, seed, substeps, sensor, actuator, scale):
 @pytest.fixture(scope="session")
 def mismatch_log() -> JointLog:
     return closed_loop_log()
+
+
+# -- the command-line tests' logs and thresholds: made once per session --------------------------
+CLI_ONSET = 600  # sample of the injected faults in ``logs``
+
+
+@pytest.fixture(scope="session")
+def logs(tmp_path_factory):
+    """Closed-loop logs (1 s at 1 kHz) written as CSV: three fault-free runs on different
+    trajectories, a validation run on another, and that run with a 0.2 mrad sensor bias on
+    joint5 and with a 20 N m actuator offset on joint3 from sample :data:`CLI_ONSET`. Used by
+    test_calibrate_detect_cli, test_momentum_cli, test_plot, test_report_cli, test_settings and
+    test_architecture (each module made its own copy before)."""
+    d = tmp_path_factory.mktemp("logs")
+    out = {}
+    for seed, scale in [(0, 0.3), (1, 0.25), (2, -0.3)]:
+        out[f"healthy{seed}"] = write_csv(
+            d / f"healthy{seed}.csv", closed_loop_log(seed=seed, scale=scale)
+        )
+    out["validation"] = write_csv(d / "validation.csv", closed_loop_log(seed=5, scale=0.28))
+    out["sensor"] = write_csv(
+        d / "sensor.csv", closed_loop_log(seed=5, scale=0.28, sensor=(4, 2e-4, CLI_ONSET))
+    )
+    out["actuator"] = write_csv(
+        d / "actuator.csv", closed_loop_log(seed=5, scale=0.28, actuator=(2, 20.0, CLI_ONSET))
+    )
+    return {k: str(v) for k, v in out.items()}
+
+
+@pytest.fixture(scope="session")
+def thresholds(logs, tmp_path_factory):
+    """``tdofdi calibrate`` with its defaults on the three fault-free ``logs``."""
+    from click.testing import CliRunner
+
+    from tdofdi_cli.cli.main import cli
+
+    path = tmp_path_factory.mktemp("th") / "thresholds.json"
+    healthy = [logs[f"healthy{i}"] for i in range(3)]
+    result = CliRunner().invoke(
+        cli, ["calibrate", *healthy, "-o", str(path)], catch_exceptions=False
+    )
+    assert result.exit_code == 0, result.stderr
+    return str(path)

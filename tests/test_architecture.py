@@ -14,12 +14,10 @@ from click.testing import CliRunner
 from tdofdi_cli import settings as table
 from tdofdi_cli.cli.main import cli
 
-from .test_calibrate_detect_cli import logs  # noqa: F401
-
 PACKAGE = Path(__file__).resolve().parents[1] / "tdofdi_cli"
 
 
-def test_command_line_and_library_calibrate_write_the_same_bounds(logs, tmp_path):  # noqa: F811
+def test_command_line_and_library_calibrate_write_the_same_bounds(logs, tmp_path):
     """``tdofdi calibrate`` with its defaults and ``Analysis(Settings()).calibrate`` give the
     same bounds for the same logs: the command line has no defaults of its own."""
     from tdofdi_cli.pipeline import Analysis
@@ -160,7 +158,7 @@ def test_verbosity_options_on_every_subcommand(command):
     assert result.exit_code == 0 and "--quiet" in result.output and "--verbose" in result.output
 
 
-def test_verbose_shows_the_core_log(logs):  # noqa: F811
+def test_verbose_shows_the_core_log(logs):
     result = CliRunner().invoke(cli, ["residuals", "-v", logs["healthy0"]])
     assert result.exit_code == 0
     assert "tdofdi: model puma560" in result.stderr

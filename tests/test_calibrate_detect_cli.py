@@ -1,8 +1,9 @@
 """``tdofdi calibrate`` and ``tdofdi detect`` end to end through click's CliRunner.
 
 Small closed-loop logs from ``conftest.closed_loop_log`` (1 s at 1 kHz), written as CSV once
-per session: three fault-free runs on different trajectories, one with a sensor bias on
-joint5, one with an actuator offset on joint3.
+per session (conftest's ``logs`` and ``thresholds``, which other modules use too): three
+fault-free runs on different trajectories, one with a sensor bias on joint5, one with an
+actuator offset on joint3.
 """
 
 from __future__ import annotations
@@ -17,36 +18,8 @@ from click.testing import CliRunner
 
 from tdofdi_cli.cli.main import cli
 
-from .conftest import PUMA_JOINTS, closed_loop_log, write_csv
-
-ONSET = 600  # sample of the injected faults
-
-
-@pytest.fixture(scope="session")
-def logs(tmp_path_factory):
-    d = tmp_path_factory.mktemp("logs")
-    out = {}
-    for seed, scale in [(0, 0.3), (1, 0.25), (2, -0.3)]:
-        out[f"healthy{seed}"] = write_csv(
-            d / f"healthy{seed}.csv", closed_loop_log(seed=seed, scale=scale)
-        )
-    out["validation"] = write_csv(d / "validation.csv", closed_loop_log(seed=5, scale=0.28))
-    out["sensor"] = write_csv(
-        d / "sensor.csv", closed_loop_log(seed=5, scale=0.28, sensor=(4, 2e-4, ONSET))
-    )
-    out["actuator"] = write_csv(
-        d / "actuator.csv", closed_loop_log(seed=5, scale=0.28, actuator=(2, 20.0, ONSET))
-    )
-    return {k: str(v) for k, v in out.items()}
-
-
-@pytest.fixture(scope="session")
-def thresholds(logs, tmp_path_factory):
-    path = tmp_path_factory.mktemp("th") / "thresholds.json"
-    healthy = [logs[f"healthy{i}"] for i in range(3)]
-    result = run("calibrate", *healthy, "-o", str(path))
-    assert result.exit_code == 0, result.stderr
-    return str(path)
+from .conftest import CLI_ONSET as ONSET  # sample of the injected faults
+from .conftest import PUMA_JOINTS
 
 
 def run(*args, input=None):

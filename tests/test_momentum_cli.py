@@ -5,7 +5,7 @@ the same report, plots and residual files work, and methods are never mixed.
 Logs: ``conftest.closed_loop_log`` (1 s at 1 kHz, payload and viscous friction the nominal
 model does not know), written as CSV: three fault-free runs, one more fault-free run on
 another trajectory, one with a 0.2 mrad sensor bias on joint5 and one with a 20 N m
-actuator offset on joint3, both from sample 600.
+actuator offset on joint3, both from sample 600: conftest's session-wide ``logs``.
 """
 
 from __future__ import annotations
@@ -17,31 +17,12 @@ from click.testing import CliRunner
 
 from tdofdi_cli.cli.main import cli
 
-from .conftest import assert_one_line_error, closed_loop_log, write_csv
-
-ONSET = 600
+from .conftest import CLI_ONSET as ONSET
+from .conftest import assert_one_line_error
 
 
 def run(*args: str) -> object:
     return CliRunner().invoke(cli, list(args), catch_exceptions=False)
-
-
-@pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
-    d = tmp_path_factory.mktemp("mlogs")
-    out = {}
-    for seed, scale in [(0, 0.3), (1, 0.25), (2, -0.3)]:
-        out[f"healthy{seed}"] = write_csv(
-            d / f"healthy{seed}.csv", closed_loop_log(seed=seed, scale=scale)
-        )
-    out["validation"] = write_csv(d / "validation.csv", closed_loop_log(seed=5, scale=0.28))
-    out["sensor"] = write_csv(
-        d / "sensor.csv", closed_loop_log(seed=5, scale=0.28, sensor=(4, 2e-4, ONSET))
-    )
-    out["actuator"] = write_csv(
-        d / "actuator.csv", closed_loop_log(seed=5, scale=0.28, actuator=(2, 20.0, ONSET))
-    )
-    return {k: str(v) for k, v in out.items()}
 
 
 def healthy(logs: dict[str, str]) -> list[str]:
@@ -66,11 +47,10 @@ def momentum_th(logs: dict[str, str], tmp_path_factory: pytest.TempPathFactory) 
 
 
 @pytest.fixture(scope="module")
-def td_th(logs: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> str:
-    path = tmp_path_factory.mktemp("tth") / "td.json"
-    result = run("calibrate", *healthy(logs), "-o", str(path))
-    assert result.exit_code == 0, result.stderr
-    return str(path)
+def td_th(thresholds: str) -> str:
+    """The td observer's thresholds: ``tdofdi calibrate`` with its defaults on the same three
+    fault-free logs (conftest's session-wide ``thresholds``)."""
+    return thresholds
 
 
 def test_thresholds_record_the_method_and_its_gain(momentum_th: str, td_th: str) -> None:

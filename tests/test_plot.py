@@ -12,7 +12,7 @@ from tdofdi_cli.observer import ObserverConfig, compute_residuals
 from tdofdi_cli.plot import _envelope, residual_figure
 
 from .conftest import PUMA_JOINTS
-from .test_calibrate_detect_cli import jsonl, logs, png_size, thresholds  # noqa: F401
+from .test_calibrate_detect_cli import png_size
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +54,7 @@ def test_envelope_keeps_the_peaks():
     assert yy.max() == 5.0 and yy.min() == -3.0
 
 
-def test_plot_command_with_thresholds_marks_the_verdict(thresholds, logs, tmp_path):  # noqa: F811
+def test_plot_command_with_thresholds_marks_the_verdict(thresholds, logs, tmp_path):
     out = tmp_path / "sensor.png"
     result = run("plot", logs["sensor"], "--thresholds", thresholds, "-o", str(out))
     assert result.exit_code == 0, result.stderr
@@ -63,7 +63,7 @@ def test_plot_command_with_thresholds_marks_the_verdict(thresholds, logs, tmp_pa
     assert w > 800 and h > 600 and out.stat().st_size > 30_000
 
 
-def test_plot_command_without_thresholds_and_errors(logs, tmp_path):  # noqa: F811
+def test_plot_command_without_thresholds_and_errors(logs, tmp_path):
     out = tmp_path / "r.png"
     result = run("plot", logs["validation"], "-o", str(out))
     assert result.exit_code == 0, result.stderr

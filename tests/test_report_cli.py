@@ -13,14 +13,12 @@ from click.testing import CliRunner
 
 from tdofdi_cli.cli.main import cli
 
-from .test_calibrate_detect_cli import logs, thresholds  # noqa: F401
-
 
 def run(*args: str) -> object:
     return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
-def test_csv_has_one_row_per_fault_and_alarm_with_every_field(logs, thresholds):  # noqa: F811
+def test_csv_has_one_row_per_fault_and_alarm_with_every_field(logs, thresholds):
     paths = [logs["sensor"], logs["actuator"], logs["validation"]]
     js = run("-q", "detect", "--thresholds", thresholds, "--format", "json", *paths)
     cs = run("-q", "detect", "--thresholds", thresholds, "--format", "csv", *paths)
@@ -51,8 +49,8 @@ def nan_log(src: str, folder: Path) -> str:
 
 
 def test_warnings_on_stderr_prefixed_by_the_log_and_silenced_by_q(
-    logs,  # noqa: F811
-    thresholds,  # noqa: F811
+    logs,
+    thresholds,
     tmp_path: Path,
 ) -> None:
     bad = nan_log(logs["validation"], tmp_path)
@@ -70,7 +68,7 @@ def test_warnings_on_stderr_prefixed_by_the_log_and_silenced_by_q(
     assert quiet.stderr == ""
 
 
-def test_unambiguous_picks_are_not_warnings(thresholds, tmp_path: Path) -> None:  # noqa: F811
+def test_unambiguous_picks_are_not_warnings(thresholds, tmp_path: Path) -> None:
     log = str(tmp_path / "run.mcap")
     assert run("-q", "simulate", "-o", log, "--duration", "1").exit_code == 0
     r = run("detect", "--thresholds", thresholds, "--format", "json", log)
@@ -87,7 +85,7 @@ def test_unambiguous_picks_are_not_warnings(thresholds, tmp_path: Path) -> None:
 
 
 def test_detect_and_plot_adopt_the_observer_settings_of_the_thresholds(
-    logs,  # noqa: F811
+    logs,
     tmp_path: Path,
 ) -> None:
     th = str(tmp_path / "full.json")

@@ -14,7 +14,7 @@ from tdofdi_cli.cli.main import cli
 from tdofdi_cli.errors import BadSettings
 from tdofdi_cli.settings import Settings, find_config, read_settings_file, resolve_settings
 
-from .test_calibrate_detect_cli import jsonl, logs  # noqa: F401
+from .test_calibrate_detect_cli import jsonl
 
 
 def run(*args):
@@ -205,7 +205,7 @@ def test_joints_as_a_comma_separated_string(tmp_path):
 
 # -- through the commands --------------------------------------------------------------------
 @pytest.fixture
-def workdir(tmp_path, monkeypatch, logs):  # noqa: F811
+def workdir(tmp_path, monkeypatch, logs):
     """A folder with runs/healthy*.csv, the faulty logs and a tdofdi.toml naming them."""
     (tmp_path / "runs").mkdir()
     for i in range(3):
