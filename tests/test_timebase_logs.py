@@ -29,6 +29,7 @@ from tdofdi_cli.simulate import SimConfig, simulate
 from tdofdi_cli.writers import write_log
 
 from .conftest import assert_one_line_error
+from .workers import in_workers, tdofdi
 
 T = 1e-3
 ONSET = 1.5  # s, injected faults
@@ -58,16 +59,17 @@ def move(i: int) -> dict:
     return {"dq": dq, "duration": 3.0}
 
 
+def _write_calibration_run(i: int, path: Path) -> None:
+    write_log(simulate(SimConfig(seed=10 + i, **move(i))), path)
+
+
 @pytest.fixture(scope="module")
 def clean_thresholds(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("cal")
-    paths = []
-    for i in range(3):
-        p = d / f"cal{i}.csv"
-        write_log(simulate(SimConfig(seed=10 + i, **move(i))), p)
-        paths.append(str(p))
+    paths = [d / f"cal{i}.csv" for i in range(3)]
+    in_workers(_write_calibration_run, [(i, p) for i, p in enumerate(paths)])
     th = d / "th.json"
-    res = run("calibrate", *paths, "-o", str(th))
+    res = run("calibrate", *map(str, paths), "-o", str(th))
     assert res.exit_code == 0, res.stderr
     return th
 
@@ -133,36 +135,33 @@ def test_given_sample_time_that_the_clock_contradicts_is_refused(tmp_path):
 SUB = ("--sample-time", "0.002", "--log-every", "5,5,6", "--encoder-resolution", "1e-4")
 
 
-def simulate_cli(path: Path, *args: str) -> None:
-    res = run("simulate", "-o", str(path), *SUB, *args)
-    assert res.exit_code == 0, res.stderr
-
-
 @pytest.fixture(scope="module")
 def subsampled(tmp_path_factory):
     d = tmp_path_factory.mktemp("sub")
-    cal = []
+    cal = [d / f"cal{i}.csv" for i in range(3)]
+    push, healthy = d / "push.csv", d / "healthy.csv"
+    simulations = []  # the tdofdi simulate commands, run in one worker process per core
     for i, dq in enumerate(["0.6,0.5,-0.5,0.3,-0.8,0.9", "-0.5,0.6,0.4,-0.3,0.7,-0.6"]):
-        p = d / f"cal{i}.csv"
-        simulate_cli(p, "--seed", str(30 + i), "--dq", dq, "--duration", "4")
-        cal.append(p)
+        simulations.append(
+            ("simulate", "-o", str(cal[i]), *SUB, "--seed", str(30 + i), "--dq", dq,
+             "--duration", "4")
+        )  # fmt: skip
     # a third calibration log at 1-in-5 on the same 2 ms grid: another mean rate (10 ms)
-    p = d / "cal2.csv"
-    res = run(
-        "simulate", "-o", str(p), "--sample-time", "0.002", "--log-every", "5",
-        "--encoder-resolution", "1e-4", "--seed", "33", "--duration", "4",
-        "--dq", "0.4,-0.6,0.5,0.3,0.6,-0.7",
+    simulations.append(
+        ("simulate", "-o", str(cal[2]), "--sample-time", "0.002", "--log-every", "5",
+         "--encoder-resolution", "1e-4", "--seed", "33", "--duration", "4",
+         "--dq", "0.4,-0.6,0.5,0.3,0.6,-0.7")
     )  # fmt: skip
-    assert res.exit_code == 0, res.stderr
-    cal.append(p)
+    simulations.append(
+        ("simulate", "-o", str(push), *SUB, "--seed", "40", "--fault",
+         "actuator:2:offset=60@2.0", "--truth", str(d / "push.json"))
+    )  # fmt: skip
+    simulations.append(("simulate", "-o", str(healthy), *SUB, "--seed", "41"))
+    for code, stderr in in_workers(tdofdi, simulations):
+        assert code == 0, stderr
     th = d / "th.json"
     res = run("calibrate", *map(str, cal), "-o", str(th))
     assert res.exit_code == 0, res.stderr
-    push = d / "push.csv"
-    simulate_cli(push, "--seed", "40", "--fault", "actuator:2:offset=60@2.0", "--truth",
-                 str(d / "push.json"))  # fmt: skip
-    healthy = d / "healthy.csv"
-    simulate_cli(healthy, "--seed", "41")
     return {"cal": cal, "th": th, "push": push, "healthy": healthy}
 
 

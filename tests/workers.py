@@ -25,7 +25,11 @@ def in_workers(fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]]) -> list[
 
     context = multiprocessing.get_context("forkserver")
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
-        return list(pool.map(fn, *zip(*jobs)))
+        return list(pool.map(_apply, [fn] * len(jobs), jobs))
+
+
+def _apply(fn: Callable[..., Any], job: tuple[Any, ...]) -> Any:
+    return fn(*job)  # jobs of any length (map(fn, *zip(*jobs)) would cut them to the shortest)
 
 
 def tdofdi(*args: str) -> tuple[int, str]:
