@@ -74,15 +74,15 @@ def clean_thresholds(tmp_path_factory) -> Path:
     return th
 
 
+def _faulty_run(spec: str):
+    return simulate(SimConfig(seed=20, faults=(spec,), **move(7)))
+
+
 @pytest.fixture(scope="module")
 def faulty_runs():
-    return {
-        kind: simulate(SimConfig(seed=20, faults=(spec,), **move(7)))
-        for kind, spec in (
-            ("sensor", f"sensor:5:drift=0.1@{ONSET}"),
-            ("actuator", f"actuator:5:null@{ONSET}"),
-        )
-    }
+    specs = {"sensor": f"sensor:5:drift=0.1@{ONSET}", "actuator": f"actuator:5:null@{ONSET}"}
+    runs = in_workers(_faulty_run, [(spec,) for spec in specs.values()])  # one per core
+    return dict(zip(specs, runs))
 
 
 JITTER = {

@@ -13,19 +13,25 @@ import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
+_POOL: list[Any] = []  # the session's pool, started on first use (its workers keep models)
+
 
 def in_workers(fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]]) -> list[Any]:
     """``[fn(*job) for job in jobs]``, in one worker process per core (none for one job or
-    one core)."""
-    workers = min(len(jobs), len(os.sched_getaffinity(0)))
-    if workers <= 1:
+    one core). The workers live for the session: each imports tdofdi and loads a model
+    once, not once per fixture."""
+    cores = len(os.sched_getaffinity(0))
+    if min(len(jobs), cores) <= 1:
         return [fn(*job) for job in jobs]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    if not _POOL:
+        import atexit
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
 
-    context = multiprocessing.get_context("forkserver")
-    with ProcessPoolExecutor(workers, mp_context=context) as pool:
-        return list(pool.map(_apply, [fn] * len(jobs), jobs))
+        context = multiprocessing.get_context("forkserver")
+        _POOL.append(ProcessPoolExecutor(cores, mp_context=context))
+        atexit.register(_POOL[0].shutdown)
+    return list(_POOL[0].map(_apply, [fn] * len(jobs), jobs))
 
 
 def _apply(fn: Callable[..., Any], job: tuple[Any, ...]) -> Any:
