@@ -31,6 +31,14 @@ __all__ = ["model", "streaming"]  # the fixtures, used by name
 ROWS = 5 * EDGE + 3000
 
 
+@pytest.fixture(scope="module")
+def case(model, tmp_path_factory):
+    """(the many-events log on disk, thresholds from a healthy log on disk), made once."""
+    d = tmp_path_factory.mktemp("capture")
+    log, _ = _many_events(model)
+    return write_csv(d / "many-events.csv", log), _thresholds(model, d, 1e-3)
+
+
 @pytest.fixture
 def spies(monkeypatch):
     """Counts of the CSV parses and of the rows the capture computed again."""
@@ -71,16 +79,12 @@ def _many_events(model):
 
 
 @pytest.mark.parametrize("room", [True, False], ids=["spilled", "no room to spill"])
-def test_a_streamed_log_with_many_events_is_parsed_once(
-    model, tmp_path, streaming, spies, monkeypatch, room
-):
+def test_a_streamed_log_with_many_events_is_parsed_once(case, streaming, spies, monkeypatch, room):
     from tdofdi_cli.logs import stream
 
     if not room:
         monkeypatch.setattr(stream, "spill_budget", lambda: 1_000_000)  # a few chunks' worth
-    log, k0 = _many_events(model)
-    path = write_csv(tmp_path / "many-events.csv", log)
-    th = _thresholds(model, tmp_path, 1e-3)
+    path, th = case
     spies["parses"] = 0
     small = replace(Settings(), block_size=EDGE)
     streamed = Analysis(small, thresholds=th).detect(str(path), raise_errors=True)
@@ -100,12 +104,10 @@ def test_a_streamed_log_with_many_events_is_parsed_once(
     assert held.tolist() == list(range(1984, 2000))
 
 
-def test_the_block_path_in_memory_computes_no_window_again(model, tmp_path, spies):
+def test_the_block_path_in_memory_computes_no_window_again(case, spies):
     """A log read whole takes the block path when long (here: blocks of EDGE rows) and
     writes its windows from the blocks as they pass, too."""
-    log, _ = _many_events(model)
-    path = write_csv(tmp_path / "many-events.csv", log)
-    th = _thresholds(model, tmp_path, 1e-3)
+    path, th = case
     small = replace(Settings(), block_size=EDGE)
     got = Analysis(small, thresholds=th).detect(str(path), raise_errors=True)
     assert got.blocks is not None and not isinstance(got.log, StreamedLog)
@@ -114,12 +116,10 @@ def test_the_block_path_in_memory_computes_no_window_again(model, tmp_path, spie
     assert json.dumps(got.report, sort_keys=True) == json.dumps(whole.report, sort_keys=True)
 
 
-def test_windows_the_capture_lacks_are_computed_again(model, tmp_path, streaming, spies):
+def test_windows_the_capture_lacks_are_computed_again(case, streaming, spies):
     """The capture's safety net works: with nothing captured, every window is computed
     again from the log, and the report is the same."""
-    log, _ = _many_events(model)
-    path = write_csv(tmp_path / "many-events.csv", log)
-    th = _thresholds(model, tmp_path, 1e-3)
+    path, th = case
     small = replace(Settings(), block_size=EDGE)
     want = Analysis(small, thresholds=th).detect(str(path), raise_errors=True).report
     spies["recomputed"] = 0

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -31,10 +29,8 @@ def nominal() -> NominalModel:
 
 @pytest.fixture(scope="module")
 def paper_run(nominal):
-    """The paper's 5 s, 1 kHz run with the default (realistic) true robot, timed."""
-    t0 = time.perf_counter()
-    result = simulate(SimConfig(), model=nominal)
-    return result, time.perf_counter() - t0
+    """The paper's 5 s, 1 kHz run with the default (realistic) true robot."""
+    return simulate(SimConfig(), model=nominal)
 
 
 # -- trajectory ---------------------------------------------------------------------------------
@@ -153,12 +149,12 @@ def test_ideal_closed_loop_tracks_the_trajectory(nominal):
     np.testing.assert_array_equal(result.torque_applied, result.torque_command)
 
 
-def test_paper_run_is_fast_and_tracks_within_bound(paper_run):
-    """The issue's budget (5 s at 1 kHz under 10 s; measured about 1.5 s) and the tracking bound
-    with the default mismatch: a 1 kg payload and the URDF's friction, |q - q_d| < 0.03 rad
-    (measured 0.016 rad, on joint 1 with its 26 N m of Coulomb friction)."""
-    result, seconds = paper_run
-    assert seconds < 10.0
+def test_paper_run_tracks_within_bound(paper_run):
+    """The tracking bound with the default mismatch: a 1 kg payload and the URDF's friction,
+    |q - q_d| < 0.03 rad (measured 0.016 rad, on joint 1 with its 26 N m of Coulomb
+    friction). Its speed (the issue's budget: 5 s at 1 kHz under 10 s) is measured by
+    ``benchmarks/simulate.py`` beside its floor, not here."""
+    result = paper_run
     assert result.samples == 5000 and result.substeps >= 10
     err = np.abs(result.q_true - result.q_desired)
     assert err.max() < 0.03
@@ -450,7 +446,7 @@ def test_mismatch_is_what_the_delayed_estimate_removes(paper_run, nominal):
     paper's claim, so the simulated mismatch is of the kind the method is built for."""
     from tdofdi_cli.observer import ObserverConfig, compute_residuals
 
-    log = paper_run[0].to_joint_log()
+    log = paper_run.to_joint_log()
     tau = slice(6, 12)
     with_delay = compute_residuals(log, nominal, ObserverConfig()).values[10:, tau]
     baseline = compute_residuals(log, nominal, ObserverConfig(delay_compensation=False)).values[
