@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 from collections.abc import Iterable, Iterator
 from typing import IO, Any
 
@@ -193,14 +194,12 @@ def _split(
     values: np.ndarray, joints: tuple[str, ...], prefixes: list[str]
 ) -> dict[str, dict[str, float]]:
     """{prefix: {joint: value}}; a NaN (no value yet, e.g. while the filter's window fills)
-    is left out, which viewers show as a gap."""
+    is left out, which viewers show as a gap. (Python floats first: a NumPy scalar a value
+    made this the export's bottleneck.)"""
     n = len(joints)
+    row = np.asarray(values, dtype=float).tolist()
     return {
-        g: {
-            j: float(values[gi * n + i])
-            for i, j in enumerate(joints)
-            if np.isfinite(values[gi * n + i])
-        }
+        g: {j: v for j, v in zip(joints, row[gi * n : (gi + 1) * n]) if math.isfinite(v)}
         for gi, g in enumerate(prefixes)
     }
 
