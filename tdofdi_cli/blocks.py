@@ -54,7 +54,7 @@ from tdofdi_cli.channels import (
 )
 from tdofdi_cli.envelope import Envelope
 from tdofdi_cli.logs.stream import StreamedLog
-from tdofdi_cli.logs.types import JointLog, lazy_zeros
+from tdofdi_cli.logs.types import JointLog, lazy_zeros, segment_start
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
 
@@ -303,7 +303,7 @@ class WindowCapture:
     3 PRE periods more before it (the readings a jump is measured from), the rows between two
     crossings less than the quiet time apart (one event's own rows), and a streamed log's
     readings before the run of rows that holds a window's start (a jump's reference: the
-    whole log's :func:`~tdofdi_cli.detect.segment_start`, however far back it lies). Rows of
+    whole log's :func:`~tdofdi_cli.logs.types.segment_start`, however far back it lies). Rows of
     earlier blocks are held in ``tail``, the last :attr:`retain` rows. Whatever an event's
     window still lacks at the end (none, by construction; :attr:`recomputed` counts it) is
     computed again from the log."""
@@ -386,8 +386,6 @@ class WindowCapture:
         return out
 
     def _reference(self, lo: int, first: int) -> list[tuple[int, int]]:
-        from tdofdi_cli.detect import segment_start
-
         grid = self.log.grid
         run = segment_start(grid, lo)
         ref_lo = int(np.searchsorted(grid, grid[run] - self.ref))
@@ -404,8 +402,6 @@ class WindowCapture:
     def _save_reference(self, parts: list[_Rows], new_first: int) -> None:
         """Keep the readings before the last run that starts before the tail's rows may
         hold its reference (3 PRE periods before it)."""
-        from tdofdi_cli.detect import segment_start
-
         if new_first + self.ref - 1 < 0:
             return
         grid = self.log.grid
@@ -464,8 +460,6 @@ class WindowCapture:
         windows = _merged([(max(0, a - self.back), min(N, b + self.fwd + 1)) for a, b in events])
         have = _merged(self.written)
         if self.streamed:  # the readings before the run that holds each window's start
-            from tdofdi_cli.detect import segment_start
-
             grid = self.log.grid
             refs = []
             for lo, _ in windows:

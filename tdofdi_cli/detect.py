@@ -75,7 +75,7 @@ from tdofdi_cli.channels import (
     statistics,
 )
 from tdofdi_cli.envelope import log_envelope, outside
-from tdofdi_cli.logs.types import JointLog
+from tdofdi_cli.logs.types import JointLog, segment_start
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.observer import ObserverConfig, Residuals
@@ -225,37 +225,6 @@ def slow_signature(
     Mfull = model.inertia(log.position[k0])
     dtau = step if config.inertia == "full" else Mfull @ (step / np.diag(Mfull))
     return Signature(ja, "actuator", float(dtau[ja]), "N m", None, 1.0)
-
-
-def segment_start(grid: np.ndarray, k: int) -> int:
-    """Index of the first sample of the run of consecutive periods that holds sample k.
-
-    A binary search, O(log k): the grid strictly increases (JointLog), so samples i..k are
-    consecutive periods exactly when grid[k] - grid[i] == k - i, true from the run's first
-    sample on and false before it."""
-    lo, hi = 0, k
-    gk = int(grid[k])
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if gk - int(grid[mid]) == k - mid:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo
-
-
-def segment_end(grid: np.ndarray, k: int) -> int:
-    """Index of the last sample of the run of consecutive periods that holds sample k: the
-    mirror of :func:`segment_start`, O(log(N - k))."""
-    lo, hi = k, len(grid) - 1
-    gk = int(grid[k])
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        if int(grid[mid]) - gk == mid - k:
-            lo = mid
-        else:
-            hi = mid - 1
-    return lo
 
 
 def _position_jump(log: JointLog, seg_start: int, k0: int, j: int) -> float:

@@ -61,7 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from tdofdi_cli.logs.types import JointLog
+from tdofdi_cli.logs.types import JointLog, segment_end, segment_start
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import Residuals
 
@@ -148,8 +148,6 @@ def undoes(fault: dict[str, Any], later: dict[str, Any]) -> bool:
 def _run_bounds(grid: np.ndarray, k: int) -> tuple[int, int]:
     """[first, last] index of the run of consecutive periods holding sample k (binary
     searches: the event's cost does not grow with the log)."""
-    from tdofdi_cli.detect import segment_end, segment_start
-
     return segment_start(grid, k), segment_end(grid, k)
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tdofdi_cli.detect import segment_end, segment_start
+from tdofdi_cli.logs.types import segment_end, segment_start
 
 
 def _segment_start_by_diff(grid: np.ndarray, k: int) -> int:

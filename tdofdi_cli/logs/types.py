@@ -91,6 +91,37 @@ class JointLog:
         return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
+def segment_start(grid: np.ndarray, k: int) -> int:
+    """Index of the first sample of the run of consecutive periods that holds sample k.
+
+    A binary search, O(log k): the grid strictly increases (JointLog), so samples i..k are
+    consecutive periods exactly when grid[k] - grid[i] == k - i, true from the run's first
+    sample on and false before it."""
+    lo, hi = 0, k
+    gk = int(grid[k])
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if gk - int(grid[mid]) == k - mid:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+def segment_end(grid: np.ndarray, k: int) -> int:
+    """Index of the last sample of the run of consecutive periods that holds sample k: the
+    mirror of :func:`segment_start`, O(log(N - k))."""
+    lo, hi = k, len(grid) - 1
+    gk = int(grid[k])
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if int(grid[mid]) - gk == mid - k:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
 def lazy_zeros(shape: tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:
     """An array of zeros whose pages take memory only once written: an anonymous memory map
     (``np.zeros`` may take a log-sized block from the heap and clear it, which makes it
