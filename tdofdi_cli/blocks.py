@@ -206,13 +206,14 @@ def detect_blocks(
     # Arrays of the whole log's shape holding the event windows only, written as the
     # blocks go by (:class:`WindowCapture`).
     N = log.samples
+    quiet = quiet_seconds(path.log_step)
     capture = WindowCapture(
         log,
         lazy_zeros((N, width)),
         lazy_zeros((N, n)),
         lazy_zeros((N, width), dtype=bool),
         event_margins(path.config, log.sample_time, path.log_step),
-        quiet_seconds(path.log_step),
+        quiet,
     )
     for blk in path.blocks():
         over, top = crossings(blk.stats, th.lower, th.upper)
@@ -227,7 +228,7 @@ def detect_blocks(
     envelope = envelope_warnings(log, th, path.envelope.result())
     path.envelope = None
     idx = np.concatenate(hits) if hits else np.zeros(0, dtype=np.int64)
-    events = _events(idx, log.time, quiet_seconds(path.log_step))
+    events = _events(idx, log.time, quiet)
     values, pred, over_all = capture.finish(path, th, events)
     res = Residuals(
         joints=path.model.joints,
@@ -283,14 +284,16 @@ class _Rows:
         """Rows [lo, stop), copied (a view would keep the whole block alive)."""
         k = slice(lo - self.start, None)
         r = self.readings
-        kept = None if r is None else tuple(None if x is None else x[k].copy() for x in r)
+        kept = None
+        if r is not None:
+            kept = (r[0][k].copy(), r[1][k].copy(), None if r[2] is None else r[2][k].copy())
         return _Rows(
             lo,
             self.residuals[k].copy(),
             self.stats[k].copy(),
             self.over[k].copy(),
             self.pred[k].copy(),
-            kept,  # type: ignore[arg-type]
+            kept,
         )
 
 
@@ -467,7 +470,8 @@ class WindowCapture:
                 refs.append((int(np.searchsorted(grid, grid[run] - self.ref)), run))
             for lo, hi in _missing(_merged([r for r in refs if r[1] > r[0]]), have):
                 self.recomputed += hi - lo
-                self.log.fill(lo, hi)  # type: ignore[attr-defined]
+                assert isinstance(self.log, StreamedLog)
+                self.log.fill(lo, hi)
         for lo, hi in _missing(windows, have):
             self.recomputed += hi - lo
             for blk in path.blocks(lo, hi):
@@ -481,17 +485,16 @@ def _joined(a: _Rows, b: _Rows) -> _Rows:
     """Rows of ``a`` then ``b`` (adjacent), copied."""
     r = None
     if a.readings is not None and b.readings is not None:
-        r = tuple(
-            None if x is None or y is None else np.concatenate([x, y])
-            for x, y in zip(a.readings, b.readings)
-        )
+        (qa, ua, va), (qb, ub, vb) = a.readings, b.readings
+        v = None if va is None or vb is None else np.concatenate([va, vb])
+        r = (np.concatenate([qa, qb]), np.concatenate([ua, ub]), v)
     return _Rows(
         a.start,
         np.concatenate([a.residuals, b.residuals]),
         np.concatenate([a.stats, b.stats]),
         np.concatenate([a.over, b.over]),
         np.concatenate([a.pred, b.pred]),
-        r,  # type: ignore[arg-type]
+        r,
     )
 
 
