@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.channels import ANCHOR, filter_length
+from tdofdi_cli.logs.pieces import count, diffs, median, spans
 from tdofdi_cli.logs.types import JointLog
 
 # A log may exceed the calibrated envelope by this fraction before detect warns.
@@ -30,10 +31,14 @@ QUANTITIES = (("speed", "rad/s"), ("acceleration", "rad/s^2"), ("torque", "N m")
 def _runs(grid: np.ndarray) -> list[tuple[int, int]]:
     """[a, b) index ranges without a gap: steps up to 1.5 times the typical one (a log
     sub-sampled from the controller's grid steps by several periods)."""
-    d = np.diff(grid)
-    typical = float(np.median(d)) if d.size else 1.0
-    breaks = np.flatnonzero((d > 1.5 * typical) | (d <= 0)) + 1
-    edges = np.r_[0, breaks, len(grid)]
+    steps = diffs(grid)
+    n = count(steps)
+    typical = median(steps, n) if n else 1.0
+    breaks = []
+    for s in spans(n):
+        d = np.diff(grid[s.start : s.stop + 1])
+        breaks.append(np.flatnonzero((d > 1.5 * typical) | (d <= 0)) + 1 + s.start)
+    edges = np.concatenate([[0], *breaks, [len(grid)]])
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
@@ -86,7 +91,7 @@ class Envelope:
             if b <= p:
                 continue
             if a not in self.dt:  # a window: m typical steps of the run
-                self.dt[a] = float(np.median(np.diff(grid[a:b]))) * T
+                self.dt[a] = median(diffs(grid[a:b])) * T
             dt = self.dt[a]
             lo, hi = max(a, p - 2 * m - 1), min(b, end)
             if hi - lo < 2 * m + 1:

@@ -48,6 +48,7 @@ import numpy as np
 from tdofdi_cli.errors import BadLog, BadOptions
 from tdofdi_cli.logs.defects import RawSamples
 from tdofdi_cli.logs.detect import GZIP_ERRORS, GZIP_MAGIC
+from tdofdi_cli.logs.pieces import count, diffs, median, spans
 from tdofdi_cli.quote import shown
 
 _UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -207,21 +208,33 @@ def _duplicates(names: list[str], wanted: list[str]) -> list[str]:
     return [c for c in wanted if seen.get(c, 0) > 1]
 
 
-def time_unit_of(values: np.ndarray) -> str | None:
-    """The unit whole-number stamps look like (see the module docstring); None for a column
-    that counts samples (0, 1, 2, ...) or that gives no plausible period in any unit."""
-    v = values[np.isfinite(values)]
-    if v.size < 2:
+def time_unit_of(values: np.ndarray, base: float = 0.0) -> str | None:
+    """The unit whole-number stamps ``values + base`` look like (see the module docstring);
+    None for a column that counts samples (0, 1, 2, ...) or that gives no plausible period in
+    any unit."""
+    finite = sum(int(np.count_nonzero(np.isfinite(values[s]))) for s in spans(len(values)))
+    if finite < 2:
         return "s"
-    first = float(np.abs(v).min())
+    first = np.inf
+    for s in spans(len(values)):
+        x = values[s]
+        x = np.abs(x[np.isfinite(x)] + base)
+        if x.size:
+            first = min(first, float(x.min()))
     for unit, size in _EPOCH.items():
         if first >= size:
             return unit
-    steps = np.diff(v)
-    steps = steps[steps > 0]
-    if steps.size == 0:
+    steps = diffs(values, finite=True, positive=True)
+    n = count(steps)
+    if n == 0:
         return "s"
-    return _unit_for_step(float(np.median(steps)))
+    return _unit_for_step(median(steps, n))
+
+
+def _counts(values: np.ndarray) -> bool:
+    """Whether the finite values step by exactly 1 (at least one step)."""
+    steps = diffs(values, finite=True)
+    return count(steps) > 0 and all(bool(np.all(d == 1)) for d in steps())
 
 
 def _unit_for_step(step: float) -> str | None:
@@ -641,40 +654,53 @@ def _time_column(
             )
         named = option
     base: float
+    # (piece by piece, and ``as_float`` overwritten with the times: a long log's time base
+    # holds one array of its length here)
     if as_float is None:
         assert ints is not None
         raw_i = ints
         base = int(raw_i.min()) if raw_i.size else 0
-        values = (raw_i - base).astype(float)  # exact differences of epoch integers
+        values = np.empty(len(raw_i))
+        for s in spans(len(raw_i)):
+            values[s] = raw_i[s] - base  # exact differences of epoch integers
         whole = True
     else:
-        finite = as_float[np.isfinite(as_float)]
-        base = float(finite.min()) if finite.size else 0.0
-        values = as_float - base
-        whole = finite.size > 1 and bool(np.all(finite == np.rint(finite)))
+        finite, low, whole = 0, np.inf, True
+        for s in spans(len(as_float)):
+            x = as_float[s]
+            x = x[np.isfinite(x)]
+            if x.size:
+                finite += x.size
+                low = min(low, float(x.min()))
+                whole = whole and bool(np.all(x == np.rint(x)))
+        base = low if finite else 0.0
+        whole = whole and finite > 1
+        values = as_float if as_float.flags.writeable else as_float.copy()
+        values -= base
     how = "named" if named is not None else "recognised"
     if named is not None:
         unit: str | None = named
     elif whole:
-        unit = time_unit_of(values + base)
+        unit = time_unit_of(values, base)
     else:
         unit = "s"
-    steps = np.diff(values[np.isfinite(values)])
-    counter = whole and steps.size > 0 and bool(np.all(steps == 1)) and abs(base) < 1
+    counter = whole and abs(base) < 1 and _counts(values)
     if counter and named is None and sample_time is not None:
         # 0, 1, 2, ... with --sample-time: a sample index (the Kinova Gen3 recordings)
-        return values * float(sample_time), 0.0, "samples", "a sample index"
+        values *= float(sample_time)
+        return values, 0.0, "samples", "a sample index"
     if unit is None:  # no unit gives a plausible period: seconds, refused below
         unit = "s"
         how = "no unit gives a plausible period"
     elif counter and named is None:
         how = "steps of exactly 1: milliseconds, or a sample index at 1 kHz"
     scale = _UNITS[unit]
-    t = values * scale
-    steps = np.diff(t[np.isfinite(t)])
-    steps = steps[steps > 0]
-    period = float(np.median(steps)) if steps.size else float("nan")
-    if steps.size and not (np.isfinite(period) and period < _PERIOD_RANGE[1]):
+    t = values
+    t *= scale
+    steps = diffs(t, finite=True, positive=True)
+    n = count(steps)
+    period = median(steps, n) if n else float("nan")
+    if n and not (np.isfinite(period) and period < _PERIOD_RANGE[1]):
         looks = _unit_for_step(period / scale)
         hint = (
             f"the numbers look like {looks}: --time-unit {looks}"

@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.pieces import Values, count, diffs, extremes, median, percentile, spans
 from tdofdi_cli.logs.timebase import GridFit, fit_phase_grid, grid_period, median_step
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.wallclock import plural
@@ -113,12 +114,14 @@ def _position_resolution(q: np.ndarray) -> float:
 
 def clean_clock(t: np.ndarray, T: float) -> bool:
     """Whether the timestamp steps are whole numbers of periods (see CLEAN_CLOCK)."""
-    steps = np.diff(t) / T
-    steps = steps[steps > 0]
-    if steps.size == 0:
-        return True
-    frac = np.abs(steps - np.rint(steps))
-    return bool(np.percentile(frac, _CLEAN_QUANTILE) < CLEAN_CLOCK)
+    steps = diffs(t, positive=True, scale=T)
+
+    def fractions() -> Iterator[np.ndarray]:
+        for x in steps():
+            yield np.abs(x - np.rint(x))
+
+    n = count(steps)
+    return n == 0 or percentile(fractions, _CLEAN_QUANTILE, n) < CLEAN_CLOCK
 
 
 def _repeat_mask(
@@ -138,8 +141,10 @@ def _repeat_mask(
     same = np.zeros(n, dtype=bool)
     if n < 2:
         return same
-    eq = q[1:] == q[:-1]
-    same[1:] = eq.sum(axis=1) >= q.shape[1] - faulty_joints(q.shape[1])
+    need = q.shape[1] - faulty_joints(q.shape[1])
+    for s in spans(n - 1):
+        eq = q[s.start + 1 : s.stop + 1] == q[s]
+        same[s.start + 1 : s.stop + 1] = eq.sum(axis=1) >= need
     if not same.any():
         return same
     # Runs of identical rows: start/stop indices of True stretches.
@@ -217,18 +222,30 @@ def _velocity_steps(
     return out, typical
 
 
-def logging_pattern(steps: np.ndarray) -> tuple[list[int], int]:
-    """The logger's pattern of grid steps and the largest step that is not data loss.
+def step_counts(grid: np.ndarray) -> dict[int, int]:
+    """How many times the grid steps by each number of periods, piece by piece."""
+    out: dict[int, int] = {}
+    for s in spans(len(grid) - 1):
+        vals, counts = np.unique(np.diff(grid[s.start : s.stop + 1]), return_counts=True)
+        for v, c in zip(vals.tolist(), counts.tolist()):
+            out[v] = out.get(v, 0) + c
+    return out
+
+
+def logging_pattern(steps: dict[int, int]) -> tuple[list[int], int]:
+    """The logger's pattern of grid steps (:func:`step_counts`) and the largest step that is
+    not data loss.
 
     A fixed-rate log (at least half of its steps are one period) has pattern [1]: every
     longer step is a skip or a gap. Otherwise the log comes from a sub-sampled logger: its
     pattern is the steps that make up at least ``_PATTERN_SHARE`` of the log (5 and 6 for a
     500 Hz controller logged at about 94 Hz), every step up to the largest of them is a
     regular step of the variable-step observer, and only longer steps are data loss."""
-    if steps.size == 0:
+    if not steps:
         return [1], 1
-    vals, counts = np.unique(steps, return_counts=True)
-    share = counts / steps.size
+    vals = np.array(sorted(steps), dtype=np.int64)
+    counts = np.array([steps[v] for v in vals.tolist()], dtype=np.int64)
+    share = counts / counts.sum()
     if share[vals == 1].sum() >= 0.5:
         return [1], 1
     main = [int(x) for x in vals[share >= _PATTERN_SHARE] if x >= 1]
@@ -263,7 +280,7 @@ def _place(
             m = own.sample_time / T
             if m > 0.99 and abs(m - round(m)) < 0.01 * m:  # the log's grid is on T's grid
                 grid = own.grid * int(round(m))
-                return T, grid, "timestamps", False, GridFit(T, own.phase, grid, own.residual)
+                return T, grid, "timestamps", False, own  # (its residuals: the stamps')
             raise BadLog(
                 f"{path}: the log's timestamps sit on a {own.sample_time * 1e3:.6g} ms grid, "
                 f"not the controller period of {T * 1e3:.6g} ms it is read with (--sample-time, or "
@@ -361,7 +378,7 @@ def condition(
         )
 
     # 2. Out-of-order stamps: sorted (stable), counted as rows earlier than the row before.
-    back = int(np.sum(np.diff(t) < 0))
+    back = sum(int(np.count_nonzero(d < 0)) for d in diffs(t)())
     defects["out_of_order"] = int(defects.get("out_of_order", 0)) + back  # + a reader's count
     if defects["out_of_order"]:
         warnings.append(
@@ -375,7 +392,8 @@ def condition(
 
     # 3. Repeated samples.
     dup_stamp = np.zeros(len(t), dtype=bool)
-    dup_stamp[1:] = np.diff(t) == 0
+    for s in spans(len(t) - 1):
+        dup_stamp[s.start + 1 : s.stop + 1] = t[s.start + 1 : s.stop + 1] == t[s]
     resolution = _position_resolution(q)
     moving_step = _MOVING_RESOLUTIONS * resolution
     T_guess = float(sample_time) if sample_time is not None else median_step(t)
@@ -411,62 +429,58 @@ def condition(
         t, q, v, sample_time, moving_step, warnings, path, stand_in
     )
     clean = clean_clock(t, T)
-    # Known breaks (NaN rows, samples without command) and collisions.
-    need = np.where(gap_after[:-1], 2, 1)
-    steps = np.maximum(np.diff(g), need)
-    del need
-    g = np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
+    g = _with_breaks(g, gap_after)
+    # (piece by piece: a long log's time base holds its times and grid, not temporaries of
+    # their size)
+    residuals = (fit if fit is not None else GridFit(T, 0.0, g, t)).residuals()
     fitted = fit is not None
-    # (temporaries freed as soon as they are used: a long log's time base is several
-    # log-sized arrays at once otherwise)
-    if fit is not None:
-        jitter = fit.residual - np.median(fit.residual)
-    else:
-        jitter = t - g * T
-        jitter -= np.median(jitter)
     del fit
+    jitter = _spread(residuals, median(residuals))
+    steps = step_counts(g)
     pattern, max_step = logging_pattern(steps)
+    total = sum(steps.values())
+    mean_step = float(g[-1] - g[0]) / total if total else 1.0
 
     # 7. Report.
-    dt = np.diff(t)
+    dt = diffs(t)
+    step_min, step_max = extremes(dt)
     jit = {
-        "step_min_ms": _ms(dt.min()),
-        "step_median_ms": _ms(np.median(dt)),
-        "step_max_ms": _ms(dt.max()),
-        "std_ms": _ms(np.std(jitter)),
-        "max_abs_ms": _ms(np.max(np.abs(jitter))),
+        "step_min_ms": _ms(step_min),
+        "step_median_ms": _ms(median(dt)),
+        "step_max_ms": _ms(step_max),
+        "std_ms": _ms(jitter[0]),
+        "max_abs_ms": _ms(jitter[1]),
         "clean_clock": clean,
     }
-    del dt, jitter
     defects["jitter"] = jit
     defects["placement"] = placement
     defects["logging"] = {
         "steps": pattern,
-        "mean_step": round(float(np.mean(steps)), 6) if steps.size else 1.0,
+        "mean_step": round(mean_step, 6),
         "max_step": max_step,
     }
+    # Jumps: steps beyond the logger's pattern (of 2 periods or more in a fixed-rate log).
+    jumps = {v: c for v, c in steps.items() if v > max_step}
+    skip_jumps = {v: c for v, c in jumps.items() if max_step == 1 and v <= MAX_SKIP}
+    gap_jumps = {v: c for v, c in jumps.items() if v not in skip_jumps}
+    n_skips, n_gaps = sum(skip_jumps.values()), sum(gap_jumps.values())
+    defects["skips"] = n_skips
+    defects["skipped_samples"] = sum((v - 1) * c for v, c in skip_jumps.items())
+    defects["gaps"] = n_gaps
     if max_step == 1:
-        jumps = steps[steps >= 2]
-        skip_jumps = jumps[jumps <= MAX_SKIP]
-        gap_jumps = jumps[jumps > MAX_SKIP]
-    else:  # a sub-sampled logger: only steps beyond its pattern lose data
-        jumps = steps[steps > max_step]
-        skip_jumps = jumps[:0]
-        gap_jumps = jumps
-    defects["skips"] = int(skip_jumps.size)
-    defects["skipped_samples"] = int(np.sum(skip_jumps - 1))
-    defects["gaps"] = int(gap_jumps.size)
-    if max_step == 1:
-        defects["gap_samples"] = int(np.sum(gap_jumps - 1))
+        defects["gap_samples"] = sum((v - 1) * c for v, c in gap_jumps.items())
     else:  # logged samples lost: at the logger's mean step
-        mean = float(np.mean(steps[steps <= max_step])) if (steps <= max_step).any() else 1.0
-        defects["gap_samples"] = int(np.sum(np.maximum(np.rint(gap_jumps / mean) - 1, 1)))
+        regular = {v: c for v, c in steps.items() if v <= max_step}
+        mean = sum(v * c for v, c in regular.items()) / sum(regular.values()) if regular else 1.0
+        defects["gap_samples"] = sum(
+            max(int(np.rint(v / mean)) - 1, 1) * c for v, c in gap_jumps.items()
+        )
     defects["samples"] = int(len(t))
-    defects["segments"] = int(jumps.size + 1)
+    defects["segments"] = n_skips + n_gaps + 1
     if max_step > 1:
         warnings.append(
             f"logged every {'-or-'.join(map(str, pattern))} controller periods of "
-            f"{T * 1e3:.4g} ms (a sub-sampled logger, mean step {np.mean(steps):.3g} periods): "
+            f"{T * 1e3:.4g} ms (a sub-sampled logger, mean step {mean_step:.3g} periods): "
             "the observer steps by each sample's own interval"
         )
     if fitted:
@@ -488,14 +502,14 @@ def condition(
             f"timestamp jitter: steps from {jit['step_min_ms']:.3g} ms to {jit['step_max_ms']:.3g}"
             f" ms around {T * 1e3:.4g} ms (std {jit['std_ms']:.3g} ms); {how}"
         )
-    if skip_jumps.size:
+    if n_skips:
         warnings.append(
-            f"{defects['skipped_samples']} skipped samples in {skip_jumps.size} places (increments"
+            f"{defects['skipped_samples']} skipped samples in {n_skips} places (increments"
             f" of 2 to {MAX_SKIP} periods); the observer restarts after each"
         )
-    if gap_jumps.size:
+    if n_gaps:
         warnings.append(
-            f"{plural(int(gap_jumps.size), 'gap')} "
+            f"{plural(n_gaps, 'gap')} "
             f"({plural(defects['gap_samples'], 'missing sample')}); the observer restarts "
             "after each"
         )
@@ -509,7 +523,7 @@ def condition(
         position=q,
         torque=u,
         sample_time=T,
-        grid=g - g[0],
+        grid=g if g[0] == 0 else g - g[0],
         max_step=max_step,
         velocity=v if want_velocity else None,
         warnings=warnings,
@@ -530,17 +544,59 @@ def on_grid(log: JointLog, sample_time: float) -> JointLog:
     from dataclasses import replace
 
     grid = log.grid * k
-    pattern, max_step = logging_pattern(np.diff(grid))
+    steps = step_counts(grid)
+    pattern, max_step = logging_pattern(steps)
     defects = dict(log.defects)
-    steps = np.diff(grid)
+    total = sum(steps.values())
     defects["logging"] = {
         "steps": pattern,
-        "mean_step": round(float(np.mean(steps)), 6) if steps.size else 1.0,
+        "mean_step": round(float(grid[-1] - grid[0]) / total, 6) if total else 1.0,
         "max_step": max_step,
     }
     return replace(
         log, grid=grid, sample_time=float(sample_time), max_step=max_step, defects=defects
     )
+
+
+def _with_breaks(g: np.ndarray, gap_after: np.ndarray) -> np.ndarray:
+    """The grid with every step at least 1 (two samples never on one grid point) and at
+    least 2 after a known break (``gap_after``: NaN rows, a sample without its command);
+    ``g`` itself when no step needs it."""
+
+    def need(s: slice) -> np.ndarray:
+        return np.where(gap_after[s], 2, 1)
+
+    def steps(s: slice) -> np.ndarray:
+        return np.diff(g[s.start : s.stop + 1])
+
+    last = len(g) - 1
+    if all(bool(np.all(steps(s) >= need(s))) for s in spans(last)):
+        return g
+    out = np.empty(len(g), dtype=np.int64)
+    out[0] = 0
+    at = 0
+    for s in spans(last):
+        c = np.cumsum(np.maximum(steps(s), need(s)))
+        c += at
+        out[s.start + 1 : s.stop + 1] = c
+        at = int(c[-1])
+    return out
+
+
+def _spread(residuals: Values, centre: float) -> tuple[float, float]:
+    """(std, max |r - centre|) of the residuals r about ``centre`` (``np.std`` of r - centre,
+    sums piece by piece)."""
+    n = total = 0.0
+    top = 0.0
+    for r in residuals():
+        r = r - centre
+        n += r.size
+        total += float(r.sum())
+        if r.size:
+            top = max(top, float(np.abs(r).max()))
+    mean = total / n if n else 0.0
+    square = sum(float(np.square(r - centre - mean).sum()) for r in residuals())
+    return (float(np.sqrt(square / n)) if n else 0.0), top
 
 
 def _repeat(n: int) -> str:

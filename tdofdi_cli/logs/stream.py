@@ -39,6 +39,7 @@ import numpy as np
 
 from tdofdi_cli.logs.csvlog import CsvReader, MixedTime
 from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, faulty_joints
+from tdofdi_cli.logs.pieces import spans
 from tdofdi_cli.logs.spill import Spill, spill_budget
 from tdofdi_cli.logs.types import JointLog, lazy_zeros
 
@@ -261,16 +262,14 @@ def plan_csv(
     rows = sum(len(x) for x in usable)
     good = np.concatenate(usable) if usable else np.zeros(0, dtype=bool)
     del usable
-    ti_all = np.concatenate(ints) if ints else None
-    tf_all = np.concatenate(floats) if floats else None
-    del ints, floats
-    t, t0, warnings, signals = reader.times(ti_all, tf_all, rows)
+    ti_all = joined(ints) if ints else None
+    tf_all = joined(floats) if floats else None
+    t, t0, warnings, signals = reader.times(ti_all, tf_all, rows)  # (tf_all: overwritten)
     del ti_all, tf_all
-    tg = t[good]
-    if tg.size > 1 and bool(np.any(np.diff(tg) < 0)):
+    if not in_order(t, good):
         raise Unstreamable("out-of-order timestamps")
-    runs.check(tg)
-    del tg
+    if runs.short:
+        runs.check(t[good])
     raw = RawSamples(
         time=t,
         t0=t0,
@@ -281,13 +280,40 @@ def plan_csv(
     )
     raw.signals = signals
     tally.finish(raw, path, joints)
+    del t, good
     try:
         plan = condition(raw, path, reader.cmap.name, joints, sample_time, False, stand_in=has_vel)
     except NeedsValues as err:
         raise Unstreamable("placed from its velocities") from err
-    del raw, t, good
+    del raw
     source: RawRows = spill if spill.complete else CsvRows(reader)
     return streamed_log(plan, rows, source, want_velocity and has_vel)
+
+
+def joined(parts: list[np.ndarray]) -> np.ndarray:
+    """The parts end to end, each part let go once copied (``parts`` is emptied): the memory
+    of one copy, not two."""
+    out = np.empty(sum(len(p) for p in parts), dtype=parts[0].dtype)
+    at = 0
+    parts.reverse()
+    while parts:
+        p = parts.pop()
+        out[at : at + len(p)] = p
+        at += len(p)
+        del p
+    return out
+
+
+def in_order(t: np.ndarray, good: np.ndarray) -> bool:
+    """Whether the times of the usable rows never go back, piece by piece."""
+    last = -np.inf
+    for s in spans(len(t)):
+        x = t[s][good[s]]
+        if x.size:
+            if x[0] < last or bool(np.any(x[1:] < x[:-1])):
+                return False
+            last = float(x[-1])
+    return True
 
 
 def stand_ins(good: np.ndarray) -> np.ndarray:
@@ -300,9 +326,10 @@ def stand_ins(good: np.ndarray) -> np.ndarray:
 def streamed_log(plan: JointLog, rows: int, source: RawRows, velocity: bool) -> StreamedLog:
     """The streamed log of ``plan`` (:func:`defects.condition` on :func:`stand_ins` of
     ``rows`` raw rows): its time base, and its values to be read from ``source``."""
-    kept = plan.position[:, 0].astype(np.int64)
     mask = np.ones(rows, dtype=bool)
-    mask[kept] = False
+    kept = plan.position[:, 0]
+    for s in spans(len(kept)):
+        mask[kept[s].astype(np.int64)] = False
     dropped = np.flatnonzero(mask)
     del mask, kept
     N, n = plan.samples, len(plan.joints)

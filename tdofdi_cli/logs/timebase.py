@@ -30,11 +30,13 @@ is never taken for the controller's.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.pieces import Values, count, diffs, median, percentile, spans
 
 # Accepted grid fit: 99 % of |t - φ - k T| below this many periods, all below half a period.
 FIT_QUANTILE_LIMIT = 0.35
@@ -48,36 +50,61 @@ _SEARCH = 0.02  # relative range of the first period search around the guess
 
 @dataclass(frozen=True)
 class GridFit:
-    """A least-squares fit t ≈ phase + grid * sample_time; ``residual`` = t - that."""
+    """A least-squares fit t ≈ phase + grid * sample_time of the times ``t_rel``; its
+    residuals t - that are made piece by piece (:meth:`residual`)."""
 
     sample_time: float
     phase: float
     grid: np.ndarray
-    residual: np.ndarray
+    t_rel: np.ndarray
+
+    def residual(self, s: slice) -> np.ndarray:
+        r = self.t_rel[s] - self.phase
+        r -= self.grid[s] * self.sample_time
+        return r
+
+    def residuals(self, absolute: bool = False) -> Values:
+        """The source of the residuals (of their magnitudes when ``absolute``)."""
+
+        def source() -> Iterator[np.ndarray]:
+            for s in spans(len(self.grid)):
+                r = self.residual(s)
+                yield np.abs(r, out=r) if absolute else r
+
+        return source
 
     @property
     def fits(self) -> bool:
-        return _accept(self.grid, self.residual, self.sample_time)
+        """No two samples on one grid point, every stamp within half a period of its own, and
+        99 % of them within ``FIT_QUANTILE_LIMIT`` periods."""
+        T = self.sample_time
+        if not _plausible(self.grid, self.t_rel, self.phase, T, self.grid.size):
+            return False
+        return percentile(self.residuals(absolute=True), 99.0) < FIT_QUANTILE_LIMIT * T
 
 
 def median_step(t_rel: np.ndarray) -> float:
     """Median of the positive timestamp increments, s."""
-    steps = np.diff(t_rel)
-    steps = steps[steps > 0]
-    if steps.size == 0:
+    steps = diffs(t_rel, positive=True)
+    n = count(steps)
+    if n == 0:
         raise BadLog("cannot estimate the sample time: the timestamps never increase")
-    return float(np.median(steps))
+    return median(steps, n)
 
 
-def _plausible(k: np.ndarray, r: np.ndarray, T: float) -> bool:
-    """No two samples on one grid point, every stamp within half a period of its own."""
-    return bool(k.size >= 2 and np.all(np.diff(k) >= 1) and np.abs(r).max() < _FIT_MAX * T)
-
-
-def _accept(k: np.ndarray, r: np.ndarray, T: float) -> bool:
-    if not _plausible(k, r, T):
+def _plausible(k: np.ndarray, t: np.ndarray, phase: float, T: float, span: int) -> bool:
+    """On the first ``span`` samples: no two on one grid point (``k``), every stamp within
+    half a period of its own (t - phase - k T)."""
+    if span < 2:
         return False
-    return bool(np.percentile(np.abs(r), 99.0) < FIT_QUANTILE_LIMIT * T)
+    for s in spans(span):
+        a = max(s.start - 1, 0)
+        if not bool(np.all(np.diff(k[a : s.stop]) >= 1)):
+            return False
+        r = t[s] - phase - k[s] * T
+        if not bool(np.abs(r).max() < _FIT_MAX * T):
+            return False
+    return True
 
 
 def _circular_phase(t: np.ndarray, T: float) -> float:
@@ -86,9 +113,36 @@ def _circular_phase(t: np.ndarray, T: float) -> float:
     return float(np.angle(z) / (2 * np.pi) * T) if abs(z) > 0 else 0.0
 
 
+def _indexes(t: np.ndarray, phase: float, T: float, span: int) -> np.ndarray:
+    """round((t - phase) / T) of the first ``span`` times (float), piece by piece."""
+    k = np.empty(span)
+    for s in spans(span):
+        x = t[s] - phase
+        x /= T
+        np.rint(x, out=k[s])
+    return k
+
+
+def _least_squares(t: np.ndarray, k: np.ndarray, span: int) -> tuple[float, float] | None:
+    """(T, phase) of the least-squares line t ≈ phase + k T over the first ``span`` samples,
+    sums taken piece by piece; None when the indexes are all one."""
+    k_mean = sum(float(k[s].sum()) for s in spans(span)) / span
+    t_mean = sum(float(t[s].sum()) for s in spans(span)) / span
+    kk = kt = 0.0
+    for s in spans(span):
+        kc = k[s] - k_mean
+        kk += float(kc @ kc)
+        kt += float(kc @ (t[s] - t_mean))
+    if kk <= 0:
+        return None
+    T = kt / kk
+    return T, t_mean - T * k_mean
+
+
 def fit_phase_grid(t_rel: np.ndarray, T0: float, fixed: bool = False) -> GridFit | None:
     """Grid fit of sorted times ``t_rel`` from a first guess ``T0`` (kept when ``fixed``);
-    None when the stamps do not fit a grid near ``T0`` (found on a prefix, cheaply)."""
+    None when the stamps do not fit a grid near ``T0`` (found on a prefix, cheaply). Every
+    step piece by piece: a long log's fit holds its grid and a piece's temporaries."""
     n = t_rel.size
     T = float(T0)
     span = min(n, _FIRST_SPAN)
@@ -102,49 +156,51 @@ def fit_phase_grid(t_rel: np.ndarray, T0: float, fixed: bool = False) -> GridFit
         T = float(trial[int(np.argmax(power))])
     phase = _circular_phase(t_rel[:span], T)
     while True:
-        seg = t_rel[:span]
-        k = np.rint((seg - phase) / T)
+        k = _indexes(t_rel, phase, T, span)
         if fixed:
-            phase = float(np.mean(seg - k * T))
+            phase = sum(float((t_rel[s] - k[s] * T).sum()) for s in spans(span)) / span
         else:
-            kc = k - k.mean()
-            denom = float(kc @ kc)
-            if denom <= 0:
+            fit = _least_squares(t_rel, k, span)
+            if fit is None:
                 return None
-            T = float(kc @ (seg - seg.mean()) / denom)
-            phase = float(seg.mean() - T * k.mean())
+            T, phase = fit
         if span == n:
             break
-        if not _plausible(k, seg - phase - k * T, T):
+        if not _plausible(k, t_rel, phase, T, span):
             return None
         # T from s samples is good to about σ √12 / s^1.5: doubling the span keeps the
         # extrapolated grid within a few hundredths of a period; past 4096 samples faster.
         span = min(n, span * (2 if span < 4096 else 16))
-    # in place, the same numbers: a long log's fit holds few log-sized arrays at once
-    k = t_rel - phase
-    k /= T
-    np.rint(k, out=k)
-    shift = k[0]
-    k -= shift
-    grid = k.astype(np.int64)
+        del k
     del k
+    grid = np.empty(n, dtype=np.int64)
+    shift = 0.0
+    for s in spans(n):
+        x = t_rel[s] - phase
+        x /= T
+        np.rint(x, out=x)
+        if s.start == 0:
+            shift = float(x[0])
+        x -= shift
+        grid[s] = x
     phase += shift * T
-    residual = t_rel - phase
-    residual -= grid * T
-    return GridFit(T, phase, grid, residual)
+    return GridFit(T, phase, grid, t_rel)
 
 
 def stamp_resolution(t_rel: np.ndarray, probe: int = 20000) -> float:
     """The coarsest power of ten (1 s .. 1 ns) of which every stamp (relative to the first)
     is a whole multiple: the resolution the times were written with; 0 when finer than 1 ns.
-    Read off the first ``probe`` stamps and checked on all."""
+    Read off the first ``probe`` stamps and checked on all, piece by piece."""
+
+    def whole(x: np.ndarray, r: float) -> bool:
+        x = x / r
+        return bool(np.all(np.abs(x - np.rint(x)) < 1e-6))
+
     head = t_rel[:probe]
     for d in range(0, 10):
         r = 10.0**-d
-        x = head / r
-        if np.all(np.abs(x - np.rint(x)) < 1e-6):
-            full = t_rel / r
-            if np.all(np.abs(full - np.rint(full)) < 1e-6):
+        if whole(head, r):
+            if all(whole(t_rel[s], r) for s in spans(len(t_rel))):
                 return r
     return 0.0
 
@@ -152,11 +208,11 @@ def stamp_resolution(t_rel: np.ndarray, probe: int = 20000) -> float:
 def grid_period(t_rel: np.ndarray) -> GridFit | None:
     """The controller grid of sorted times: the largest period on which the stamps fit
     (see the module docstring), or None (stamps that lag in bursts, a free-running clock)."""
-    steps = np.diff(t_rel)
-    steps = steps[steps > 0]
-    if steps.size == 0:
+    steps = diffs(t_rel, positive=True)
+    n = count(steps)
+    if n == 0:
         raise BadLog("cannot estimate the sample time: the timestamps never increase")
-    bases = np.percentile(steps, [50.0, 25.0, 75.0])
+    bases = [percentile(steps, q, n) for q in (50.0, 25.0, 75.0)]
     cands = sorted({float(b / d) for b in bases for d in range(1, MAX_DIVISOR + 1)}, reverse=True)
     # Only a period coarser than the stamps' own resolution says anything about a grid; a
     # clean log whose stamps are printed at its period fits at the median step (d = 1).

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from tdofdi_cli.logs.pieces import count, diffs, median, spans
 
 
 @dataclass
@@ -70,9 +73,14 @@ class JointLog:
         quantisation floor) use it."""
         if not self.variable_step or self.samples < 2:
             return self.sample_time
-        d = np.diff(self.grid)
-        d = d[(d >= 1) & (d <= self.max_step)]
-        return float(np.median(d)) * self.sample_time if d.size else self.sample_time
+        steps = diffs(self.grid)
+
+        def regular() -> Iterator[np.ndarray]:
+            for d in steps():
+                yield d[(d >= 1) & (d <= self.max_step)]
+
+        n = count(regular)
+        return median(regular, n) * self.sample_time if n else self.sample_time
 
     def first_change(self, j: int, k: int, stop: int) -> int | None:
         """The first sample in [k, stop] whose reading of joint j differs from sample k's
@@ -85,9 +93,11 @@ class JointLog:
         """[start, stop) index ranges the observer runs through without a restart."""
         if self.samples == 0:
             return []
-        d = np.diff(self.grid)
-        breaks = np.flatnonzero((d < 1) | (d > self.max_step)) + 1
-        edges = np.concatenate([[0], breaks, [self.samples]])
+        breaks = []
+        for s in spans(self.samples - 1):
+            d = np.diff(self.grid[s.start : s.stop + 1])
+            breaks.append(np.flatnonzero((d < 1) | (d > self.max_step)) + 1 + s.start)
+        edges = np.concatenate([[0], *breaks, [self.samples]])
         return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 

@@ -190,7 +190,7 @@ class SimResult:
 
     def to_joint_log(self, path: str = "<simulated>") -> JointLog:
         """The run as the observer sees a log: measured positions and commanded torques."""
-        from tdofdi_cli.logs.defects import logging_pattern
+        from tdofdi_cli.logs.defects import logging_pattern, step_counts
         from tdofdi_cli.logs.types import JointLog
 
         grid = np.arange(self.samples) if self.grid is None else self.grid
@@ -204,7 +204,7 @@ class SimResult:
             torque=self.torque_command.copy(),
             sample_time=self.sample_time,
             grid=grid,
-            max_step=logging_pattern(np.diff(grid))[1],
+            max_step=logging_pattern(step_counts(grid))[1],
             velocity=None if self.velocity is None else self.velocity.copy(),
         )
 
