@@ -18,8 +18,9 @@ Sections (``--only a,b``; all by default):
   healthy and ``pandas.read_csv``: what the events cost.
 - ``rss``: peak RSS of ``tdofdi detect`` and of ``tdofdi residuals`` on 6-joint CSV logs of
   1x, 4x and 16x ``--rss-samples`` samples (target: within 30 % of each other, under 600 MB),
-  each beside pandas.read_csv of the same file; the same for detect on the 4x log with a
-  recurring fault (about 240 events: the event windows). The files of 64 MB and more stream
+  each beside pandas.read_csv of the same file; the same for detect on the 4x and 16x logs
+  with a recurring fault (a pulse every 5 s: about 240 and 960 events, whose windows are let
+  go to the page cache as they are analysed). The files of 64 MB and more stream
   (issue 15, item 2: ``tdofdi_cli.blocks``, ``logs/stream.py``).
 - ``mcap-rss``: peak RSS of ``tdofdi detect`` on 6-joint ROS 2 MCAP logs of 1x, 4x and 16x
   ``--rss-samples`` samples (tdofdi's writer: JointState + Float64MultiArray, zstd chunks),
@@ -285,7 +286,7 @@ def main() -> None:
         if "rss" in only:
             base = args.rss_samples
             print(f"rss: peak RSS of tdofdi detect on 6-joint CSV logs, 1x/4x/16x {base} samples")
-            peaks, res_peaks = [], []
+            peaks, res_peaks, event_peaks = [], [], []
             for x in (1, 4, 16):
                 path = write(synthetic_log(model, base * x), d / f"rss{x}.csv")
                 t_ours, rss = peak_rss([*detect, str(path)], env=ENV)
@@ -305,18 +306,23 @@ def main() -> None:
                     f"peak {rss_res:6.0f} MiB;  pandas.read_csv {t_base:6.2f} s, peak "
                     f"{rss_base:6.0f} MiB"
                 )
-                if x == 4:
+                if x >= 4:  # a fault every 5 s: 4x the events in a 4x longer log
                     faulty = write(
                         with_torque_pulses(synthetic_log(model, base * x), every=5.0),
                         d / "rss-events.csv",
                     )
                     t_ev, rss_ev = peak_rss([*detect, str(faulty)], env=ENV)
+                    event_peaks.append(rss_ev)
                     print(
                         f"      with a recurring fault: detect {t_ev:6.2f} s, peak "
                         f"{rss_ev:6.0f} MiB"
                     )
                     faulty.unlink()
                 path.unlink()
+            print(
+                f"  detect, a fault every 5 s: peak 16x / 4x {event_peaks[1] / event_peaks[0]:.2f}"
+                " (target <= 1.3)"
+            )
             for what, p in (("detect", peaks), ("residuals", res_peaks)):
                 print(
                     f"  {what}: peak 4x / 1x {p[1] / p[0]:.2f}, 16x / 4x {p[2] / p[1]:.2f} "

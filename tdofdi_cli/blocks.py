@@ -17,21 +17,23 @@ blocks of rows [s, e), s a multiple of the block size:
   on the same numbers). The rows each event's window needs (its rows plus
   :func:`event_margins` before and after: every row the isolation, the onset placement and
   the mode read) are written, as the blocks go by, into arrays of the log's shape
-  (:func:`lazy_zeros`: pages never written take no memory) by :class:`WindowCapture`, which
-  holds the last rows of the block before; :func:`tdofdi_cli.detect.report_events` runs on those.
-  Nothing is computed, nor a streamed log read, a second time for an event, and an event of
-  any length, up to the log's end, keeps its alarms and its window.
+  (:func:`.spill.paged_zeros`: a sparse temporary file's pages, taking nothing where never
+  written) by :class:`WindowCapture`, which holds the last rows of the block before;
+  :func:`tdofdi_cli.detect.report_events` runs on those. After every block, every event and
+  every fault's mode the pages read or written go back to the page cache
+  (:func:`.spill.release`), so a fault that recurs all through a long log does not pile its
+  windows up in memory. Nothing is computed, nor a streamed log read, a second time for an
+  event, and an event of any length, up to the log's end, keeps its alarms and its window.
 - **Residual export** (:func:`residual_pieces`): the same blocks, written one after the
   other (``tdofdi residuals``, ``detect --residuals-out``).
 
 What is held for the whole log: the time and grid index of every sample (16 bytes), the
-rows that cross, the last rows of a block and the event windows (about 0.4 MB an event at
-1 kHz with 6 joints), when the log streams (a long CSV file, :mod:`tdofdi_cli.logs.stream`);
-otherwise the log itself (:class:`JointLog`: positions, torques, grid and time, 16 n + 16
-bytes a sample) too. The
-momentum observer (a recursive filter), ``--implementation reference`` (eq. 19 sample by
-sample) and ``--plot`` (a figure of the whole log) take the whole-log path; the report is
-the same either way.
+rows that cross and the last rows of a block (the event windows are on disk, about 1 MB an
+event at 1 kHz with 6 joints, and in memory one at a time), when the log streams (a long
+CSV file, :mod:`tdofdi_cli.logs.stream`); otherwise the log itself (:class:`JointLog`:
+positions, torques, grid and time, 16 n + 16 bytes a sample) too. The momentum observer (a
+recursive filter), ``--implementation reference`` (eq. 19 sample by sample) and ``--plot``
+(a figure of the whole log) take the whole-log path; the report is the same either way.
 """
 
 from __future__ import annotations
@@ -53,8 +55,9 @@ from tdofdi_cli.channels import (
     statistics,
 )
 from tdofdi_cli.envelope import Envelope
+from tdofdi_cli.logs.spill import paged_zeros, release
 from tdofdi_cli.logs.stream import StreamedLog
-from tdofdi_cli.logs.types import JointLog, lazy_zeros, segment_start
+from tdofdi_cli.logs.types import JointLog, segment_start
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
 
@@ -209,12 +212,17 @@ def detect_blocks(
     quiet = quiet_seconds(path.log_step)
     capture = WindowCapture(
         log,
-        lazy_zeros((N, width)),
-        lazy_zeros((N, n)),
-        lazy_zeros((N, width), dtype=bool),
+        paged_zeros((N, width)),
+        paged_zeros((N, n)),
+        paged_zeros((N, width), dtype=bool),
         event_margins(path.config, log.sample_time, path.log_step),
         quiet,
     )
+    held = (capture.values, capture.pred, capture.over, log.position, log.torque, log.velocity)
+
+    def let_go() -> None:  # the written windows to the page cache (logs.spill.release)
+        release(*held)
+
     for blk in path.blocks():
         over, top = crossings(blk.stats, th.lower, th.upper)
         np.maximum(peak, top, out=peak)
@@ -222,6 +230,7 @@ def detect_blocks(
         if rows.size:
             hits.append(rows)
         capture.block(blk, over, rows)
+        let_go()
         if on_block is not None:
             on_block(blk)
         del over, blk
@@ -253,6 +262,7 @@ def detect_blocks(
         peak,
         events,
         envelope=envelope,
+        between=let_go,
     )
     return report, res, values
 

@@ -53,6 +53,7 @@ warning per joint (:mod:`tdofdi_cli.envelope`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -272,11 +273,13 @@ def report_events(
     peak: np.ndarray,
     events: list[tuple[int, int]],
     envelope: list[str] | None = None,
+    between: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
     """The report from the crossings: ``stats`` the monitored statistics (N, groups n),
     ``over`` where they cross, ``peak`` the peak of |ν| per column, ``events`` the [first,
     last] rows of each event (:func:`channels.find_events`); ``envelope``: the envelope
-    warnings when computed already.
+    warnings when computed already; ``between``: called after each event and each fault's
+    mode (the block path lets the pages it read go, :func:`tdofdi_cli.logs.spill.release`).
 
     Every read of the arrays is within an event's own window (its rows, the signature and
     mode windows around its onset: :func:`tdofdi_cli.blocks.event_margins`), so the block-wise path
@@ -327,7 +330,7 @@ def report_events(
                 nu0 = abs_normalised(stats[first : first + 1], th.lower, th.upper)[0, prompt:]
                 j = int(np.argmax(nu0)) % n
                 onset = change_point(e[:, j], first, m_onset)
-                while onset > 0 and not res.valid[onset - 1]:
+                while onset > 0 and not np.isfinite(res.values[onset - 1]).all():
                     onset += 1  # never before the run's first residual
             reach = min(last, first + 2 * m_onset)
             sig = isolate(log, res, th, model, config, onset, stats, crossed, reach)
@@ -412,6 +415,8 @@ def report_events(
                     "caused_by": res.joints[sig.joint],
                 }
             )
+        if between is not None:
+            between()
     faults.sort(key=lambda f: f["onset_offset"])
     alarms.sort(key=lambda f: f["onset_offset"])
     faulty = {f["joint"] for f in faults}
@@ -439,7 +444,7 @@ def report_events(
     }
     from tdofdi_cli.events import annotate
 
-    return annotate(report, log, res, model, config.inertia)
+    return annotate(report, log, res, model, config.inertia, between)
 
 
 def envelope_warnings(

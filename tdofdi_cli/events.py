@@ -23,6 +23,7 @@ joint. :func:`annotate` then, on the report:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from datetime import datetime, timezone
 from typing import TYPE_CHECKING, Any
 
@@ -72,9 +73,11 @@ def annotate(
     res: Residuals,
     model: NominalModel,
     inertia: str,
+    between: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
     """``report`` (as :func:`tdofdi_cli.detect.detect` makes it) with modes, ends,
-    consequences and wall-clock times (see the module docstring); changed in place."""
+    consequences and wall-clock times (see the module docstring); changed in place.
+    ``between``: called after each fault's mode (:func:`tdofdi_cli.detect.report_events`)."""
     from tdofdi_cli.modes import classify
 
     joints = list(res.joints)
@@ -91,6 +94,8 @@ def annotate(
         for key in FIGURES:
             if isinstance(f.get(key), float):
                 f[key] = significant(f[key])
+        if between is not None:
+            between()
     for a in alarms:
         a["cause_type"] = a["type"]
         a["type"] = "consequence"

@@ -206,12 +206,11 @@ def _rebuilt_error(
     """δq_j(k), k = k0 - 1 .. hi - 1 (defined samples only), rebuilt from e: T² ΣΣ (e - e_0) /
     M̂_jj, e_0 the median of e over PRE_SECONDS before the onset, rad."""
     T = res.sample_time
-    ok = np.isfinite(e[:, j])
     pre = np.arange(max(first, k0 - int(round(PRE_SECONDS / T))), max(first, k0 - 1))
-    pre = pre[ok[pre]]
+    pre = pre[np.isfinite(e[pre, j])]  # (the rows read only: the event's window)
     base = float(np.median(e[pre, j])) if pre.size else 0.0
     post = np.arange(max(first, k0 - 1), max(hi, k0))
-    post = post[ok[post]]
+    post = post[np.isfinite(e[post, j])]
     Mjj = model.inertia(log.position[k0])[j, j]
     return np.cumsum(np.cumsum((e[post, j] - base) * T**2 / Mjj))
 

@@ -39,3 +39,48 @@ def test_over_its_budget_a_spill_gives_up_for_good():
     s.add(np.zeros((1, 2)), np.zeros((1, 2)), None)
     assert not s.complete
     assert not Spill(budget=0).complete  # nothing added: no spill
+
+
+def test_paged_zeros_keep_their_values_when_their_pages_are_let_go() -> None:
+    """A paged array (a streamed log's readings, the event windows) is zeros where never
+    written; release lets the process's pages go and a read brings back what was written."""
+    from tdofdi_cli.logs.spill import paged_zeros, release
+
+    a = paged_zeros((200_000, 6))
+    flags = paged_zeros((200_000, 6), dtype=bool)
+    a[1000:3000] = np.arange(12_000.0).reshape(2000, 6)
+    flags[5] = True
+    release(a, flags, None, np.zeros(3))  # plain arrays and None: nothing to do
+    assert np.array_equal(a[1000:3000], np.arange(12_000.0).reshape(2000, 6))
+    assert a[:1000].sum() == 0 and a[3000:].sum() == 0
+    assert flags[5].all() and flags.sum() == 6
+
+
+def test_released_pages_leave_the_process() -> None:
+    """The written pages of a paged array are no longer resident once released (Linux:
+    /proc/self/status), and its values stay."""
+    import pathlib
+
+    from tdofdi_cli.logs.spill import paged_zeros, release
+
+    status = pathlib.Path("/proc/self/status")
+    if not status.exists():
+        pytest.skip("no /proc/self/status")
+
+    def resident_file_kib() -> int:
+        for line in status.read_text().splitlines():
+            if line.startswith("RssFile:"):
+                return int(line.split()[1])
+        pytest.skip("no RssFile in /proc/self/status")
+
+    if spill_module.spill_budget() < 2**27:
+        pytest.skip("the temporary folder has no room for a file-backed array")
+    a = paged_zeros((1_000_000, 8))  # 64 MB, sparse
+    before = resident_file_kib()
+    a[::4] = 1.0  # every page written
+    written = resident_file_kib()
+    release(a)
+    after = resident_file_kib()
+    assert written - before > 50_000  # KiB: the pages were the process's
+    assert after - before < 8_000
+    assert a[::4].all() and not a[1::4].any()

@@ -11,16 +11,24 @@ the log.
 A spill takes at most half the temporary folder's free space (:func:`spill_budget`); a log
 that needs more, or a disk that fails, is parsed again by the second pass instead (slower,
 the same values).
+
+Arrays of a long log's shape that hold some rows only (a streamed log's readings, the event
+windows of :mod:`tdofdi_cli.blocks`) are mapped from a sparse temporary file the same way
+(:func:`paged_zeros`); :func:`release` hands the pages a pass has read or written back to
+the page cache.
 """
 
 from __future__ import annotations
 
+import mmap
 import shutil
 import tempfile
 from collections.abc import Iterator
 from typing import IO
 
 import numpy as np
+
+from tdofdi_cli.logs.types import lazy_zeros
 
 Chunk = tuple[int, np.ndarray, np.ndarray, np.ndarray | None]
 
@@ -34,6 +42,44 @@ def spill_budget() -> int:
         return shutil.disk_usage(tempfile.gettempdir()).free // 2
     except OSError:
         return 0
+
+
+def paged_zeros(shape: tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:
+    """Zeros of ``shape`` mapped from a sparse anonymous temporary file: rows of a long log
+    written here (a streamed log's readings, the event windows of :mod:`tdofdi_cli.blocks`)
+    take disk only where written, and their pages are the page cache's once
+    :func:`release` lets the process's copies go. :func:`lazy_zeros` when the array would
+    take more than :func:`spill_budget` (written pages on a disk that fills would end the
+    process) or the temporary folder fails."""
+    dt = np.dtype(dtype)
+    count = int(np.prod(shape))
+    size = max(count * dt.itemsize, 1)
+    if size <= spill_budget():
+        try:
+            with tempfile.TemporaryFile() as f:
+                f.truncate(size)
+                buf = mmap.mmap(f.fileno(), size)
+            return np.frombuffer(buf, dtype=dt, count=count).reshape(shape)
+        except (OSError, ValueError):
+            pass
+    return lazy_zeros(shape, dt)
+
+
+def release(*arrays: np.ndarray | None) -> None:
+    """Let the process's copies of the pages of memory-mapped arrays (:func:`paged_zeros`,
+    :func:`lazy_zeros`) go: the values stay in the mapping (a file's in the page cache),
+    and a later read brings them back. Nothing for other arrays."""
+    for a in arrays:
+        x: object = a
+        while isinstance(x, np.ndarray):
+            x = x.base
+        if isinstance(x, memoryview):
+            x = x.obj
+        if isinstance(x, mmap.mmap):
+            try:
+                x.madvise(mmap.MADV_DONTNEED)
+            except (OSError, ValueError):
+                pass
 
 
 class Spill:

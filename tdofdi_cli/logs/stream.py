@@ -40,8 +40,8 @@ import numpy as np
 from tdofdi_cli.logs.csvlog import CsvReader, MixedTime
 from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, faulty_joints
 from tdofdi_cli.logs.pieces import spans
-from tdofdi_cli.logs.spill import Spill, spill_budget
-from tdofdi_cli.logs.types import JointLog, lazy_zeros
+from tdofdi_cli.logs.spill import Spill, paged_zeros, spill_budget
+from tdofdi_cli.logs.types import JointLog
 
 
 class Unstreamable(Exception):
@@ -78,7 +78,7 @@ class CsvRows:
 class StreamedLog(JointLog):
     """A JointLog whose ``position``, ``torque`` (and ``velocity``) are arrays of the log's
     shape that hold only the rows read into them (:meth:`fill`; zeros elsewhere, in pages
-    that take no memory until written: :func:`lazy_zeros`); :meth:`rows` reads any rows
+    that take no memory until written: :func:`.spill.paged_zeros`); :meth:`rows` reads any rows
     from the file (``source``)."""
 
     source: RawRows | None = None
@@ -339,12 +339,12 @@ def streamed_log(plan: JointLog, rows: int, source: RawRows, velocity: bool) -> 
         joints=plan.joints,
         time=plan.time,
         start_time=plan.start_time,
-        position=lazy_zeros((N, n)),
-        torque=lazy_zeros((N, n)),
+        position=paged_zeros((N, n)),
+        torque=paged_zeros((N, n)),
         sample_time=plan.sample_time,
         grid=plan.grid,
         max_step=plan.max_step,
-        velocity=lazy_zeros((N, n)) if velocity else None,
+        velocity=paged_zeros((N, n)) if velocity else None,
         warnings=plan.warnings,
         defects=plan.defects,
         signals=plan.signals,
