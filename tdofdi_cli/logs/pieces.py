@@ -90,7 +90,9 @@ def ranks(source: Values, ks: list[int], n: int | None = None) -> list[float]:
     if not (0 <= lo_k and hi_k < n):
         raise IndexError(f"ranks {ks} of {n} values")
     stride = max(1, n // _SAMPLE)
-    sample = np.sort(np.concatenate([v[::stride] for v in source()]))
+    sample = np.sort(
+        np.concatenate([v[::stride].copy() for v in source()])
+    )  # (no views: they hold their pieces)
     size = len(sample)
     spread = 4.0 * np.sqrt(size * 0.25) + 2 + (hi_k - lo_k) * size / n
     a = int(np.floor(lo_k / n * size - spread))

@@ -53,6 +53,7 @@ from numpy.typing import DTypeLike
 from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs.defects import RawSamples
 from tdofdi_cli.logs.messages import KINDS, Batch, Decoder, normalise_type
+from tdofdi_cli.logs.pieces import count, diffs, median, spans
 from tdofdi_cli.wallclock import plural
 
 _BLOCK = 65536
@@ -692,20 +693,18 @@ def _clean_stamps(t_ns: np.ndarray) -> bool:
     if len(t_ns) < 3:
         return False
     rel = _seconds(t_ns, int(t_ns.min()))
-    steps = np.diff(rel)
-    steps = steps[steps > 0]
-    if not steps.size:
+    steps = diffs(rel, positive=True)
+    n = count(steps)
+    if not n:
         return False
-    T = float(np.median(steps, overwrite_input=True))
-    del steps
-    return clean_clock(rel, T)
+    return clean_clock(rel, median(steps, n))
 
 
 def _seconds(t_ns: np.ndarray, t0: int) -> np.ndarray:
-    """``(t_ns - t0) * 1e-9`` as floats (one temporary at a time: a long log's times)."""
-    rel = t_ns - t0
-    out = rel.astype(float)
-    del rel
+    """``(t_ns - t0) * 1e-9`` as floats (piece by piece: a long log's times)."""
+    out = np.empty(len(t_ns))
+    for s in spans(len(t_ns)):
+        out[s] = t_ns[s] - t0
     out *= 1e-9
     return out
 
@@ -770,20 +769,18 @@ def _on_header_clock(
     times, is moved onto the stamp clock in place."""
     tc = tc_log
     tc -= offset
-    steps = np.diff(tp_ns)
-    steps = steps[steps > 0]
-    T = float(np.median(steps, overwrite_input=True)) if steps.size else 1.0
-    del steps
-    w = np.empty(len(tc), dtype=complex)  # each command's phase in the period: exp(2πi d / T)
+    steps = diffs(tp_ns, positive=True)
+    n = count(steps)
+    T = median(steps, n) if n else 1.0
+    z = 0j  # the mean of each command's phase in the period, exp(2πi d / T)
     for a in range(0, len(tc), _CHUNK):
         c = tc[a : a + _CHUNK]
         j = np.clip(np.searchsorted(tp_ns, c), 1, len(tp_ns) - 1)
         before, after = tp_ns[j - 1], tp_ns[j]
         near = np.where(c - before <= after - c, before, after)
         d = (c - near).astype(float)
-        w[a : a + _CHUNK] = np.exp(2j * np.pi * d / T)
-    z = w.mean()
-    del w
+        z += complex(np.exp(2j * np.pi * d / T).sum())
+    z /= max(len(tc), 1)
     lag = float(np.angle(z) / (2 * np.pi) * T)  # typical command time after its sample
     start = tp_ns + int(round(lag - T / 2))
     return (
