@@ -83,7 +83,7 @@ def test_time_base_of_a_long_log_holds_little_more_than_its_grid() -> None:
     raw = RawSamples(
         time=t,
         t0=0.0,
-        position=stand_ins(np.ones(n, dtype=bool)),
+        position=stand_ins(np.ones(n, dtype=bool), t),
         torque=np.broadcast_to(np.zeros(1), (n, 1)),
     )
     tracemalloc.start()

@@ -147,9 +147,14 @@ def _repeat_mask(
         same[s.start + 1 : s.stop + 1] = eq.sum(axis=1) >= need
     if not same.any():
         return same
-    # Runs of identical rows: start/stop indices of True stretches.
-    d = np.diff(np.concatenate([[0], same.astype(np.int8), [0]]))
-    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    # Runs of identical rows: start/stop indices of True stretches (from where ``same``
+    # changes: no log-sized integer temporaries).
+    change = np.flatnonzero(same[1:] != same[:-1]) + 1
+    starts, stops = change[same[change]], change[~same[change]]
+    if same[0]:
+        starts = np.r_[0, starts]
+    if same[-1]:
+        stops = np.r_[stops, n]
     out = np.zeros(n, dtype=bool)
     for a, b in zip(starts, stops):
         if b - a > MAX_REPEAT_RUN:
@@ -336,17 +341,23 @@ def condition(
     sample_time: float | None = None,
     want_velocity: bool = False,
     stand_in: bool = False,
+    consume: bool = False,
 ) -> JointLog:
     """Handle the defects of ``raw`` (see the module docstring) and build the JointLog.
 
     ``stand_in``: ``raw`` holds stand-ins for the values of a log that has velocities
-    (:mod:`.stream`); NeedsValues where they would place the samples."""
+    (:mod:`.stream`); NeedsValues where they would place the samples. ``consume``: ``raw``
+    gives its arrays up (left empty), so that its times are let go before the grid's times
+    are made (a streamed log's time base: one log-sized array less at its peak)."""
     warnings = list(raw.warnings)
     defects: dict[str, Any] = dict(raw.defects)
     t = np.asarray(raw.time, dtype=float)
     q = np.asarray(raw.position, dtype=float)
     u = np.asarray(raw.torque, dtype=float)
     v = None if raw.velocity is None else np.asarray(raw.velocity, dtype=float)
+    if consume:
+        raw.time = raw.position = raw.torque = np.zeros(0)
+        raw.velocity = None
     rows = len(t)
     defects["rows"] = rows
     gap_after = np.zeros(rows, dtype=bool)
@@ -514,12 +525,14 @@ def condition(
             "after each"
         )
     signals = dict(raw.signals)
+    start_time = float(raw.t0 + t[0])
+    del t, residuals, dt  # (the stamps' last holders: the times on the grid replace them)
     return JointLog(
         path=path,
         format=fmt,
         joints=tuple(joints),
         time=g * T,
-        start_time=float(raw.t0 + t[0]),
+        start_time=start_time,
         position=q,
         torque=u,
         sample_time=T,

@@ -273,7 +273,7 @@ def plan_csv(
     raw = RawSamples(
         time=t,
         t0=t0,
-        position=stand_ins(good),
+        position=stand_ins(good, t),
         torque=np.broadcast_to(np.zeros(1), (rows, 1)),
         velocity=None,
         warnings=warnings,
@@ -282,7 +282,9 @@ def plan_csv(
     tally.finish(raw, path, joints)
     del t, good
     try:
-        plan = condition(raw, path, reader.cmap.name, joints, sample_time, False, stand_in=has_vel)
+        plan = condition(
+            raw, path, reader.cmap.name, joints, sample_time, False, stand_in=has_vel, consume=True
+        )
     except NeedsValues as err:
         raise Unstreamable("placed from its velocities") from err
     del raw
@@ -316,8 +318,16 @@ def in_order(t: np.ndarray, good: np.ndarray) -> bool:
     return True
 
 
-def stand_ins(good: np.ndarray) -> np.ndarray:
-    """(rows, 1): each raw row's number as its only "position", NaN where it is not usable."""
+def stand_ins(good: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(rows, 1): each raw row's number as its only "position", NaN where it is not usable,
+    so that the rows :func:`defects.condition` keeps are known. A column of zeros that takes
+    no memory when it keeps them all: every row usable and no stamp that repeats the one
+    before (the rows it drops otherwise; its repeated positions are short runs, which
+    :class:`RepeatRuns` leaves to the whole-log path)."""
+    if bool(good.all()) and all(
+        not bool(np.any(t[s.start + 1 : s.stop + 1] == t[s])) for s in spans(len(t) - 1)
+    ):
+        return np.broadcast_to(np.zeros(1), (len(good), 1))
     stand_in = np.arange(len(good), dtype=float)
     stand_in[~good] = np.nan
     return stand_in[:, None]
@@ -326,12 +336,18 @@ def stand_ins(good: np.ndarray) -> np.ndarray:
 def streamed_log(plan: JointLog, rows: int, source: RawRows, velocity: bool) -> StreamedLog:
     """The streamed log of ``plan`` (:func:`defects.condition` on :func:`stand_ins` of
     ``rows`` raw rows): its time base, and its values to be read from ``source``."""
-    mask = np.ones(rows, dtype=bool)
     kept = plan.position[:, 0]
-    for s in spans(len(kept)):
-        mask[kept[s].astype(np.int64)] = False
-    dropped = np.flatnonzero(mask)
-    del mask, kept
+    if plan.samples == rows:  # every row kept (the stand-ins may be zeros then)
+        dropped = np.zeros(0, dtype=np.int64)
+    elif kept.strides[0] == 0:
+        raise Unstreamable("rows dropped where none was expected")
+    else:
+        mask = np.ones(rows, dtype=bool)
+        for s in spans(len(kept)):
+            mask[kept[s].astype(np.int64)] = False
+        dropped = np.flatnonzero(mask)
+        del mask
+    del kept
     N, n = plan.samples, len(plan.joints)
     return StreamedLog(
         path=plan.path,

@@ -314,7 +314,8 @@ class TopicPlan:
         self.rows = N
         rows.velocity = self.want_velocity and self.has_vel  # what the blocks read
         self.source = spill if spill.complete else rows
-        raw = with_values(plan, pos, stand_ins(usable), np.broadcast_to(np.zeros(1), (N, 1)), None)
+        zeros = np.broadcast_to(np.zeros(1), (N, 1))
+        raw = with_values(plan, pos, stand_ins(usable, t), zeros, None)
         if self.has_vel:
             raw.signals["velocity"] = f"{pos.channel.topic} velocity"
         return raw
@@ -328,7 +329,14 @@ class TopicPlan:
         self.tally.finish(raw, self.path, self.joints)
         try:
             plan: JointLog = condition(
-                raw, self.path, self.fmt, self.joints, self.sample_time, False, self.has_vel
+                raw,
+                self.path,
+                self.fmt,
+                self.joints,
+                self.sample_time,
+                False,
+                self.has_vel,
+                consume=True,
             )
         except NeedsValues as err:
             raise Unstreamable("placed from its velocities") from err
