@@ -50,7 +50,7 @@ def diffs(
             else:
                 d = np.diff(x[max(0, s.start - 1) : s.stop])
             if scale != 1.0:
-                d /= scale
+                d = d / scale
             if positive:
                 d = d[d > 0]
             yield d
@@ -90,9 +90,8 @@ def ranks(source: Values, ks: list[int], n: int | None = None) -> list[float]:
     if not (0 <= lo_k and hi_k < n):
         raise IndexError(f"ranks {ks} of {n} values")
     stride = max(1, n // _SAMPLE)
-    sample = np.sort(
-        np.concatenate([v[::stride].copy() for v in source()])
-    )  # (no views: they hold their pieces)
+    # (copies: a strided view would keep its whole piece alive until the sample is made)
+    sample = np.sort(np.concatenate([v[::stride].copy() for v in source()]))
     size = len(sample)
     spread = 4.0 * np.sqrt(size * 0.25) + 2 + (hi_k - lo_k) * size / n
     a = int(np.floor(lo_k / n * size - spread))
