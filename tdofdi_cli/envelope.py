@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.channels import ANCHOR, filter_length
-from tdofdi_cli.logs.pieces import count, diffs, median, spans
+from tdofdi_cli.logs.pieces import breaks, count, diffs, median
 from tdofdi_cli.logs.types import JointLog
 
 # A log may exceed the calibrated envelope by this fraction before detect warns.
@@ -34,11 +34,8 @@ def _runs(grid: np.ndarray) -> list[tuple[int, int]]:
     steps = diffs(grid)
     n = count(steps)
     typical = median(steps, n) if n else 1.0
-    breaks = []
-    for s in spans(n):
-        d = np.diff(grid[s.start : s.stop + 1])
-        breaks.append(np.flatnonzero((d > 1.5 * typical) | (d <= 0)) + 1 + s.start)
-    edges = np.concatenate([[0], *breaks, [len(grid)]])
+    cut = breaks(grid, lambda d: (d <= 1.5 * typical) & (d > 0))
+    edges = np.concatenate([[0], cut, [len(grid)]])
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 

@@ -94,3 +94,14 @@ def test_time_base_of_a_long_log_holds_little_more_than_its_grid() -> None:
         tracemalloc.stop()
     assert log.defects["gaps"] == 1 and log.samples == n
     assert peak / n < 26.0
+
+
+def test_breaks_and_repeats_are_the_whole_array_formulas() -> None:
+    rng = np.random.default_rng(5)
+    g = np.cumsum(rng.choice([0, 1, 1, 1, 2, 7], size=300_001))
+    d = np.diff(g)
+    want = np.flatnonzero((d < 1) | (d > 2)) + 1
+    assert np.array_equal(pieces.breaks(g, lambda s: (s >= 1) & (s <= 2)), want)
+    same = np.r_[False, g[1:] == g[:-1]]
+    assert np.array_equal(pieces.repeats(g), same)
+    assert pieces.breaks(np.arange(1), lambda s: s > 0).size == 0

@@ -52,7 +52,16 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.errors import BadLog
-from tdofdi_cli.logs.pieces import Values, count, diffs, extremes, median, percentile, spans
+from tdofdi_cli.logs.pieces import (
+    Values,
+    count,
+    diffs,
+    extremes,
+    median,
+    percentile,
+    repeats,
+    spans,
+)
 from tdofdi_cli.logs.timebase import GridFit, fit_phase_grid, grid_period, median_step
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.wallclock import plural
@@ -402,9 +411,7 @@ def condition(
         v = v[order] if v is not None else None
 
     # 3. Repeated samples.
-    dup_stamp = np.zeros(len(t), dtype=bool)
-    for s in spans(len(t) - 1):
-        dup_stamp[s.start + 1 : s.stop + 1] = t[s.start + 1 : s.stop + 1] == t[s]
+    dup_stamp = repeats(t)
     resolution = _position_resolution(q)
     moving_step = _MOVING_RESOLUTIONS * resolution
     T_guess = float(sample_time) if sample_time is not None else median_step(t)

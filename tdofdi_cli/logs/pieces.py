@@ -58,6 +58,24 @@ def diffs(
     return source
 
 
+def breaks(x: np.ndarray, ok: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """The indices i (1 .. len(x) - 1) whose step x[i] - x[i - 1] is not ``ok`` (a test of
+    an array of steps), piece by piece: where a grid's runs end."""
+    parts = [np.zeros(0, dtype=np.int64)]
+    for s in spans(len(x) - 1):
+        d = np.diff(x[s.start : s.stop + 1])
+        parts.append(np.flatnonzero(~ok(d)) + 1 + s.start)
+    return np.concatenate(parts)
+
+
+def repeats(x: np.ndarray) -> np.ndarray:
+    """(len(x),) bool: x[i] == x[i - 1] (False for the first), piece by piece."""
+    out = np.zeros(len(x), dtype=bool)
+    for s in spans(len(x) - 1):
+        out[s.start + 1 : s.stop + 1] = x[s.start + 1 : s.stop + 1] == x[s]
+    return out
+
+
 def count(source: Values) -> int:
     return sum(int(v.size) for v in source())
 

@@ -39,7 +39,7 @@ import numpy as np
 
 from tdofdi_cli.logs.csvlog import CsvReader, MixedTime
 from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, faulty_joints
-from tdofdi_cli.logs.pieces import spans
+from tdofdi_cli.logs.pieces import repeats, spans
 from tdofdi_cli.logs.spill import Spill, paged_zeros, spill_budget
 from tdofdi_cli.logs.types import JointLog
 
@@ -324,9 +324,7 @@ def stand_ins(good: np.ndarray, t: np.ndarray) -> np.ndarray:
     no memory when it keeps them all: every row usable and no stamp that repeats the one
     before (the rows it drops otherwise; its repeated positions are short runs, which
     :class:`RepeatRuns` leaves to the whole-log path)."""
-    if bool(good.all()) and all(
-        not bool(np.any(t[s.start + 1 : s.stop + 1] == t[s])) for s in spans(len(t) - 1)
-    ):
+    if bool(good.all()) and not repeats(t).any():
         return np.broadcast_to(np.zeros(1), (len(good), 1))
     stand_in = np.arange(len(good), dtype=float)
     stand_in[~good] = np.nan

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from tdofdi_cli.logs.pieces import count, diffs, median, spans
+from tdofdi_cli.logs.pieces import breaks, count, diffs, median
 
 
 @dataclass
@@ -93,11 +93,8 @@ class JointLog:
         """[start, stop) index ranges the observer runs through without a restart."""
         if self.samples == 0:
             return []
-        breaks = []
-        for s in spans(self.samples - 1):
-            d = np.diff(self.grid[s.start : s.stop + 1])
-            breaks.append(np.flatnonzero((d < 1) | (d > self.max_step)) + 1 + s.start)
-        edges = np.concatenate([[0], *breaks, [self.samples]])
+        cut = breaks(self.grid, lambda d: (d >= 1) & (d <= self.max_step))
+        edges = np.concatenate([[0], cut, [self.samples]])
         return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
