@@ -27,10 +27,11 @@ blocks of rows [s, e), s a multiple of the block size:
 - **Residual export** (:func:`residual_pieces`): the same blocks, written one after the
   other (``tdofdi residuals``, ``detect --residuals-out``).
 
-What is held for the whole log: the time and grid index of every sample (16 bytes), the
-rows that cross and the last rows of a block (the event windows are on disk, about 1 MB an
-event at 1 kHz with 6 joints, and in memory one at a time), when the log streams (a long
-CSV file, :mod:`tdofdi_cli.logs.stream`); otherwise the log itself (:class:`JointLog`:
+What is held for the whole log: the rows that cross and the last rows of a block, when the
+log streams (a long CSV file, an MCAP file or a bag: :mod:`tdofdi_cli.logs.stream`); its
+time and grid index of every sample (16 bytes) and its event windows (about 1 MB an event
+at 1 kHz with 6 joints) are in temporary files, their pages let go after every block and
+event (:func:`.logs.spill.release`); otherwise the log itself (:class:`JointLog`:
 positions, torques, grid and time, 16 n + 16 bytes a sample) too. The momentum observer (a
 recursive filter), ``--implementation reference`` (eq. 19 sample by sample) and ``--plot``
 (a figure of the whole log) take the whole-log path; the report is the same either way.
@@ -176,12 +177,15 @@ class BlockPath:
         return Block(start, stop, piece, stats[k:], (part.position[k:], part.torque[k:], v))
 
     def blocks(self, start: int = 0, stop: int | None = None) -> Iterator[Block]:
-        """The blocks covering rows [start, stop) (start rounded down to an anchor)."""
+        """The blocks covering rows [start, stop) (start rounded down to an anchor); after
+        each, the pages of the log's time and grid it read go back to the page cache (a long
+        log's are file-backed: logs.spill.log_zeros)."""
         stop = self.log.samples if stop is None else min(stop, self.log.samples)
         s = start - start % ANCHOR
         while s < stop:
             e = min(stop, (s // self.block + 1) * self.block)
             yield self.compute(s, e)
+            release(self.log.time, self.log.grid)
             s = e
 
 
@@ -220,8 +224,8 @@ def detect_blocks(
     )
     held = (capture.values, capture.pred, capture.over, log.position, log.torque, log.velocity)
 
-    def let_go() -> None:  # the written windows to the page cache (logs.spill.release)
-        release(*held)
+    def let_go() -> None:  # the pages read and written, to the page cache (logs.spill.release)
+        release(*held, log.time, log.grid)
 
     for blk in path.blocks():
         over, top = crossings(blk.stats, th.lower, th.upper)

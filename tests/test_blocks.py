@@ -21,6 +21,7 @@ import pytest
 from tdofdi_cli.blocks import BlockPath
 from tdofdi_cli.channels import ANCHOR, statistics
 from tdofdi_cli.export import write_residuals_csv
+from tdofdi_cli.logs import spill
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.pipeline import Analysis
@@ -250,11 +251,13 @@ def test_detect_and_residuals_commands_with_a_small_block_size(shared, tmp_path)
 @pytest.fixture
 def streaming(monkeypatch):
     """Every CSV file streams (as one of 64 MB and more does), in chunks of 5000 rows: chunk
-    edges fall everywhere, block edges too."""
-    from tdofdi_cli.logs import csvlog
+    edges fall everywhere, block edges too; and every array of a log's length is
+    file-backed (as a long log's are), its pages let go as the pieces and blocks pass."""
+    from tdofdi_cli.logs import csvlog, spill
 
     monkeypatch.setattr(csvlog, "CHUNKED_BYTES", 0)
     monkeypatch.setattr(csvlog, "CHUNK_ROWS", 5000)
+    monkeypatch.setattr(spill, "PAGED_FROM", 0)
 
 
 def _defective(log: JointLog, name: str) -> JointLog:
@@ -306,6 +309,7 @@ def test_a_streamed_log_gives_the_whole_logs_report(model, shared, tmp_path, str
     th = shared.thresholds(T, every)
     whole, blocks = _both(Settings(), th, path)
     assert isinstance(blocks.log, StreamedLog) == (name in STREAMED)
+    assert spill.paged(blocks.log.time) and spill.paged(blocks.log.grid)
     assert blocks.blocks is not None
     assert json.dumps(blocks.report, sort_keys=True) == json.dumps(whole.report, sort_keys=True)
     assert whole.report["status"] == "fault" or name == "events across edges"

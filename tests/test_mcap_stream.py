@@ -23,7 +23,7 @@ from click.testing import CliRunner
 
 from tdofdi_cli.cli.main import cli
 from tdofdi_cli.errors import BadLog
-from tdofdi_cli.logs import topicstream
+from tdofdi_cli.logs import spill, topicstream
 from tdofdi_cli.logs.stream import StreamedLog
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.model import NominalModel
@@ -66,11 +66,15 @@ def _detect(config: Path, th: Path, path: Path, *opts: str) -> tuple[int, str]:
 
 def _both(monkeypatch, tmp: Path, th: Path, path: Path, *opts: str, settings=None):
     """(streamed, whole): exit code and stdout of ``tdofdi detect`` each way, and whether
-    the streamed run's log streamed (read with ``settings``, those of ``opts``)."""
+    the streamed run's log streamed (read with ``settings``, those of ``opts``). Streamed,
+    every array of the log's length is file-backed (as a long log's are)."""
     small, plain = _configs(tmp)
     monkeypatch.setattr(topicstream, "STREAMED_BYTES", 0)
     monkeypatch.setattr(topicstream, "CHUNK_MESSAGES", 5000)
+    paged_from = spill.PAGED_FROM
+    monkeypatch.setattr(spill, "PAGED_FROM", 0)
     streamed = _detect(small, th, path, *opts)
+    monkeypatch.setattr(spill, "PAGED_FROM", paged_from)
     try:
         analysis = Analysis(settings or Settings())
         did = isinstance(analysis.read(str(path), stream=True), StreamedLog)

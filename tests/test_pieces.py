@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tdofdi_cli.logs import pieces
+from tdofdi_cli.logs import pieces, spill
 from tdofdi_cli.logs.defects import clean_clock
 from tdofdi_cli.logs.timebase import median_step
 
@@ -67,33 +67,37 @@ def test_time_base_statistics_match_the_whole_array_formulas() -> None:
         assert clean_clock(t, 1e-3) == bool(np.percentile(frac[steps > 0], 99.0) < 0.2)
 
 
-def test_time_base_of_a_long_log_holds_little_more_than_its_grid() -> None:
-    """defects.condition on a streamed log's stand-ins (jittered stamps, a gap): its peak,
-    the time and grid it returns (16 B a sample) included, stays under 26 B a sample. With
-    whole-array medians and percentiles it was 46."""
+def test_time_base_of_a_long_log_takes_no_memory_of_its_length() -> None:
+    """defects.condition on a streamed log's stand-ins (jittered stamps, a gap): its peak of
+    memory from the heap is the same for 1 M and 3 M samples, a few MB, the time and grid
+    it returns included: they are file-backed (logs.spill.log_zeros), their pages the page
+    cache's. With whole-array medians and percentiles it took 46 B a sample, with the time
+    and grid in memory 21."""
     import tracemalloc
 
     from tdofdi_cli.logs.defects import RawSamples, condition
     from tdofdi_cli.logs.stream import stand_ins
 
-    n = 1_000_000
-    rng = np.random.default_rng(0)
-    t = np.arange(n) * 1e-3 + rng.uniform(-0.2e-3, 0.2e-3, n)
-    t[n // 4 :] += 0.05
-    raw = RawSamples(
-        time=t,
-        t0=0.0,
-        position=stand_ins(np.ones(n, dtype=bool), t),
-        torque=np.broadcast_to(np.zeros(1), (n, 1)),
-    )
-    tracemalloc.start()
-    try:
-        log = condition(raw, "long.csv", "csv", ("j1",), None, False, stand_in=True)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    assert log.defects["gaps"] == 1 and log.samples == n
-    assert peak / n < 26.0
+    peaks = []
+    for n in (1_000_000, 3_000_000):
+        rng = np.random.default_rng(0)
+        t = np.arange(n) * 1e-3 + rng.uniform(-0.2e-3, 0.2e-3, n)
+        t[n // 4 :] += 0.05
+        raw = RawSamples(
+            time=t,
+            t0=0.0,
+            position=stand_ins(np.ones(n, dtype=bool), t),
+            torque=np.broadcast_to(np.zeros(1), (n, 1)),
+        )
+        tracemalloc.start()
+        try:
+            log = condition(raw, "long.csv", "csv", ("j1",), None, False, stand_in=True)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+        assert log.defects["gaps"] == 1 and log.samples == n
+        assert spill.paged(log.time) and spill.paged(log.grid)
+    assert peaks[1] < 1.3 * peaks[0] and peaks[1] < 8e6, peaks
 
 
 def test_breaks_and_repeats_are_the_whole_array_formulas() -> None:
@@ -103,5 +107,5 @@ def test_breaks_and_repeats_are_the_whole_array_formulas() -> None:
     want = np.flatnonzero((d < 1) | (d > 2)) + 1
     assert np.array_equal(pieces.breaks(g, lambda s: (s >= 1) & (s <= 2)), want)
     same = np.r_[False, g[1:] == g[:-1]]
-    assert np.array_equal(pieces.repeats(g), same)
+    assert np.array_equal(pieces.repeats(g), np.flatnonzero(same))
     assert pieces.breaks(np.arange(1), lambda s: s > 0).size == 0

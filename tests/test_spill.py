@@ -84,3 +84,42 @@ def test_released_pages_leave_the_process() -> None:
     assert written - before > 50_000  # KiB: the pages were the process's
     assert after - before < 8_000
     assert a[::4].all() and not a[1::4].any()
+
+
+@pytest.mark.parametrize("room", [True, False])
+def test_a_column_appended_in_pieces_is_one_array(monkeypatch, room):
+    """A Column (a streamed log's stamps and flags, of a length known at the end): the
+    values appended, in one writable array, file-backed when the temporary folder has room,
+    in memory when not; rows of a width too."""
+    from tdofdi_cli.logs.spill import Column, paged
+
+    if not room:
+        monkeypatch.setattr(spill_module, "spill_budget", lambda: 10)
+    c = Column(np.int64)
+    for a in range(0, 1000, 300):
+        c.add(np.arange(a, min(a + 300, 1000)))
+    x = c.array()
+    assert np.array_equal(x, np.arange(1000)) and paged(x) == room
+    x[0] = -1  # writable (a time column is overwritten in place)
+    assert x[0] == -1
+    rows = Column(np.int64, width=2)
+    rows.add(np.zeros((0, 2)))
+    assert rows.array().shape == (0, 2)
+    rows.add(np.arange(6).reshape(3, 2))
+    rows.add(np.arange(6, 10).reshape(2, 2))
+    assert np.array_equal(rows.array(), np.arange(10).reshape(5, 2))
+    rows.close()
+    assert np.array_equal(x[1:], np.arange(1, 1000))  # mapped arrays outlive their file
+
+
+def test_log_sized_arrays_are_file_backed_and_tidied(monkeypatch):
+    """log_zeros: in memory below PAGED_FROM values, file-backed from it; tidy lets the
+    pages of every file-backed array go, and their values stay."""
+    from tdofdi_cli.logs.spill import PAGED_FROM, log_zeros, paged, tidy
+
+    assert not paged(log_zeros(PAGED_FROM - 1)) and paged(log_zeros(PAGED_FROM))
+    monkeypatch.setattr(spill_module, "PAGED_FROM", 0)
+    g = log_zeros((50_000, 2), np.int64)
+    g[:, 1] = np.arange(50_000)
+    tidy()
+    assert paged(g) and g.shape == (50_000, 2) and np.array_equal(g[:, 1], np.arange(50_000))

@@ -49,6 +49,7 @@ from tdofdi_cli.errors import BadLog, BadOptions
 from tdofdi_cli.logs.defects import RawSamples
 from tdofdi_cli.logs.detect import GZIP_ERRORS, GZIP_MAGIC
 from tdofdi_cli.logs.pieces import count, diffs, median, spans
+from tdofdi_cli.logs.spill import log_zeros
 from tdofdi_cli.quote import shown
 
 _UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -659,8 +660,8 @@ def _time_column(
     if as_float is None:
         assert ints is not None
         raw_i = ints
-        base = int(raw_i.min()) if raw_i.size else 0
-        values = np.empty(len(raw_i))
+        base = min((int(raw_i[s].min()) for s in spans(len(raw_i))), default=0)
+        values = log_zeros(len(raw_i))
         for s in spans(len(raw_i)):
             values[s] = raw_i[s] - base  # exact differences of epoch integers
         whole = True
@@ -675,8 +676,9 @@ def _time_column(
                 whole = whole and bool(np.all(x == np.rint(x)))
         base = low if finite else 0.0
         whole = whole and finite > 1
-        values = as_float if as_float.flags.writeable else as_float.copy()
-        values -= base
+        values = as_float if as_float.flags.writeable else log_zeros(len(as_float))
+        for s in spans(len(values)):
+            np.subtract(as_float[s], base, out=values[s])
     how = "named" if named is not None else "recognised"
     if named is not None:
         unit: str | None = named
@@ -687,7 +689,8 @@ def _time_column(
     counter = whole and abs(base) < 1 and _counts(values)
     if counter and named is None and sample_time is not None:
         # 0, 1, 2, ... with --sample-time: a sample index (the Kinova Gen3 recordings)
-        values *= float(sample_time)
+        for s in spans(len(values)):
+            values[s] *= float(sample_time)
         return values, 0.0, "samples", "a sample index"
     if unit is None:  # no unit gives a plausible period: seconds, refused below
         unit = "s"
@@ -696,7 +699,8 @@ def _time_column(
         how = "steps of exactly 1: milliseconds, or a sample index at 1 kHz"
     scale = _UNITS[unit]
     t = values
-    t *= scale
+    for s in spans(len(t)):
+        t[s] *= scale
     steps = diffs(t, finite=True, positive=True)
     n = count(steps)
     period = median(steps, n) if n else float("nan")

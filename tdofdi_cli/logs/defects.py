@@ -61,7 +61,9 @@ from tdofdi_cli.logs.pieces import (
     percentile,
     repeats,
     spans,
+    without,
 )
+from tdofdi_cli.logs.spill import log_zeros
 from tdofdi_cli.logs.timebase import GridFit, fit_phase_grid, grid_period, median_step
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.wallclock import plural
@@ -133,10 +135,11 @@ def clean_clock(t: np.ndarray, T: float) -> bool:
     return n == 0 or percentile(fractions, _CLEAN_QUANTILE, n) < CLEAN_CLOCK
 
 
-def _repeat_mask(
+def _repeat_rows(
     q: np.ndarray, v: np.ndarray | None, T: float, moving_step: float, clean: bool
 ) -> np.ndarray:
-    """Rows that repeat the row before: short runs of identical positions while moving.
+    """Rows (indices) that repeat the row before: short runs of identical positions while
+    moving.
 
     Moving: the logged velocity moves a joint by more than ``moving_step`` in a period; without
     velocities, the positions change before and after the run and the clock is jittery (with
@@ -147,25 +150,28 @@ def _repeat_mask(
     same (a drifting sensor changes its joint's reading in a repeated row too); moving is
     judged on the joints that read the same."""
     n = len(q)
-    same = np.zeros(n, dtype=bool)
+    none = np.zeros(0, dtype=np.int64)
     if n < 2:
-        return same
+        return none
     need = q.shape[1] - faulty_joints(q.shape[1])
+    # Runs of identical rows, [start, stop), from where "the same as the row before"
+    # changes, piece by piece (no log-sized mask).
+    starts: list[np.ndarray] = []
+    stops: list[np.ndarray] = []
+    was = False  # row 0 repeats nothing
     for s in spans(n - 1):
-        eq = q[s.start + 1 : s.stop + 1] == q[s]
-        same[s.start + 1 : s.stop + 1] = eq.sum(axis=1) >= need
-    if not same.any():
-        return same
-    # Runs of identical rows: start/stop indices of True stretches (from where ``same``
-    # changes: no log-sized integer temporaries).
-    change = np.flatnonzero(same[1:] != same[:-1]) + 1
-    starts, stops = change[same[change]], change[~same[change]]
-    if same[0]:
-        starts = np.r_[0, starts]
-    if same[-1]:
-        stops = np.r_[stops, n]
-    out = np.zeros(n, dtype=bool)
-    for a, b in zip(starts, stops):
+        same = (q[s.start + 1 : s.stop + 1] == q[s]).sum(axis=1) >= need
+        flips = np.flatnonzero(np.diff(np.r_[was, same])) + s.start + 1
+        (starts if not was else stops).append(flips[::2])
+        (stops if not was else starts).append(flips[1::2])
+        if len(flips) % 2:
+            was = not was
+    a_all = np.concatenate(starts) if starts else none
+    b_all = np.concatenate(stops) if stops else none
+    if was:
+        b_all = np.r_[b_all, n]
+    out = []
+    for a, b in zip(a_all.tolist(), b_all.tolist()):
         if b - a > MAX_REPEAT_RUN:
             continue  # at rest, or a frozen sensor: real samples
         if v is not None and np.isfinite(v[a - 1 : b]).all():
@@ -179,8 +185,30 @@ def _repeat_mask(
             after = b < n and np.any(q[b] != q[b - 1])
             moving = bool(before and after)
         if moving:
-            out[a:b] = True
-    return out
+            out.append(np.arange(a, b))
+    return np.concatenate(out) if out else none
+
+
+def _unusable(t: np.ndarray, q: np.ndarray, u: np.ndarray, v: np.ndarray | None) -> np.ndarray:
+    """The rows (indices) with a time, position, torque (or, given, velocity) that is not
+    finite, piece by piece."""
+    parts = [np.zeros(0, dtype=np.int64)]
+    for s in spans(len(t)):
+        ok = np.isfinite(t[s]) & np.isfinite(q[s]).all(axis=1) & np.isfinite(u[s]).all(axis=1)
+        if v is not None:
+            ok &= np.isfinite(v[s]).all(axis=1)
+        parts.append(np.flatnonzero(~ok) + s.start)
+    return np.concatenate(parts)
+
+
+def _before_stretch(rows: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """For each of ``at`` (some of the sorted ``rows``), the row before the stretch of
+    consecutive ``rows`` it lies in (-1 for a stretch from row 0)."""
+    if not len(at):
+        return np.zeros(0, dtype=np.int64)
+    first = np.r_[True, np.diff(rows) != 1]
+    start = rows[np.maximum.accumulate(np.where(first, np.arange(len(rows)), 0))]
+    return start[np.searchsorted(rows, at)] - 1
 
 
 def faulty_joints(n: int) -> int:
@@ -293,7 +321,9 @@ def _place(
         if own is not None:
             m = own.sample_time / T
             if m > 0.99 and abs(m - round(m)) < 0.01 * m:  # the log's grid is on T's grid
-                grid = own.grid * int(round(m))
+                grid = log_zeros(len(own.grid), np.int64)
+                for s in spans(len(grid)):
+                    np.multiply(own.grid[s], int(round(m)), out=grid[s])
                 return T, grid, "timestamps", False, own  # (its residuals: the stamps')
             raise BadLog(
                 f"{path}: the log's timestamps sit on a {own.sample_time * 1e3:.6g} ms grid, "
@@ -369,15 +399,15 @@ def condition(
         raw.velocity = None
     rows = len(t)
     defects["rows"] = rows
-    gap_after = np.zeros(rows, dtype=bool)
+    # (a long log's masks are the indices of its few defective rows, and its arrays are
+    # compacted piece by piece into file-backed arrays: spill.log_zeros)
+    gap_after = log_zeros(rows, bool)
     if "gap_after" in raw.signals:
-        gap_after = np.asarray(raw.signals.pop("gap_after"), dtype=bool)
+        gap_after[:] = np.asarray(raw.signals.pop("gap_after"), dtype=bool)
 
     # 1. NaN or empty rows -> dropped; the sample after them starts a new segment.
-    good = np.isfinite(t) & np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1)
-    if want_velocity and v is not None:
-        good &= np.isfinite(v).all(axis=1)
-    nan_rows = int((~good).sum())
+    bad = _unusable(t, q, u, v if want_velocity else None)
+    nan_rows = len(bad)
     defects["nan_rows"] = nan_rows
     if nan_rows:
         warnings.append(
@@ -385,13 +415,10 @@ def condition(
             "gaps: the observer restarts after them)"
         )
         # A gap after the last good row before each dropped stretch.
-        prev_good = np.maximum.accumulate(np.where(good, np.arange(rows), -1))
-        bad_idx = np.flatnonzero(~good)
-        pg = prev_good[bad_idx]
-        gap_after[pg[pg >= 0]] = True
-        keep: np.ndarray = np.flatnonzero(good)
-        t, q, u, gap_after = t[keep], q[keep], u[keep], gap_after[keep]
-        v = v[keep] if v is not None else None
+        before = _before_stretch(bad, bad)
+        gap_after[before[before >= 0]] = True
+        t, q, u, gap_after = (without(x, bad) for x in (t, q, u, gap_after))
+        v = without(v, bad) if v is not None else None
     if len(t) < _MIN_SAMPLES:
         raise BadLog(
             f"{path}: {plural(len(t), 'usable sample')}; the observer needs at least {_MIN_SAMPLES}"
@@ -416,27 +443,26 @@ def condition(
     moving_step = _MOVING_RESOLUTIONS * resolution
     T_guess = float(sample_time) if sample_time is not None else median_step(t)
     clean_guess = clean_clock(t, T_guess)
-    dup_pos = _repeat_mask(q, v, T_guess, moving_step, clean_guess) & ~dup_stamp
-    defects["repeated_stamps"] = int(defects.get("repeated_stamps", 0)) + int(dup_stamp.sum())
-    defects["repeated_positions"] = int(dup_pos.sum())
+    dup_pos = np.setdiff1d(_repeat_rows(q, v, T_guess, moving_step, clean_guess), dup_stamp)
+    defects["repeated_stamps"] = int(defects.get("repeated_stamps", 0)) + len(dup_stamp)
+    defects["repeated_positions"] = len(dup_pos)
     if defects["repeated_stamps"]:
         warnings.append(
             f"{_repeat(defects['repeated_stamps'])} the timestamp of the sample before: dropped"
         )
-    if dup_pos.any():
+    if len(dup_pos):
         warnings.append(
-            f"{_repeat(int(dup_pos.sum()))} the positions of the sample before while the arm "
+            f"{_repeat(len(dup_pos))} the positions of the sample before while the arm "
             "moves (the logger read the same state twice): dropped"
         )
-    drop = dup_stamp | dup_pos
-    if drop.any():
-        # A gap flag on a dropped row moves to the last kept row before it.
-        kept_before = np.maximum.accumulate(np.where(~drop, np.arange(len(t)), 0))
-        moved = gap_after & drop
-        gap_after[kept_before[moved]] = True
-        keep = ~drop
-        t, q, u, gap_after = t[keep], q[keep], u[keep], gap_after[keep]
-        v = v[keep] if v is not None else None
+    drop = np.union1d(dup_stamp, dup_pos)
+    if len(drop):
+        # A gap flag on a dropped row moves to the last kept row before it (the first row
+        # when none is).
+        moved = drop[gap_after[drop]]
+        gap_after[np.maximum(_before_stretch(drop, moved), 0)] = True
+        t, q, u, gap_after = (without(x, drop) for x in (t, q, u, gap_after))
+        v = without(v, drop) if v is not None else None
     if len(t) < _MIN_SAMPLES:
         raise BadLog(
             f"{path}: {plural(len(t), 'usable sample')}; the observer needs at least {_MIN_SAMPLES}"
@@ -534,16 +560,22 @@ def condition(
     signals = dict(raw.signals)
     start_time = float(raw.t0 + t[0])
     del t, residuals, dt  # (the stamps' last holders: the times on the grid replace them)
+    g0 = int(g[0])
+    time = log_zeros(len(g))
+    for s in spans(len(g)):
+        if g0:
+            g[s] -= g0
+        np.multiply(g[s], T, out=time[s])
     return JointLog(
         path=path,
         format=fmt,
         joints=tuple(joints),
-        time=g * T,
+        time=time,
         start_time=start_time,
         position=q,
         torque=u,
         sample_time=T,
-        grid=g if g[0] == 0 else g - g[0],
+        grid=g,
         max_step=max_step,
         velocity=v if want_velocity else None,
         warnings=warnings,
@@ -592,7 +624,7 @@ def _with_breaks(g: np.ndarray, gap_after: np.ndarray) -> np.ndarray:
     last = len(g) - 1
     if all(bool(np.all(steps(s) >= need(s))) for s in spans(last)):
         return g
-    out = np.empty(len(g), dtype=np.int64)
+    out = log_zeros(len(g), np.int64)
     out[0] = 0
     at = 0
     for s in spans(last):

@@ -8,6 +8,11 @@ percentiles of derived values (steps between stamps, a grid fit's residuals). Co
 and the order statistics are found exactly by narrowing a value range over a few passes
 (:func:`kth`). :func:`percentile` and :func:`median` are NumPy's (``method="linear"``), to
 the bit: every log, held whole or streamed, is conditioned by these same functions.
+
+A streamed log's own arrays of its length (stamps, grid, times) are mapped from temporary
+files (:mod:`.spill`); every :data:`TIDY` pieces, :func:`spans` lets their pages go to the
+page cache (:func:`.spill.tidy`), so that a pass over them, here or anywhere in pieces,
+keeps a few pieces in memory.
 """
 
 from __future__ import annotations
@@ -16,7 +21,10 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from tdofdi_cli.logs.spill import log_zeros, tidy
+
 PIECE = 1 << 16
+TIDY = 16  # pieces between two tidy-ups of the file-backed pages
 # Candidates few enough to sort outright; bins per narrowing pass.
 _FEW = 1 << 18
 _BINS = 1024
@@ -26,8 +34,11 @@ Values = Callable[[], Iterator[np.ndarray]]
 
 
 def spans(n: int, size: int = PIECE) -> Iterator[slice]:
-    """Slices of ``size`` rows covering [0, n)."""
-    for a in range(0, n, size):
+    """Slices of ``size`` rows covering [0, n); the file-backed pages let go every
+    :data:`TIDY` of them."""
+    for i, a in enumerate(range(0, n, size)):
+        if i and i % TIDY == 0:
+            tidy()
         yield slice(a, min(n, a + size))
 
 
@@ -69,10 +80,26 @@ def breaks(x: np.ndarray, ok: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
 
 
 def repeats(x: np.ndarray) -> np.ndarray:
-    """(len(x),) bool: x[i] == x[i - 1] (False for the first), piece by piece."""
-    out = np.zeros(len(x), dtype=bool)
+    """The indices i (1 .. len(x) - 1) where x[i] == x[i - 1], piece by piece."""
+    parts = [np.zeros(0, dtype=np.int64)]
     for s in spans(len(x) - 1):
-        out[s.start + 1 : s.stop + 1] = x[s.start + 1 : s.stop + 1] == x[s]
+        parts.append(np.flatnonzero(x[s.start + 1 : s.stop + 1] == x[s]) + 1 + s.start)
+    return np.concatenate(parts)
+
+
+def without(x: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``x`` without the sorted ``rows``, copied piece by piece into :func:`log_zeros` (a
+    broadcast stand-in column stays one)."""
+    n = len(x) - len(rows)
+    if x.ndim == 2 and x.strides[0] == 0:
+        return np.broadcast_to(x[:1], (n, x.shape[1]))
+    out = log_zeros((n, *x.shape[1:]), x.dtype)
+    at = 0
+    for s in spans(len(x)):
+        a, b = np.searchsorted(rows, [s.start, s.stop])
+        piece = np.delete(x[s], rows[a:b] - s.start, axis=0)
+        out[at : at + len(piece)] = piece
+        at += len(piece)
     return out
 
 

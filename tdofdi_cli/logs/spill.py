@@ -12,10 +12,12 @@ A spill takes at most half the temporary folder's free space (:func:`spill_budge
 that needs more, or a disk that fails, is parsed again by the second pass instead (slower,
 the same values).
 
-Arrays of a long log's shape that hold some rows only (a streamed log's readings, the event
-windows of :mod:`tdofdi_cli.blocks`) are mapped from a sparse temporary file the same way
-(:func:`paged_zeros`); :func:`release` hands the pages a pass has read or written back to
-the page cache.
+Arrays of a long log's length are mapped from a sparse temporary file the same way
+(:func:`paged_zeros`, :class:`Column`): a streamed log's stamps, grid and times, its
+readings, the event windows of :mod:`tdofdi_cli.blocks`. :func:`release` hands the pages a
+pass has read or written back to the page cache, and :func:`tidy` those of every such array
+alive (:func:`.pieces.spans` calls it as its pieces pass): a pass over them keeps a few
+pieces in memory, whatever the log's length.
 """
 
 from __future__ import annotations
@@ -23,12 +25,12 @@ from __future__ import annotations
 import mmap
 import shutil
 import tempfile
+import weakref
 from collections.abc import Iterator
 from typing import IO
 
 import numpy as np
-
-from tdofdi_cli.logs.types import lazy_zeros
+from numpy.typing import DTypeLike
 
 Chunk = tuple[int, np.ndarray, np.ndarray, np.ndarray | None]
 
@@ -44,42 +46,174 @@ def spill_budget() -> int:
         return 0
 
 
-def paged_zeros(shape: tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:
+# The file-backed maps alive (:func:`paged_zeros`, :class:`Column`), whose pages
+# :func:`tidy` lets go.
+_MAPS: weakref.WeakSet[mmap.mmap] = weakref.WeakSet()
+
+
+def paged_zeros(shape: tuple[int, ...], dtype: DTypeLike = float) -> np.ndarray:
     """Zeros of ``shape`` mapped from a sparse anonymous temporary file: rows of a long log
-    written here (a streamed log's readings, the event windows of :mod:`tdofdi_cli.blocks`)
-    take disk only where written, and their pages are the page cache's once
-    :func:`release` lets the process's copies go. :func:`lazy_zeros` when the array would
-    take more than :func:`spill_budget` (written pages on a disk that fills would end the
-    process) or the temporary folder fails."""
+    written here take disk only where written, and their pages are the page cache's once
+    :func:`release` (or :func:`tidy`) lets the process's copies go. :func:`lazy_zeros`
+    when the array would take more than :func:`spill_budget` (written pages on a disk that
+    fills would end the process) or the temporary folder fails."""
     dt = np.dtype(dtype)
     count = int(np.prod(shape))
     size = max(count * dt.itemsize, 1)
     if size <= spill_budget():
         try:
-            with tempfile.TemporaryFile() as f:
+            with tempfile.TemporaryFile(prefix="tdofdi-paged-") as f:
                 f.truncate(size)
-                buf = mmap.mmap(f.fileno(), size)
-            return np.frombuffer(buf, dtype=dt, count=count).reshape(shape)
+                return _mapped(f, dt, count).reshape(shape)
         except (OSError, ValueError):
             pass
     return lazy_zeros(shape, dt)
+
+
+# Values from which an array of a log's length is file-backed (:func:`log_zeros`).
+PAGED_FROM = 1 << 18
+
+
+def log_zeros(shape: int | tuple[int, ...], dtype: DTypeLike = float) -> np.ndarray:
+    """Zeros for an array of a log's length (time base, masks, grid, times):
+    :func:`paged_zeros` from :data:`PAGED_FROM` values on, so that a long log's arrays are
+    the page cache's, not the process's (passes over them in pieces, :func:`tidy`);
+    ``np.zeros`` below."""
+    shape = (shape,) if isinstance(shape, int) else tuple(shape)
+    if int(np.prod(shape)) >= PAGED_FROM:
+        return paged_zeros(shape, dtype)
+    return np.zeros(shape, dtype=dtype)
+
+
+def lazy_zeros(shape: tuple[int, ...], dtype: DTypeLike = float) -> np.ndarray:
+    """An array of zeros whose pages take memory only once written: an anonymous memory map
+    (``np.zeros`` may take a log-sized block from the heap and clear it, which makes it
+    resident). Written pages stay the process's (:func:`release` unmaps them, the memory
+    stays taken): :func:`paged_zeros` where the disk has room."""
+    dt = np.dtype(dtype)
+    count = int(np.prod(shape))
+    buf = mmap.mmap(-1, max(count * dt.itemsize, 1))
+    return np.frombuffer(buf, dtype=dt, count=count).reshape(shape)
+
+
+def _mapped(f: IO[bytes], dt: np.dtype, count: int) -> np.ndarray:
+    """``count`` values of ``dt`` mapped (shared, writable) from the file ``f``."""
+    buf = mmap.mmap(f.fileno(), max(count * dt.itemsize, 1))
+    _MAPS.add(buf)
+    return np.frombuffer(buf, dtype=dt, count=count)
+
+
+class Column:
+    """A log-long column (or rows of ``width`` values) appended piece by piece (:meth:`add`)
+    into a temporary file, and mapped as one array (:meth:`array`): a streamed log's stamps
+    and usable-row flags, whose length is known only at the end of the first pass. Held in
+    memory (and joined) when the temporary folder has no room or fails."""
+
+    def __init__(self, dtype: DTypeLike, width: int | None = None) -> None:
+        self.dtype = np.dtype(dtype)
+        self.width = width
+        self.n = 0
+        self.file: IO[bytes] | None = None
+        self.parts: list[np.ndarray] = []
+        try:
+            self.file = tempfile.TemporaryFile(prefix="tdofdi-column-")
+        except OSError:
+            pass
+
+    @property
+    def row_bytes(self) -> int:
+        return self.dtype.itemsize * (self.width or 1)
+
+    def add(self, x: np.ndarray) -> None:
+        x = np.ascontiguousarray(x, dtype=self.dtype)
+        if self.file is not None:
+            try:
+                if (self.n + len(x)) * self.row_bytes > spill_budget():
+                    raise OSError("the column is over its budget")
+                self.file.seek(0, 2)
+                self.file.write(x.tobytes())
+            except OSError:
+                self._to_memory()
+        if self.file is None:
+            self.parts.append(x.copy())
+        self.n += len(x)
+
+    def _shape(self, n: int) -> tuple[int, ...]:
+        return (n,) if self.width is None else (n, self.width)
+
+    def _to_memory(self) -> None:
+        """The values written so far back from the file, which is given up."""
+        assert self.file is not None
+        self.file.seek(0)
+        data = np.frombuffer(self.file.read(), dtype=self.dtype)
+        self.parts = [data.reshape(self._shape(len(data) // (self.width or 1))).copy()]
+        self.file.close()
+        self.file = None
+
+    def array(self) -> np.ndarray:
+        """The values added, one writable array (mapped from the file: what it holds now)."""
+        if self.file is not None and self.n:
+            try:
+                self.file.flush()
+                count = self.n * (self.width or 1)
+                return _mapped(self.file, self.dtype, count).reshape(self._shape(self.n))
+            except (OSError, ValueError):
+                self._to_memory()
+        out = np.empty(self._shape(self.n), dtype=self.dtype)
+        at = 0
+        self.parts.reverse()
+        while self.parts:  # each part let go once copied: the memory of one copy
+            p = self.parts.pop()
+            out[at : at + len(p)] = p
+            at += len(p)
+        self.parts = [out]
+        return out
+
+    def close(self) -> None:
+        """The file given up (arrays mapped from it keep their values)."""
+        if self.file is not None:
+            self.file.close()
+        self.file, self.parts = None, []
+
+
+def _map_of(a: object) -> object:
+    """The memory map an array's values are in (or what else holds them)."""
+    while isinstance(a, np.ndarray):
+        a = a.base
+    return a.obj if isinstance(a, memoryview) else a
+
+
+def paged(a: np.ndarray) -> bool:
+    """Whether ``a`` is file-backed (:func:`paged_zeros`, :class:`Column`)."""
+    m = _map_of(a)
+    return isinstance(m, mmap.mmap) and m in _MAPS
 
 
 def release(*arrays: np.ndarray | None) -> None:
     """Let the process's copies of the pages of memory-mapped arrays (:func:`paged_zeros`,
     :func:`lazy_zeros`) go: the values stay in the mapping (a file's in the page cache),
     and a later read brings them back. Nothing for other arrays."""
+    if not hasattr(mmap, "MADV_DONTNEED"):
+        return
     for a in arrays:
-        x: object = a
-        while isinstance(x, np.ndarray):
-            x = x.base
-        if isinstance(x, memoryview):
-            x = x.obj
+        x = _map_of(a)
         if isinstance(x, mmap.mmap):
             try:
                 x.madvise(mmap.MADV_DONTNEED)
             except (OSError, ValueError):
                 pass
+
+
+def tidy() -> None:
+    """Let go of the process's copies of the pages of every file-backed array alive
+    (:func:`release`): their values stay in the page cache and on disk."""
+    if not hasattr(mmap, "MADV_DONTNEED"):
+        return
+    for buf in list(_MAPS):
+        try:
+            buf.madvise(mmap.MADV_DONTNEED)
+        except (OSError, ValueError):
+            pass
 
 
 class Spill:

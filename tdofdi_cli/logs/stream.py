@@ -7,7 +7,8 @@ reads a CSV file of :data:`csvlog.CHUNKED_BYTES` or more this way (an MCAP file 
 1. **Time base** (:func:`plan_csv`): the file is parsed chunk after chunk; each chunk's
    implausible fields are marked (:class:`plausible.Tally`, the warning and refusal of
    :func:`plausible.screen` decided on the whole log) and only the time column and, per row,
-   whether the row is usable are kept (16 bytes a row). Then :func:`defects.condition` runs on
+   whether the row is usable are kept (9 bytes a row, in temporary files:
+   :class:`.spill.Column`). Then :func:`defects.condition` runs on
    the whole log with stand-ins for the values: the row's number as its only "position"
    (NaN where the row is not usable), so that every log-wide decision (NaN rows, repeated
    stamps, sample time, grid fit, jitter, logging pattern, skips, gaps, warnings, counts) is
@@ -26,7 +27,12 @@ reads a CSV file of :data:`csvlog.CHUNKED_BYTES` or more this way (an MCAP file 
    (:class:`tdofdi_cli.blocks.WindowCapture`; :meth:`StreamedLog.fill` reads rows again, for
    what the capture lacks).
 
-What stays per sample: the time and the grid index of each kept row (16 bytes).
+What stays per sample: the time and the grid index of each kept row (16 bytes), and, while
+the time base is made, the stamps and a few flags; every one of these arrays of the log's
+length is file-backed (:func:`.spill.log_zeros`), and its pages go back to the page cache as
+the pieces (:func:`.pieces.spans`) and the blocks pass, so that the memory of a streamed log
+does not grow with its length: only the disk it takes in the temporary folder does (about
+9 n + 16 bytes a sample of n joints with the spill of its values).
 """
 
 from __future__ import annotations
@@ -40,7 +46,7 @@ import numpy as np
 from tdofdi_cli.logs.csvlog import CsvReader, MixedTime
 from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, faulty_joints
 from tdofdi_cli.logs.pieces import repeats, spans
-from tdofdi_cli.logs.spill import Spill, paged_zeros, spill_budget
+from tdofdi_cli.logs.spill import Column, Spill, log_zeros, paged_zeros, spill_budget
 from tdofdi_cli.logs.types import JointLog
 
 
@@ -232,9 +238,7 @@ def plan_csv(
 
     n = len(joints)
     tally = Tally()
-    ints: list[np.ndarray] = []
-    floats: list[np.ndarray] = []
-    usable: list[np.ndarray] = []
+    ints, floats, usable = Column(np.int64), Column(np.float64), Column(bool)
     runs = RepeatRuns(n)
     has_vel = False
     spill = Spill(spill_budget())  # the values, for the second pass (parsed once)
@@ -250,26 +254,27 @@ def plan_csv(
             ok = np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1) & np.isfinite(tt)
             if want_velocity and v is not None:
                 ok &= np.isfinite(v).all(axis=1)
-            usable.append(ok)
+            usable.add(ok)
             runs.chunk(q[ok])
             if ti is not None:
-                ints.append(ti)
+                ints.add(ti)
             if tf is not None:
-                floats.append(tf)
+                floats.add(tf)
     except MixedTime as err:
         raise Unstreamable("the time column is integer in some chunks only") from err
     runs.finish()
-    rows = sum(len(x) for x in usable)
-    good = np.concatenate(usable) if usable else np.zeros(0, dtype=bool)
-    del usable
-    ti_all = joined(ints) if ints else None
-    tf_all = joined(floats) if floats else None
+    rows = usable.n
+    good = usable.array()
+    ti_all = ints.array() if ints.n else None
+    tf_all = floats.array() if floats.n else None
+    for c in (usable, ints, floats):
+        c.close()
+    del ints, floats
     t, t0, warnings, signals = reader.times(ti_all, tf_all, rows)  # (tf_all: overwritten)
     del ti_all, tf_all
     if not in_order(t, good):
         raise Unstreamable("out-of-order timestamps")
-    if runs.short:
-        runs.check(t[good])
+    runs.check(t, good)
     raw = RawSamples(
         time=t,
         t0=t0,
@@ -292,20 +297,6 @@ def plan_csv(
     return streamed_log(plan, rows, source, want_velocity and has_vel)
 
 
-def joined(parts: list[np.ndarray]) -> np.ndarray:
-    """The parts end to end, each part let go once copied (``parts`` is emptied): the memory
-    of one copy, not two."""
-    out = np.empty(sum(len(p) for p in parts), dtype=parts[0].dtype)
-    at = 0
-    parts.reverse()
-    while parts:
-        p = parts.pop()
-        out[at : at + len(p)] = p
-        at += len(p)
-        del p
-    return out
-
-
 def in_order(t: np.ndarray, good: np.ndarray) -> bool:
     """Whether the times of the usable rows never go back, piece by piece."""
     last = -np.inf
@@ -324,11 +315,14 @@ def stand_ins(good: np.ndarray, t: np.ndarray) -> np.ndarray:
     no memory when it keeps them all: every row usable and no stamp that repeats the one
     before (the rows it drops otherwise; its repeated positions are short runs, which
     :class:`RepeatRuns` leaves to the whole-log path)."""
-    if bool(good.all()) and not repeats(t).any():
+    if all(bool(good[s].all()) for s in spans(len(good))) and not len(repeats(t)):
         return np.broadcast_to(np.zeros(1), (len(good), 1))
-    stand_in = np.arange(len(good), dtype=float)
-    stand_in[~good] = np.nan
-    return stand_in[:, None]
+    stand_in = log_zeros((len(good), 1))
+    for s in spans(len(good)):
+        x = np.arange(s.start, s.stop, dtype=float)
+        x[~good[s]] = np.nan
+        stand_in[s, 0] = x
+    return stand_in
 
 
 def streamed_log(plan: JointLog, rows: int, source: RawRows, velocity: bool) -> StreamedLog:
@@ -340,11 +334,14 @@ def streamed_log(plan: JointLog, rows: int, source: RawRows, velocity: bool) -> 
     elif kept.strides[0] == 0:
         raise Unstreamable("rows dropped where none was expected")
     else:
-        mask = np.ones(rows, dtype=bool)
+        held = log_zeros(rows, bool)
         for s in spans(len(kept)):
-            mask[kept[s].astype(np.int64)] = False
-        dropped = np.flatnonzero(mask)
-        del mask
+            held[kept[s].astype(np.int64)] = True
+        dropped = np.concatenate(
+            [np.zeros(0, dtype=np.int64)]
+            + [np.flatnonzero(~held[s]) + s.start for s in spans(rows)]
+        )
+        del held
     del kept
     N, n = plan.samples, len(plan.joints)
     return StreamedLog(
@@ -370,7 +367,7 @@ def streamed_log(plan: JointLog, rows: int, source: RawRows, velocity: bool) -> 
 
 class RepeatRuns:
     """The short runs (at most MAX_REPEAT_RUN rows) of rows that repeat the row before (all
-    joints but the faulty ones read the same: ``defects._repeat_mask``'s rule), over a log's
+    joints but the faulty ones read the same: ``defects._repeat_rows``' rule), over a log's
     usable rows chunk after chunk, as [start, stop) in usable-row numbers."""
 
     def __init__(self, n: int) -> None:
@@ -416,13 +413,30 @@ class RepeatRuns:
             self._close(self.run_start, self.rows)
             self.run_start = None
 
-    def check(self, tg: np.ndarray) -> None:
+    def check(self, t: np.ndarray, usable: np.ndarray) -> None:
         """Unstreamable where a short run of repeated rows needs the readings: it is dropped
-        only where the arm moved (a run of rows that repeat their stamp too, ``tg`` the
-        usable rows' times, is the stamps' business alone)."""
+        only where the arm moved (a run of rows that repeat their stamp too, ``t`` the raw
+        rows' times, ``usable`` theirs, is the stamps' business alone)."""
+        if not self.short:
+            return
+        at = np.unique(np.concatenate([np.arange(a - 1, b) for a, b in self.short]))
+        tg = dict(zip(at.tolist(), _usable_times(t, usable, at).tolist()))
         for a, b in self.short:
-            if not np.all(tg[a:b] == tg[a - 1 : b - 1]):
+            if any(tg[k] != tg[k - 1] for k in range(a, b)):
                 raise Unstreamable("short runs of repeated positions")
+
+
+def _usable_times(t: np.ndarray, usable: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The times of the usable rows numbered ``at`` (sorted; 0 the first usable row),
+    piece by piece."""
+    out = np.empty(len(at))
+    seen = 0  # usable rows before the piece
+    for s in spans(len(t)):
+        rows = np.flatnonzero(usable[s])
+        a, b = np.searchsorted(at, [seen, seen + len(rows)])
+        out[a:b] = t[s][rows[at[a:b] - seen]]
+        seen += len(rows)
+    return out
 
 
 def read_streamed(

@@ -37,6 +37,7 @@ import numpy as np
 
 from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs.pieces import Values, count, diffs, median, percentile, spans
+from tdofdi_cli.logs.spill import log_zeros
 
 # Accepted grid fit: 99 % of |t - φ - k T| below this many periods, all below half a period.
 FIT_QUANTILE_LIMIT = 0.35
@@ -115,7 +116,7 @@ def _circular_phase(t: np.ndarray, T: float) -> float:
 
 def _indexes(t: np.ndarray, phase: float, T: float, span: int) -> np.ndarray:
     """round((t - phase) / T) of the first ``span`` times (float), piece by piece."""
-    k = np.empty(span)
+    k = log_zeros(span)
     for s in spans(span):
         x = t[s] - phase
         x /= T
@@ -173,7 +174,7 @@ def fit_phase_grid(t_rel: np.ndarray, T0: float, fixed: bool = False) -> GridFit
         span = min(n, span * (2 if span < 4096 else 16))
         del k
     del k
-    grid = np.empty(n, dtype=np.int64)
+    grid = log_zeros(n, np.int64)
     shift = 0.0
     for s in spans(n):
         x = t_rel[s] - phase

@@ -53,7 +53,8 @@ from numpy.typing import DTypeLike
 from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs.defects import RawSamples
 from tdofdi_cli.logs.messages import KINDS, Batch, Decoder, normalise_type
-from tdofdi_cli.logs.pieces import count, diffs, median, spans
+from tdofdi_cli.logs.pieces import count, diffs, median, repeats, spans, without
+from tdofdi_cli.logs.spill import Column, log_zeros
 from tdofdi_cli.wallclock import plural
 
 _BLOCK = 65536
@@ -118,6 +119,7 @@ class _Blocks:
         dtype: DTypeLike = float,
         fill: float = np.nan,
         summary: _FullRows | None = None,
+        paged: bool = False,
     ) -> None:
         self.width = width
         self.dtype = dtype
@@ -126,13 +128,17 @@ class _Blocks:
         self.cur: np.ndarray | None = None
         self.r = 0
         # A long log's first pass (:mod:`.topicstream`): each full block is summarised, not
-        # kept (and small blocks do)
+        # kept (and small blocks do); or (``paged``: its times) kept in a temporary file,
+        # mapped when read (a fixed width)
         self.summary = summary
         self.block = _BLOCK if summary is None else 4096
+        self.paged = Column(dtype, width) if paged else None
 
     def flush(self) -> None:
         if self.cur is not None and self.r:
-            if self.summary is None:
+            if self.paged is not None:
+                self.paged.add(self.cur[: self.r])
+            elif self.summary is None:
                 self.parts.append(self.cur[: self.r])
             else:
                 self.summary.see(self.cur[: self.r])
@@ -141,26 +147,33 @@ class _Blocks:
 
     def rows(self) -> int:
         """Rows held."""
-        return sum(p if isinstance(p, int) else len(p) for p in self.parts) + self.r
+        held = sum(p if isinstance(p, int) else len(p) for p in self.parts)
+        return held + self.r + (self.paged.n if self.paged is not None else 0)
 
     def column(self, c: int) -> np.ndarray:
-        """Column ``c`` of every row, as one array (:meth:`array`'s, without the others)."""
+        """Column ``c`` of every row, as one array (:meth:`array`'s, without the others;
+        of a log's length: :func:`.spill.log_zeros`, filled piece by piece)."""
         parts = self.all_parts()
-        out = np.full(self.rows(), self.fill, dtype=self.dtype)
+        out = log_zeros(self.rows(), self.dtype)
         r = 0
         for p in parts:
-            if isinstance(p, int):
-                r += p
-                continue
-            if c < p.shape[1]:
-                out[r : r + len(p)] = p[:, c]
-            r += len(p)
+            n = p if isinstance(p, int) else len(p)
+            for s in spans(n):
+                at = slice(r + s.start, r + s.stop)
+                if isinstance(p, int) or c >= p.shape[1]:
+                    out[at] = self.fill
+                else:
+                    out[at] = p[s, c]
+            r += n
         return out
 
     def take(self, cols: list[int] | None = None) -> np.ndarray:
         """:meth:`array`, then the rows are dropped (later rows go on from here)."""
         out = self.array(cols)
         self.parts, self.cur, self.r = [], None, 0
+        if self.paged is not None:
+            self.paged.close()
+            self.paged = Column(self.dtype, self.width)
         return out
 
     def next_row(self) -> np.ndarray:
@@ -213,11 +226,15 @@ class _Blocks:
 
     def all_parts(self) -> list:
         """Arrays of rows, and ints (that many rows of ``fill``)."""
-        return [*self.parts, *([self.cur[: self.r]] if self.cur is not None else [])]
+        paged = [self.paged.array()] if self.paged is not None and self.paged.n else []
+        return [*paged, *self.parts, *([self.cur[: self.r]] if self.cur is not None else [])]
 
     def release(self) -> None:
         """Drop the rows (after :meth:`array`), to keep the peak memory of long logs down."""
         self.parts, self.cur, self.r = [], None, 0
+        if self.paged is not None:
+            self.paged.close()
+            self.paged = Column(self.dtype, self.width)
         trim_heap()
 
     def array(self, cols: list[int] | None = None) -> np.ndarray:
@@ -306,7 +323,8 @@ class TopicData:
         self.names: list[str] = []
         self.index: dict[str, int] = {}
         self._maps: dict[tuple[str, ...], np.ndarray] = {}
-        self.times = _Blocks(2, dtype=np.int64, fill=-1)  # log ns, header stamp ns (-1: none)
+        # log ns, header stamp ns (-1: none); a long log's in a temporary file
+        self.times = _Blocks(2, dtype=np.int64, fill=-1, paged=track is not None)
         self.track = track
         summary = None
         if track is not None:  # an array's columns are data[0..n-1]: named by their number
@@ -692,7 +710,7 @@ def _clean_stamps(t_ns: np.ndarray) -> bool:
 
     if len(t_ns) < 3:
         return False
-    rel = _seconds(t_ns, int(t_ns.min()))
+    rel = _seconds(t_ns, _least(t_ns))
     steps = diffs(rel, positive=True)
     n = count(steps)
     if not n:
@@ -702,11 +720,21 @@ def _clean_stamps(t_ns: np.ndarray) -> bool:
 
 def _seconds(t_ns: np.ndarray, t0: int) -> np.ndarray:
     """``(t_ns - t0) * 1e-9`` as floats (piece by piece: a long log's times)."""
-    out = np.empty(len(t_ns))
+    out = log_zeros(len(t_ns))
     for s in spans(len(t_ns)):
         out[s] = t_ns[s] - t0
-    out *= 1e-9
+        out[s] *= 1e-9
     return out
+
+
+def _least(t_ns: np.ndarray) -> int:
+    """The smallest of the times (0 for none), piece by piece."""
+    return min((int(t_ns[s].min()) for s in spans(len(t_ns))), default=0)
+
+
+def _sorted(t: np.ndarray) -> bool:
+    """Whether the times never go back (piece by piece)."""
+    return not any(bool(np.any(d < 0)) for d in diffs(t)())
 
 
 _CHUNK = 65536  # rows of the elementwise steps below, done in pieces to bound temporaries
@@ -715,7 +743,13 @@ _CHUNK = 65536  # rows of the elementwise steps below, done in pieces to bound t
 def _times(td: TopicData, time_source: str) -> tuple[np.ndarray, bool]:
     """Chosen times (ns) and whether they are header stamps."""
     stamp = td.times.column(1)
-    if time_source == "header" and len(stamp) and (stamp >= 0).all() and (stamp > 0).any():
+    parts = list(spans(len(stamp)))
+    if (
+        time_source == "header"
+        and len(stamp)
+        and all(bool((stamp[s] >= 0).all()) for s in parts)
+        and any(bool((stamp[s] > 0).any()) for s in parts)
+    ):
         return stamp, True
     del stamp
     return td.times.column(0), False
@@ -728,9 +762,9 @@ def pair_commands(tp: np.ndarray, tc: np.ndarray, pairing: str) -> tuple[np.ndar
     rule (nearest command in the pairing direction) was used.
     """
     n = len(tp)
-    jj = np.empty(n, dtype=np.int64)
-    ok = np.empty(n, dtype=bool)
-    strict = np.empty(n, dtype=bool)
+    jj = log_zeros(n, np.int64)
+    ok = log_zeros(n, bool)
+    strict = log_zeros(n, bool)
     for a in range(0, n, _CHUNK):
         b = min(n, a + _CHUNK)
         if pairing == "next":
@@ -745,19 +779,30 @@ def pair_commands(tp: np.ndarray, tc: np.ndarray, pairing: str) -> tuple[np.ndar
             jj[a:b] = np.maximum(j, 0)
             prv = tp[a - 1 : b - 1] if a > 0 else np.r_[np.iinfo(np.int64).min, tp[: b - 1]]
             strict[a:b] = ok[a:b] & (tc[jj[a:b]] > prv)
+
+    def unpaired(x: np.ndarray) -> int:
+        return sum(int(np.count_nonzero(~x[s])) for s in spans(n))
+
     lenient = False
-    if n and (~strict).sum() > 0.1 * n:
+    if n and unpaired(strict) > 0.1 * n:
         strict = ok
         lenient = True
     del ok
-    jj[~strict] = -1
-    return jj, int((~strict).sum()), lenient
+    for s in spans(n):
+        jj[s][~strict[s]] = -1
+    return jj, unpaired(strict), lenient
 
 
 def _log_offset(log_ns: np.ndarray, tp_ns: np.ndarray) -> int:
     """The recorder's clock minus the stamps (median, ns); ``log_ns`` is overwritten."""
-    np.subtract(log_ns, tp_ns, out=log_ns)
-    return int(np.median(log_ns, overwrite_input=True))
+    for s in spans(len(log_ns)):
+        np.subtract(log_ns[s], tp_ns[s], out=log_ns[s])
+
+    def offsets() -> Iterator[np.ndarray]:
+        for s in spans(len(log_ns)):
+            yield log_ns[s]
+
+    return int(median(offsets))
 
 
 def _on_header_clock(
@@ -768,7 +813,8 @@ def _on_header_clock(
     what was estimated (ms). ``offset``: :func:`_log_offset`; ``tc_log``, the commands' log
     times, is moved onto the stamp clock in place."""
     tc = tc_log
-    tc -= offset
+    for s in spans(len(tc)):
+        tc[s] -= offset
     steps = diffs(tp_ns, positive=True)
     n = count(steps)
     T = median(steps, n) if n else 1.0
@@ -782,7 +828,9 @@ def _on_header_clock(
         z += complex(np.exp(2j * np.pi * d / T).sum())
     z /= max(len(tc), 1)
     lag = float(np.angle(z) / (2 * np.pi) * T)  # typical command time after its sample
-    start = tp_ns + int(round(lag - T / 2))
+    start = log_zeros(len(tp_ns), np.int64)
+    for s in spans(len(tp_ns)):
+        np.add(tp_ns[s], int(round(lag - T / 2)), out=start[s])
     return (
         tc,
         start,
@@ -880,7 +928,7 @@ def plan_samples(
     if consume:
         pos.times.release()
     # Messages recorded out of order: sorted by their time before they are paired.
-    back = int(np.sum(tp_ns[1:] < tp_ns[:-1]))
+    back = sum(int(np.count_nonzero(d < 0)) for d in diffs(tp_ns)())
     order = None
     if back:
         order = np.argsort(tp_ns, kind="stable")
@@ -888,14 +936,16 @@ def plan_samples(
         log_ns = None if log_ns is None else log_ns[order]
     # A message repeating the stamp of the one before is the same sample published twice:
     # dropped before pairing, so that it does not take the command of the sample it repeats.
-    rep = np.zeros(len(tp_ns), dtype=bool)
-    rep[1:] = tp_ns[1:] == tp_ns[:-1]
-    n_rep = int(rep.sum())
+    rep = repeats(tp_ns)
+    n_rep = len(rep)
     keep = None
     if n_rep:
-        keep = ~rep
-        tp_ns = tp_ns[keep]
-        log_ns = None if log_ns is None else log_ns[keep]
+        keep = log_zeros(len(tp_ns), bool)
+        for s in spans(len(tp_ns)):
+            keep[s] = True
+        keep[rep] = False
+        tp_ns = without(tp_ns, rep)
+        log_ns = None if log_ns is None else without(log_ns, rep)
     del rep
     if time_source == "header" and not p_header:
         warnings.append(f"{pos.channel.topic} has no header stamps: its log times are used")
@@ -927,7 +977,7 @@ def plan_samples(
             basis = "log times"
         del log_ns
         command_cols = _command_columns(tq, joints)
-        if np.all(tc_ns[1:] >= tc_ns[:-1]):
+        if _sorted(tc_ns):
             tc_sorted = tc_ns
         else:
             command_order = np.argsort(tc_ns, kind="stable")
@@ -960,7 +1010,7 @@ def plan_samples(
                 f"{missing} position samples have no command of their own on "
                 f"{tq.channel.topic}: treated as gaps"
             )
-    t0 = int(tp_ns.min()) if len(tp_ns) else 0
+    t0 = _least(tp_ns)
     t_rel = _seconds(tp_ns, t0)
     none = np.empty((len(t_rel), 0))
     raw = RawSamples(time=t_rel, t0=t0 * 1e-9, position=none, torque=none, warnings=warnings)

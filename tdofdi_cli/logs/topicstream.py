@@ -31,8 +31,9 @@ a file that gives other messages on the second reading. A log that is not usable
 log's error.
 
 What stays per sample: the time and the grid index of each kept sample (16 bytes), as for
-CSV, and the command each sample takes (4 bytes); the first pass holds both topics' times
-(32 bytes a sample) while the plan is made.
+CSV, and the command each sample takes (8 bytes); the first pass holds both topics' times
+(32 bytes a sample) while the plan is made. All of them are file-backed, as for CSV
+(:func:`.spill.log_zeros`, :class:`.spill.Column`): the memory does not grow with the log.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from tdofdi_cli.errors import BadLog
-from tdofdi_cli.logs.spill import Spill, spill_budget
+from tdofdi_cli.logs.pieces import spans
+from tdofdi_cli.logs.spill import Spill, log_zeros, spill_budget, tidy
 from tdofdi_cli.logs.stream import Chunk, RepeatRuns, StreamedLog, Unstreamable, stand_ins
 from tdofdi_cli.logs.stream import streamed_log as _streamed_log
 
@@ -142,8 +144,7 @@ class TopicRows:
         self.cols, self.command_cols, self.keep = plan.cols, plan.command_cols, plan.keep
         self.command = None
         if plan.command is not None:
-            small = int(plan.command.max(initial=0)) < 2**31 - 1
-            self.command = plan.command.astype(np.int32) if small else plan.command
+            self.command = plan.command
         self.pos_topic, self.tq_topic = pos.channel.topic, tq.channel.topic
         self.same = tq is pos
         self.messages = pos.decoded
@@ -233,6 +234,19 @@ class _Commands:
         return u
 
 
+def _in_order(command: np.ndarray) -> bool:
+    """Whether the samples' commands (-1: none) never go back, piece by piece."""
+    last = -1
+    for s in spans(len(command)):
+        c = command[s]
+        c = c[c >= 0]
+        if c.size:
+            if c[0] < last or bool(np.any(c[1:] < c[:-1])):
+                return False
+            last = int(c[-1])
+    return True
+
+
 class TopicPlan:
     """The streamed reading of one topic-based log (see the module docstring): given the
     position and command topics picked from the first pass, :meth:`samples` gives the raw
@@ -269,10 +283,8 @@ class TopicPlan:
         trim_heap()  # the first pass's blocks and the pairing's temporaries: given back
         if plan.order is not None or plan.command_order is not None:
             raise Unstreamable("messages out of order")
-        if plan.command is not None:
-            c = plan.command[plan.command >= 0]
-            if c.size > 1 and bool(np.any(np.diff(c) < 0)):
-                raise Unstreamable("commands paired out of order")
+        if plan.command is not None and not _in_order(plan.command):
+            raise Unstreamable("commands paired out of order")
         n, N = len(self.joints), plan.samples
         rows = TopicRows(self.path, self.fmt, plan, pos, tq, self.effort_topics, plan.velocity)
         # Velocities screened and used only when some are finite (build_samples): both
@@ -280,8 +292,8 @@ class TopicPlan:
         tally, tally_v = Tally(), Tally() if plan.velocity else None
         with_v = self.want_velocity and plan.velocity
         runs, runs_v = RepeatRuns(n), RepeatRuns(n) if with_v else None
-        usable = np.zeros(N, dtype=bool)
-        usable_v = np.zeros(N, dtype=bool) if with_v else None
+        usable = log_zeros(N, bool)
+        usable_v = log_zeros(N, bool) if with_v else None
         t = plan.raw.time
         got = 0
         spill = Spill(spill_budget())  # the values, for the block pass (decoded twice, not 3x)
@@ -301,6 +313,7 @@ class TopicPlan:
                 usable_v[r0 : r0 + len(q)] = ok_v
                 runs_v.chunk(q[ok_v])
             got = r0 + len(q)
+            tidy()  # the pages of the plan's file-backed arrays this chunk read
         trim_heap()
         if got != N:
             raise Unstreamable("the file gave other messages on its second reading")
@@ -309,7 +322,7 @@ class TopicPlan:
             assert runs_v is not None and usable_v is not None
             runs, usable = runs_v, usable_v
         runs.finish()
-        runs.check(t[usable])
+        runs.check(t, usable)
         self.tally = tally_v if self.has_vel else tally
         self.rows = N
         rows.velocity = self.want_velocity and self.has_vel  # what the blocks read

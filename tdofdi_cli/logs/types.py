@@ -127,15 +127,3 @@ def segment_end(grid: np.ndarray, k: int) -> int:
         else:
             hi = mid - 1
     return lo
-
-
-def lazy_zeros(shape: tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:
-    """An array of zeros whose pages take memory only once written: an anonymous memory map
-    (``np.zeros`` may take a log-sized block from the heap and clear it, which makes it
-    resident). Arrays of a log's shape that hold some rows only (:mod:`tdofdi_cli.blocks`)."""
-    import mmap
-
-    dt = np.dtype(dtype)
-    count = int(np.prod(shape))
-    buf = mmap.mmap(-1, max(count * dt.itemsize, 1))
-    return np.frombuffer(buf, dtype=dt, count=count).reshape(shape)
