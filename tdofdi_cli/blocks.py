@@ -393,8 +393,10 @@ class WindowCapture:
         N, t = self.log.samples, self.log.time
         H = hits if self.last_hit is None else np.concatenate([[self.last_hit], hits])
         close = np.diff(t[H]) <= self.quiet
-        out = [(max(0, int(h) - self.before), min(N, int(h) + self.fwd + 1)) for h in hits]
-        out += [(int(a), int(b)) for a, b in zip(H[:-1][close], H[1:][close])]
+        # each crossing's window, and the rows between crossings closer than quiet: joined
+        lo = np.r_[np.maximum(hits - self.before, 0), H[:-1][close]]
+        hi = np.r_[np.minimum(hits + self.fwd + 1, N), H[1:][close]]
+        out = _union(lo, hi)
         if self.streamed:  # the readings before the run that holds each new window's start
             new = ~close if self.last_hit is not None else np.concatenate([[True], ~close])
             for h in hits[new]:
@@ -543,12 +545,22 @@ def _events(idx: np.ndarray, time: np.ndarray, quiet: float) -> list[tuple[int, 
     return [(int(g[0]), int(g[-1])) for g in np.split(idx, splits)]
 
 
+def _union(lo: np.ndarray, hi: np.ndarray) -> list[tuple[int, int]]:
+    """The [lo, hi) windows joined where they overlap or touch (:func:`_merged` of arrays,
+    without a loop over them)."""
+    if not len(lo):
+        return []
+    order = np.argsort(lo, kind="stable")
+    lo, hi = lo[order], hi[order]
+    reach = np.maximum.accumulate(hi)
+    first = np.flatnonzero(np.r_[True, lo[1:] > reach[:-1]])
+    last = np.r_[first[1:] - 1, len(lo) - 1]
+    return list(zip(lo[first].tolist(), reach[last].tolist()))
+
+
 def _merged(windows: list[tuple[int, int]]) -> list[tuple[int, int]]:
-    """Overlapping [lo, hi) windows joined (windows sorted by lo)."""
-    out: list[tuple[int, int]] = []
-    for lo, hi in sorted(windows):
-        if out and lo <= out[-1][1]:
-            out[-1] = (out[-1][0], max(out[-1][1], hi))
-        else:
-            out.append((lo, hi))
-    return out
+    """Overlapping (or touching) [lo, hi) windows joined."""
+    if not windows:
+        return []
+    w = np.array(windows, dtype=np.int64)
+    return _union(w[:, 0], w[:, 1])

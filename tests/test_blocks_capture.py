@@ -128,3 +128,24 @@ def test_windows_the_capture_lacks_are_computed_again(case, streaming, spies):
         got = Analysis(small, thresholds=th).detect(str(path), raise_errors=True).report
     assert spies["recomputed"] > 3 * EDGE  # every window, and the reference rows
     assert json.dumps(got, sort_keys=True) == json.dumps(want, sort_keys=True)
+
+
+def test_windows_are_joined_where_they_overlap_or_touch():
+    """blocks._merged (the windows of events, the rows written) joins windows as a union of
+    rows does, and windows that touch."""
+    from tdofdi_cli.blocks import _merged
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        lo = rng.integers(0, 300, size=rng.integers(1, 12))
+        windows = [(int(a), int(a + rng.integers(0, 40))) for a in lo]
+        rows = np.zeros(400, dtype=bool)
+        for a, b in windows:
+            rows[a:b] = True
+        got = _merged(windows)
+        back = np.zeros(400, dtype=bool)
+        for a, b in got:
+            back[a:b] = True
+        assert np.array_equal(back, rows)
+        assert all(b1 < a2 for (_, b1), (a2, _) in zip(got, got[1:]))  # apart, in order
+    assert _merged([]) == [] and _merged([(5, 5)]) == [(5, 5)]

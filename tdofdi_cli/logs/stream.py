@@ -32,7 +32,7 @@ the time base is made, the stamps and a few flags; every one of these arrays of 
 length is file-backed (:func:`.spill.log_zeros`), and its pages go back to the page cache as
 the pieces (:func:`.pieces.spans`) and the blocks pass, so that the memory of a streamed log
 does not grow with its length: only the disk it takes in the temporary folder does (about
-9 n + 16 bytes a sample of n joints with the spill of its values).
+16 n + 25 bytes a sample of n joints, the spill of its values included).
 """
 
 from __future__ import annotations
