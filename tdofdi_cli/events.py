@@ -8,7 +8,9 @@ joint. :func:`annotate` then, on the report:
 - pairs each fault with the first later event of its joint and class that undoes it
   (:func:`tdofdi_cli.modes.undoes`): that is the fault's end (``end_offset``, ``end_time``,
   ``end_iso``), not an alarm; such an event that does not undo the fault (the same fault
-  growing, or coming back after its end) is a fault of its own;
+  growing, or coming back after its end) is a fault of its own; where the mode finds the
+  end inside the fault's own event (a short pulse), an event of that joint starting there
+  (within the quiet time) is the end's step back, not a fault;
 - gives every fault its ``mode`` and the figures the mode needs (:mod:`tdofdi_cli.modes`),
   read up to the fault's end;
 - marks every alarm as a consequence: ``type`` is ``"consequence"`` (a script that selects
@@ -78,11 +80,18 @@ def annotate(
     """``report`` (as :func:`tdofdi_cli.detect.detect` makes it) with modes, ends,
     consequences and wall-clock times (see the module docstring); changed in place.
     ``between``: called after each fault's mode (:func:`tdofdi_cli.detect.report_events`)."""
+    from tdofdi_cli.channels import quiet_seconds
     from tdofdi_cli.modes import classify
 
     joints = list(res.joints)
     faults, alarms = _ends(report["faults"], report["alarms"])
+    quiet = quiet_seconds(res.step)
+    found: list[tuple[str, float]] = []  # (joint, end) of the faults whose mode saw them end
+    kept = []
     for f in faults:
+        if any(f["joint"] == jn and abs(f["onset_offset"] - end) <= quiet for jn, end in found):
+            continue  # the step back of a fault that ended there: its end, no fault of its own
+        kept.append(f)
         j = joints.index(f["joint"])
         k0 = _sample(res, f["onset_offset"])
         stop = _sample(res, f["end_offset"]) if "end_offset" in f else None
@@ -91,11 +100,13 @@ def annotate(
         f.update(mode.fields())
         if mode.end is not None and "end_offset" not in f:
             f["end_offset"] = round(float(res.time[mode.end]), 9)
+            found.append((f["joint"], f["end_offset"]))
         for key in FIGURES:
             if isinstance(f.get(key), float):
                 f[key] = significant(f[key])
         if between is not None:
             between()
+    faults = kept
     for a in alarms:
         a["cause_type"] = a["type"]
         a["type"] = "consequence"

@@ -50,8 +50,12 @@ scale and null ``ratio`` r, delivered over commanded torque.
 A fault ends within the log when a later event on the same joint and of the same class
 undoes it: its size has the opposite sign (a bias removed, an offset gone, a drift's error
 jumping back). :func:`undoes` is that test; the fault then gets ``end_offset``/``end_time``
-and no alarm of its own. ``tests/test_modes.py`` checks every mode, its figures and its end
-on simulated runs, through the command line.
+and no alarm of its own. An actuator fault shorter than its event (a torque pulse that
+ends while the slow channel is still over its bound: no later event) ends where δu steps
+back (:func:`_pulse_end`, over the ramp's stretch); its figures are then fitted on its own
+rows, and an event of its joint that starts at that end is its end, not a fault
+(:func:`tdofdi_cli.events.annotate`). ``tests/test_modes.py`` checks every mode, its
+figures and its end on simulated runs, through the command line.
 """
 
 from __future__ import annotations
@@ -232,8 +236,17 @@ def _actuator(
     # δu once, on the ramp fit's longer stretch, whose first rows are the step's
     reach, after_reach = _fit_rows(res, e, k0, stop, max(POST_SECONDS, RAMP_SECONDS))
     du_reach = _decoupled(log, e, model, inertia, j, reach)
+    end = _pulse_end(res, reach, after_reach, du_reach, log.torque[reach, j], k0)
+    if end is not None:  # the fits read the fault's rows only, up to its end
+        inside = reach < end
+        reach, after_reach, du_reach = reach[inside], after_reach[inside], du_reach[inside]
+        inside = rows < end
+        rows, after = rows[inside], after[inside]
+        if after.sum() < 3:
+            return Mode("offset", fallback, end=end)
     ramp = _ramp(res, reach, after_reach, du_reach, log.torque[reach, j], k0)
     if ramp is not None:
+        ramp.end = end
         return ramp
     du = du_reach[: len(rows)]
     u = log.torque[rows, j]
@@ -247,11 +260,49 @@ def _actuator(
     if rss_off - rss_sca > EVIDENCE * rss_sca / dof:
         # size: the torque error at the onset (isolation's step), as for every actuator fault
         mode = "null" if abs(ratio) < NULL_RATIO else "scale"
-        return Mode(mode, fallback, {"ratio": ratio})
+        return Mode(mode, fallback, {"ratio": ratio}, end=end)
     if rss_sca - rss_off > EVIDENCE * rss_off / dof:
-        return Mode("offset", float(off[2]))
+        return Mode("offset", float(off[2]), end=end)
     # The command hardly varied: a scale fault of this ratio would look the same.
-    return Mode("offset", float(off[2]), {"ratio": ratio}, alternative="scale")
+    return Mode("offset", float(off[2]), {"ratio": ratio}, end=end, alternative="scale")
+
+
+def _pulse_end(
+    res: Residuals, rows: np.ndarray, after: np.ndarray, du: np.ndarray, u: np.ndarray, k0: int
+) -> int | None:
+    """The sample at which a torque error that stepped at the onset steps back, within the
+    stretch fitted (a fault shorter than the slow channel's window and the quiet time after
+    it: one event, its end inside), or None.
+
+    The pulse o on [onset, k1) is fitted with the level and slope (as the other actuator
+    fits), for every end k1 at once (with them projected out, the pulse's column is a prefix
+    of the rows after the onset: its sums are cumulative sums). It must fit δu better than
+    the step (the pulse that lasts the whole stretch) and than the scale model by
+    :data:`EVIDENCE`, with :data:`SETTLE` rows at least on either side of its end. A scale
+    fault's error, which falls with the command, is no pulse: the test against the scale
+    model keeps it."""
+    a = np.flatnonzero(after)
+    if len(a) < 4 * SETTLE or (~after).sum() < 3:
+        return None
+    t = res.time[rows] - res.time[k0]
+    base = np.c_[np.ones_like(t), t]
+    Q, _ = np.linalg.qr(base)
+    r = du - Q @ (Q.T @ du)
+    sr = np.cumsum(r[a])  # c·r for a pulse over the first m rows after the onset
+    sq = np.cumsum(Q[a], axis=0)
+    cc = np.arange(1, len(a) + 1) - np.einsum("ij,ij->i", sq, sq)  # |c|² (c: projected)
+    gain = np.divide(sr**2, cc, out=np.zeros_like(cc), where=cc > 1e-12)
+    lo, hi = SETTLE, len(a) - 2 * SETTLE  # pulses of SETTLE rows or more, ending before the last
+    if hi <= lo:
+        return None
+    m = lo + int(np.argmax(gain[lo:hi]))
+    rss = max(float(r @ r - gain[m]), 0.0)
+    _, rss_step = _fit(np.c_[base, after.astype(float)], du)
+    _, rss_sca = _fit(np.c_[base, after * u], du)
+    dof = max(len(du) - 4, 1)  # level, slope, o and the end
+    if min(rss_step, rss_sca) - rss > EVIDENCE * rss / dof:
+        return int(rows[a[m]])
+    return None
 
 
 def _fit_rows(

@@ -106,6 +106,39 @@ def test_offset_size_and_its_end(reports: dict) -> None:
     assert not [a for a in reports["offset"]["alarms"] if a["joint"] == "joint5"]
 
 
+PULSES = {  # an actuator offset of 50 to 400 ms: (joint, size, end)
+    "actuator:5:offset=-1@1.5-1.55": ("joint5", -1.0, 1.55),
+    "actuator:5:offset=-1@1.5-1.6": ("joint5", -1.0, 1.6),
+    "actuator:5:offset=-1@1.5-1.9": ("joint5", -1.0, 1.9),
+    "actuator:2:offset=20@1.5-1.7": ("joint2", 20.0, 1.7),
+    "actuator:2:offset=-30@1.5-1.6": ("joint2", -30.0, 1.6),
+    "actuator:3:offset=10@1.5-1.7": ("joint3", 10.0, 1.7),
+}
+
+
+def test_a_torque_pulse_is_one_fault_with_its_size_and_its_end(folder: Path) -> None:
+    """A short actuator offset: where it is large, the slow channel is still over its bound
+    when it ends, so no later event ends it and the offset's fit must find the step back
+    (before, such pulses were offsets 50 % too large, or scale faults, without an end; a
+    50 ms one a ramp of the wrong sign). One fault each, its size the offset's and its end
+    the injected one."""
+    logs = []
+    for i, spec in enumerate(PULSES):
+        out = folder / f"pulse{i}.mcap"
+        r = run("-q", "simulate", "-o", str(out), "--seed", "9", "--fault", spec,
+                "--duration", DURATION)  # fmt: skip
+        assert r.exit_code == 0, r.stderr
+        logs.append(str(out))
+    r = run("-q", "detect", "--thresholds", str(folder / "th.json"), "--format", "json", *logs)
+    assert r.exit_code == 1, r.stderr
+    for (spec, (joint, size, end)), report in zip(PULSES.items(), json.loads(r.stdout)):
+        f = only_fault(report)
+        assert (f["joint"], f["type"], f["mode"]) == (joint, "actuator", "offset"), (spec, f)
+        assert f["size"] == pytest.approx(size, rel=0.1), spec
+        assert f["end_offset"] == pytest.approx(end, abs=0.005), spec
+        assert not [a for a in report["alarms"] if a["joint"] == joint], spec
+
+
 def test_scale_ratio(reports: dict) -> None:
     f = only_fault(reports["scale"])
     assert (f["joint"], f["type"], f["mode"]) == ("joint3", "actuator", "scale")
