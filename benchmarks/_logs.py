@@ -11,10 +11,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.model import NominalModel
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.synthetic import synthetic_log, with_torque_pulses  # noqa: E402
+
+__all__ = ["bench_model", "synthetic_log", "with_torque_pulses", "write"]
 
 PANDA_URDF = Path(__file__).resolve().parents[1] / "fixtures" / "real" / "panda" / "panda.urdf"
 
@@ -30,29 +33,6 @@ def bench_model(joints: int = 6) -> tuple[NominalModel, list[str]]:
         "--joints",
         ",".join(arm),
     ]
-
-
-def synthetic_log(
-    model: NominalModel, N: int, T: float = 1e-3, seed: int = 0, start_time: float = 1.7e9
-) -> JointLog:
-    """Sum-of-sines joint motion, encoder-quantised to 1 µrad, torque u = diag(M̂) q̈ + g(q)
-    plus 0.05 N m noise: healthy for tdofdi's default observer."""
-    rng = np.random.default_rng(seed)
-    n = model.n
-    t = np.arange(N) * T
-    freqs = rng.uniform(0.05, 0.4, (2, n))
-    amps = rng.uniform(0.2, 0.5, (2, n))
-    phase = rng.uniform(0, 2 * np.pi, (2, n))
-    q = np.zeros((N, n))
-    qdd = np.zeros((N, n))
-    for a, f, p in zip(amps, freqs, phase):
-        w = 2 * np.pi * f
-        q += a * np.sin(np.outer(t, w) + p)
-        qdd -= a * w**2 * np.sin(np.outer(t, w) + p)
-    q = np.round(q / 1e-6) * 1e-6
-    terms = model.batch_terms(q, None, "gravity", "diagonal")
-    u = terms.inertia * qdd + terms.bias + rng.normal(0.0, 0.05, (N, n))
-    return JointLog("<bench>", "memory", tuple(model.joints), t, start_time, q, u, T, np.arange(N))
 
 
 def write(log: JointLog, path: Path) -> Path:
@@ -124,18 +104,3 @@ def prefault(gib: float = 4.0) -> None:
     whichever command runs first pays for the VM, not for its own work."""
     code = f"import numpy as np; a = np.ones(int({gib} * 2**30 / 8)); print(a[::4096].sum() > 0)"
     run([sys.executable, "-c", code], ok=(0,))
-
-
-def with_torque_pulses(
-    log: JointLog, every: float = 10.0, width: float = 0.2, size: float = 5.0, joint: int = 1
-) -> JointLog:
-    """The log with a recurring actuator fault: every ``every`` s from ``every / 2``, the
-    commanded torque of ``joint`` logged ``size`` N m off what the plant got for ``width`` s
-    (a log whose motion is the healthy one: each pulse is an onset and an end, two events)."""
-    from dataclasses import replace
-
-    u = log.torque.copy()
-    t = log.time
-    phase = np.mod(t - every / 2, every)
-    u[(t >= every / 2) & (phase < width), joint] -= size
-    return replace(log, torque=u)

@@ -22,7 +22,9 @@ torque prediction error e(k) = T⁻¹ M̂ η̂_d,v(k) (the running sum of r_tau)
   (identical positions while the robot is commanded) is a sensor fault as well.
 
 So :func:`isolate` takes the ratio of e's level a few samples after the onset to its peak:
-near 1 is an actuator fault, near 0 a sensor fault. The transient is read from the first
+near 1 is an actuator fault, near 0 a sensor fault. The level is a trimmed mean of those
+samples (:func:`_level`): e is quantised by the encoder, and a median of a few samples is one
+of its levels. The transient is read from the first
 sample where e has moved by half its peak change: an onset placed a sample or two before the
 change (or the sample before the onset, which the window keeps for the size) would otherwise
 count the step itself as a transient, and a step would score 0.5, a coin toss (on a stiff
@@ -152,7 +154,7 @@ def isolate(
     noise = 3 * e[pre].std(axis=0) if pre.size > 3 else np.zeros(n)
     E = np.nan_to_num(e[post] - base)  # torque prediction error change, N m
     late = E[res.grid[post] >= res.grid[k0] + 3]
-    P = np.median(late, axis=0) if len(late) else E[-1]
+    P = _level(late) if len(late) else E[-1]
     # The transient beyond the persistent level, less what noise alone reaches before onset,
     # read from where e has moved by half its peak (not the samples before the change).
     Ej = E[:, j]
@@ -204,6 +206,17 @@ def isolate(
         rate=None,
         persistence=persistence,
     )
+
+
+def _level(late: np.ndarray) -> np.ndarray:
+    """e's persistent level (per joint) over the samples ``late`` after the onset: the mean
+    less the lowest and the highest sample (the median for fewer than 4). e is quantised (an
+    encoder count moves it by M̂_jj × resolution / T², several N m on a heavy joint at 1 kHz)
+    and a median of a few samples is then one of its levels, not the level: a 5 N m step on
+    a 4.7 N m quantum read as 2.4, a step that looked half gone, a sensor fault."""
+    if len(late) < 4:
+        return np.median(late, axis=0)
+    return np.sort(late, axis=0)[1:-1].mean(axis=0)
 
 
 def slow_signature(
@@ -311,6 +324,7 @@ def report_events(
 
     for first, last in events:
         onset = first
+        fresh = False  # a change of e that began after the previous event (the slow channel)
         rows = slice(first, last + 1)
         # The channel that fired: the fastest statistic crossing within the signature window
         # of the event's first crossing (a sensor fault's impulse crosses the slow channel at
@@ -344,6 +358,7 @@ def report_events(
             onset = change_start(e[:, j], first, a_slow + 2 * b_slow)
             while onset > 0 and not np.isfinite(res.values[onset - 1]).all() and onset < first:
                 onset += 1  # never before the run's first residual
+            fresh = onset > previous_end + 1
             onset = max(onset, previous_end + 1)  # nor before the previous event ended
             sig = slow_signature(log, res, model, config, stats, ratio, k_peak, onset)
         else:
@@ -373,9 +388,11 @@ def report_events(
         key = (sig.joint, sig.type)
         # The slow channel remembers e over its windows: an event it starts within that
         # memory of an earlier fault is that fault's echo (a sensor fault's impulse pair
-        # crossing a window edge), not a new fault.
+        # crossing a window edge), not a new fault; unless e changed anew after the earlier
+        # event ended (a fault that recurs: a new step, not the old one leaving a window).
         echo = (
             channel == "s_tau"
+            and not fresh
             and last_fault is not None
             and res.time[first] - last_fault[0] <= sum(SLOW_SECONDS) + 2 * quiet
         )

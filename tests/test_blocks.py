@@ -29,6 +29,7 @@ from tdofdi_cli.settings import Settings
 from tdofdi_cli.thresholds import Thresholds
 
 from .conftest import write_csv
+from .synthetic import kinematic_log
 
 EDGE = ANCHOR  # the smallest block: edges at 8192, 16384, 24576 rows
 ROWS = 3 * EDGE + 5000
@@ -37,29 +38,6 @@ ROWS = 3 * EDGE + 5000
 @pytest.fixture(scope="module")
 def model() -> NominalModel:
     return NominalModel.load()
-
-
-def kinematic_log(
-    model: NominalModel, grid: np.ndarray, T: float = 1e-3, seed: int = 0, start: float = 0.0
-) -> JointLog:
-    """Sum-of-sines motion sampled at grid points ``grid`` of period T, quantised to 1 µrad;
-    the command u = diag(M̂) q̈ + g(q) plus 0.05 N m noise: healthy for the default observer."""
-    rng = np.random.default_rng(seed)
-    n = model.n
-    t = grid * T
-    freqs = rng.uniform(0.05, 0.4, (2, n))
-    amps = rng.uniform(0.2, 0.5, (2, n))
-    phase = rng.uniform(0, 2 * np.pi, (2, n))
-    q = np.zeros((len(t), n))
-    qdd = np.zeros((len(t), n))
-    for a, f, p in zip(amps, freqs, phase):
-        w = 2 * np.pi * f
-        q += a * np.sin(np.outer(t, w) + p)
-        qdd -= a * w**2 * np.sin(np.outer(t, w) + p)
-    q = np.round(q / 1e-6) * 1e-6
-    terms = model.batch_terms(q, None, "gravity", "diagonal")
-    u = terms.inertia * qdd + terms.bias + rng.normal(0.0, 0.05, q.shape)
-    return JointLog("<test>", "memory", model.joints, t, start, q, u, T, grid.astype(np.int64))
 
 
 def _thresholds(model: NominalModel, tmp: Path, T: float, every: int = 1):

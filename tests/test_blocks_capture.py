@@ -24,7 +24,8 @@ from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
 
 from .conftest import write_csv
-from .test_blocks import EDGE, _thresholds, kinematic_log, model, streaming
+from .synthetic import kinematic_log
+from .test_blocks import EDGE, _thresholds, model, streaming
 
 __all__ = ["model", "streaming"]  # the fixtures, used by name
 

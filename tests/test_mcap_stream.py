@@ -31,7 +31,8 @@ from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
 from tdofdi_cli.writers import write_log
 
-from .test_blocks import EDGE, _case, _defective, kinematic_log
+from .synthetic import kinematic_log
+from .test_blocks import EDGE, _case, _defective
 
 
 @pytest.fixture(scope="module")
