@@ -67,7 +67,7 @@ def test_time_base_statistics_match_the_whole_array_formulas() -> None:
         assert clean_clock(t, 1e-3) == bool(np.percentile(frac[steps > 0], 99.0) < 0.2)
 
 
-def test_time_base_of_a_long_log_takes_no_memory_of_its_length() -> None:
+def test_time_base_of_a_long_log_takes_no_memory_of_its_length(monkeypatch) -> None:
     """defects.condition on a streamed log's stand-ins (jittered stamps, a gap): its peak of
     memory from the heap is the same for 1 M and 3 M samples, a few MB, the time and grid
     it returns included: they are file-backed (logs.spill.log_zeros), their pages the page
@@ -78,6 +78,7 @@ def test_time_base_of_a_long_log_takes_no_memory_of_its_length() -> None:
     from tdofdi_cli.logs.defects import RawSamples, condition
     from tdofdi_cli.logs.stream import stand_ins
 
+    monkeypatch.setattr(spill, "PAGED_FROM", 0)  # (as for a log past it: 1 M values)
     peaks = []
     for n in (1_000_000, 3_000_000):
         rng = np.random.default_rng(0)

@@ -70,8 +70,10 @@ def paged_zeros(shape: tuple[int, ...], dtype: DTypeLike = float) -> np.ndarray:
     return lazy_zeros(shape, dt)
 
 
-# Values from which an array of a log's length is file-backed (:func:`log_zeros`).
-PAGED_FROM = 1 << 18
+# Values from which an array of a log's length is file-backed (:func:`log_zeros`): below,
+# the arrays of a log's time base take some 25 MB at most, and a file's page faults cost
+# more than they save (4 % of detect on a 600k-sample log, measured).
+PAGED_FROM = 1 << 20
 
 
 def log_zeros(shape: int | tuple[int, ...], dtype: DTypeLike = float) -> np.ndarray:
