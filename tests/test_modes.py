@@ -122,13 +122,11 @@ def test_a_torque_pulse_is_one_fault_with_its_size_and_its_end(folder: Path) -> 
     (before, such pulses were offsets 50 % too large, or scale faults, without an end; a
     50 ms one a ramp of the wrong sign). One fault each, its size the offset's and its end
     the injected one."""
-    logs = []
-    for i, spec in enumerate(PULSES):
-        out = folder / f"pulse{i}.mcap"
-        r = run("-q", "simulate", "-o", str(out), "--seed", "9", "--fault", spec,
-                "--duration", DURATION)  # fmt: skip
-        assert r.exit_code == 0, r.stderr
-        logs.append(str(out))
+    logs = [str(folder / f"pulse{i}.mcap") for i in range(len(PULSES))]
+    simulations = [("-q", "simulate", "-o", out, "--seed", "9", "--fault", spec,
+                    "--duration", DURATION) for out, spec in zip(logs, PULSES)]  # fmt: skip
+    for code, stderr in in_workers(tdofdi, simulations):  # one worker process per core
+        assert code == 0, stderr
     r = run("-q", "detect", "--thresholds", str(folder / "th.json"), "--format", "json", *logs)
     assert r.exit_code == 1, r.stderr
     for (spec, (joint, size, end)), report in zip(PULSES.items(), json.loads(r.stdout)):
