@@ -297,7 +297,7 @@ def _pulse_end(
         return None
     m = lo + int(np.argmax(gain[lo:hi]))
     rss = max(float(r @ r - gain[m]), 0.0)
-    _, rss_step = _fit(np.c_[base, after.astype(float)], du)
+    rss_step = max(float(r @ r - gain[-1]), 0.0)  # the pulse over every row after the onset
     _, rss_sca = _fit(np.c_[base, after * u], du)
     dof = max(len(du) - 4, 1)  # level, slope, o and the end
     if min(rss_step, rss_sca) - rss > EVIDENCE * rss / dof:

@@ -195,23 +195,22 @@ def release(*arrays: np.ndarray | None) -> None:
     """Let the process's copies of the pages of memory-mapped arrays (:func:`paged_zeros`,
     :func:`lazy_zeros`) go: the values stay in the mapping (a file's in the page cache),
     and a later read brings them back. Nothing for other arrays."""
-    if not hasattr(mmap, "MADV_DONTNEED"):
-        return
     for a in arrays:
         x = _map_of(a)
         if isinstance(x, mmap.mmap):
-            try:
-                x.madvise(mmap.MADV_DONTNEED)
-            except (OSError, ValueError):
-                pass
+            _let_go(x)
 
 
 def tidy() -> None:
     """Let go of the process's copies of the pages of every file-backed array alive
     (:func:`release`): their values stay in the page cache and on disk."""
-    if not hasattr(mmap, "MADV_DONTNEED"):
-        return
     for buf in list(_MAPS):
+        _let_go(buf)
+
+
+def _let_go(buf: mmap.mmap) -> None:
+    """``madvise(MADV_DONTNEED)`` on the whole map, where the system has it."""
+    if hasattr(mmap, "MADV_DONTNEED"):
         try:
             buf.madvise(mmap.MADV_DONTNEED)
         except (OSError, ValueError):

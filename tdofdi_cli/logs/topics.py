@@ -171,9 +171,7 @@ class _Blocks:
         """:meth:`array`, then the rows are dropped (later rows go on from here)."""
         out = self.array(cols)
         self.parts, self.cur, self.r = [], None, 0
-        if self.paged is not None:
-            self.paged.close()
-            self.paged = Column(self.dtype, self.width)
+        self._new_column()
         return out
 
     def next_row(self) -> np.ndarray:
@@ -217,6 +215,12 @@ class _Blocks:
             self.r += take
             done += take
 
+    def _new_column(self) -> None:
+        """The paged rows given up, an empty file for the next."""
+        if self.paged is not None:
+            self.paged.close()
+            self.paged = Column(self.dtype, self.width)
+
     def widen(self, width: int) -> None:
         if width > self.width:
             if self.cur is not None:
@@ -232,9 +236,7 @@ class _Blocks:
     def release(self) -> None:
         """Drop the rows (after :meth:`array`), to keep the peak memory of long logs down."""
         self.parts, self.cur, self.r = [], None, 0
-        if self.paged is not None:
-            self.paged.close()
-            self.paged = Column(self.dtype, self.width)
+        self._new_column()
         trim_heap()
 
     def array(self, cols: list[int] | None = None) -> np.ndarray:
