@@ -240,6 +240,18 @@ _positive = _checked(positive_finite)
     "logger at a fraction of the controller's rate. Default: 1 (every period).",
 )
 @click.option(
+    "--recorder",
+    default=None,
+    metavar="SPEC",
+    help="Write the log as a host recorder would (tdofdi_cli/simulate/recorder.py): "
+    "KEY=VALUE,... of rate (Hz, 0: every period), latency (s), jitter (logger periods), "
+    "late, late_periods, repeats, drops, gaps_per_minute, gap_seconds (LO/HI), chunk, "
+    "shuffle, decimals, torque_decimals, stamp_resolution (s), drift_ppm; 'random' first "
+    "draws the others from the whole class with --seed, e.g. 'random' or "
+    "'rate=100,jitter=0.2,decimals=4'. Host stamps are epoch times; --truth gives the "
+    "faults' onsets in the written log's time.",
+)
+@click.option(
     "--ideal",
     is_flag=True,
     help="True robot = nominal model: no payload, friction, noise or quantisation "
@@ -263,6 +275,7 @@ def command(
     seed: int,
     ideal: bool,
     start_time: float | None,
+    recorder: str | None,
     **kwargs: Any,
 ) -> None:
     """Simulate a robot arm under computed-torque control and write the log to OUT.
@@ -308,12 +321,22 @@ def command(
         result = simulate(config, model=model, progress=_progress(stack))
     for w in result.warnings:
         warn(w)
-    write_log(result, output, fmt, overwrite=force)
+    if recorder is None:
+        source: Any = result
+        truth_text = result.truth_json()
+        rows = result.samples
+    else:
+        from tdofdi_cli.simulate.recorder import recorded_run
+
+        source, truth_text = recorded_run(result, recorder, seed)
+        rows = source.samples
+    write_log(source, output, fmt, overwrite=force)
     if truth is not None:
         with output_file(truth, force=force) as fh:
-            fh.write(result.truth_json())
+            fh.write(truth_text)
+    how = "" if recorder is None else " as a host recorder wrote them"
     note(
-        f"wrote {output} ({fmt}, {result.samples} samples at {result.sample_time:g} s, "
+        f"wrote {output} ({fmt}, {rows} samples{how}, controller at {result.sample_time:g} s, "
         f"{len(result.faults)} fault{'s' if len(result.faults) != 1 else ''})"
     )
 
