@@ -291,6 +291,7 @@ def inspect_log(
         "placement": None,
         "pairing": None,
         "logging": None,
+        "steps": None,
         "defects": None,
         "damage": {
             "damaged": False,
@@ -390,6 +391,7 @@ def inspect_log(
     out["placement"] = d.pop("placement", None)
     out["pairing"] = d.pop("pairing", None)
     out["logging"] = d.pop("logging", None)
+    out["steps"] = d.pop("steps", None)
     d.pop("damage", None)
     out["defects"] = d
     out["warnings"] = list(log.warnings)

@@ -52,8 +52,10 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs import instants
 from tdofdi_cli.logs.pieces import (
     Values,
+    breaks,
     count,
     diffs,
     extremes,
@@ -296,6 +298,54 @@ def logging_pattern(steps: dict[int, int]) -> tuple[list[int], int]:
     return main, max(main)
 
 
+@dataclass
+class _Placement:
+    """Where the samples sit in time: ``how`` is "timestamps" (on the controller grid the
+    stamps fit, ``fit``), "velocities" (grid steps counted from the logged velocities),
+    "stamps" or "smoothed" (no grid: the instants ``instants`` of :mod:`.instants`, runs
+    ``runs`` between gaps). ``T``: the controller period, or the median step without a grid;
+    ``grid``: grid indices, or without one a count of samples that steps by 2 at each gap."""
+
+    T: float
+    grid: np.ndarray
+    how: str
+    fit: GridFit | None = None
+    instants: np.ndarray | None = None
+    runs: list[tuple[int, int]] = field(default_factory=list)
+    v_unusable: bool = False
+    roughness: dict[str, float] = field(default_factory=dict)
+
+
+def _grid_fit(t: np.ndarray, sample_time: float | None) -> tuple[float, np.ndarray, GridFit] | None:
+    """(T, grid, fit) of a controller grid the stamps fit (:mod:`.timebase`): the largest
+    period on which they fit, or on which every stamp lies within half a period; with a
+    given ``sample_time``, its grid or one of its multiples'; None without one."""
+    if sample_time is None:
+        fit = grid_period(t) or grid_period(t, loose=True)
+        return None if fit is None else (fit.sample_time, fit.grid, fit)
+    T = float(sample_time)
+    fit = fit_phase_grid(t, T, fixed=True)
+    if fit is not None and fit.within_half:
+        return T, fit.grid, fit
+    own = grid_period(t) or grid_period(t, loose=True)
+    if own is not None:
+        m = own.sample_time / T
+        if m > 0.99 and abs(m - round(m)) < 0.01 * m:  # the log's grid is on T's grid
+            grid = log_zeros(len(own.grid), np.int64)
+            for s in spans(len(grid)):
+                np.multiply(own.grid[s], int(round(m)), out=grid[s])
+            return T, grid, own  # (its residuals: the stamps')
+    return None
+
+
+def _grid_runs(g: np.ndarray) -> list[tuple[int, int]]:
+    """The runs of a grid between its gaps (steps beyond its logging pattern)."""
+    max_step = logging_pattern(step_counts(g))[1]
+    cut = breaks(g, lambda d: (d >= 1) & (d <= max_step))
+    edges = np.concatenate([[0], cut, [len(g)]]).astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
 def _place(
     t: np.ndarray,
     q: np.ndarray,
@@ -303,61 +353,94 @@ def _place(
     sample_time: float | None,
     moving_step: float,
     warnings: list[str],
-    path: str,
+    gap_after: np.ndarray,
     stand_in: bool = False,
-) -> tuple[float, np.ndarray, str, bool, GridFit | None]:
-    """Sample time and grid index of every row: (T, grid, placement, velocities unusable, fit)."""
-    if sample_time is None:
-        fit = grid_period(t)
-        if fit is not None:
-            return fit.sample_time, fit.grid, "timestamps", False, fit
-        T = median_step(t)
-    else:
-        T = float(sample_time)
-        fit = fit_phase_grid(t, T, fixed=True)
-        if fit is not None and fit.fits:
-            return T, fit.grid, "timestamps", False, fit
-        own = grid_period(t)
-        if own is not None:
-            m = own.sample_time / T
-            if m > 0.99 and abs(m - round(m)) < 0.01 * m:  # the log's grid is on T's grid
-                grid = log_zeros(len(own.grid), np.int64)
-                for s in spans(len(grid)):
-                    np.multiply(own.grid[s], int(round(m)), out=grid[s])
-                return T, grid, "timestamps", False, own  # (its residuals: the stamps')
-            raise BadLog(
-                f"{path}: the log's timestamps sit on a {own.sample_time * 1e3:.6g} ms grid, "
-                f"not the controller period of {T * 1e3:.6g} ms it is read with (--sample-time, or "
-                "the thresholds), nor a multiple of it"
-            )
-        ratio = median_step(t) / T
-        if ratio < 0.75 or abs(ratio - round(ratio)) > 0.25:
-            raise BadLog(
-                f"{path}: the log's timestamps step by {median_step(t) * 1e3:.4g} ms (median), "
-                f"not a whole number of the controller period of {T * 1e3:.6g} ms it is read "
-                "with (--sample-time, or the thresholds)"
-            )
-    if stand_in:  # the log's velocities would place the samples: they are not here
+) -> _Placement:
+    """Sample time and place of every row (see the module docstring, steps 4-5).
+
+    A fixed-rate controller grid that the stamps fit is taken as it is. Otherwise every
+    reading that applies (that grid, however the stamps fit it; the logged velocities'
+    placement; the stamps; the smoothed stamps) is tried, and the one on which the motion
+    is smoothest is taken (:func:`.instants.roughness`: the healthy residual's noise)."""
+    grid_fit = _grid_fit(t, sample_time)
+    if grid_fit is not None:
+        T, g, fit = grid_fit
+        if fit.fits and logging_pattern(step_counts(g))[1] == 1:
+            return _Placement(T, g, "timestamps", fit)
+    if stand_in:  # the readings are compared on the log's values: they are not here
         raise NeedsValues
-    steps = np.maximum(np.rint(np.diff(t) / T), 1).astype(np.int64)
-    placement, v_unusable = "timestamps", False
+    cuts = np.flatnonzero(gap_after[:-1]) + 1
+    options: list[_Placement] = []
+    if grid_fit is not None:
+        T, g, fit = grid_fit
+        options.append(_Placement(T, _with_breaks(g, gap_after), "timestamps", fit))
+    step = median_step(t)
+    T_v = float(sample_time) if sample_time is not None else step
     if v is not None:
-        voted, typical = _velocity_steps(q, v, T, moving_step)
+        voted, typical = _velocity_steps(q, v, T_v, moving_step)
         # Most rows are one period apart: velocities in other units, or of another signal,
         # show as a typical ratio far from 1 and are not used.
         if 0.8 < typical < 1.25:
-            steps = np.where(voted > 0, voted, steps).astype(np.int64)
-            placement = "velocities"
+            rounded = np.maximum(np.rint(np.diff(t) / T_v), 1).astype(np.int64)
+            steps = np.where(voted > 0, voted, rounded).astype(np.int64)
+            g = np.concatenate([[0], np.cumsum(steps)])
+            T = _fit_period(t, g.astype(float)) if sample_time is None else T_v
+            options.append(_Placement(T, _with_breaks(g, gap_after), "velocities"))
         else:
             warnings.append(
                 "the logged velocities do not match the position increments (typical "
                 f"Δq/(T v) = {typical:.3g}, not 1): not used to place samples"
             )
-            v_unusable = True
-    g = np.concatenate([[0], np.cumsum(steps)])
-    if sample_time is None:
-        T = _fit_period(t, g.astype(float))
-    return T, g, placement, v_unusable, None
+    regular, late = instants.anchored(t, step)
+    runs = instants.segments(regular, step, np.union1d(cuts, late))
+    options.append(_Placement(step, _counts(len(t), runs), "stamps", instants=regular, runs=runs))
+    smooth = instants.smoothed(regular, step, runs)
+    options.append(_Placement(step, _counts(len(t), runs), "smoothed", instants=smooth, runs=runs))
+    told = instants.motion(smooth, q, runs, moving_step)
+    options.append(_Placement(step, _counts(len(t), runs), "motion", instants=told, runs=runs))
+    scores: dict[str, float] = {}
+    for o in options:
+        at = o.instants if o.instants is not None else o.grid * o.T
+        scores[o.how] = instants.roughness(at, q, o.runs or _grid_runs(o.grid))
+    best = min(options, key=lambda o: scores[o.how])
+    best.roughness = scores
+    best.v_unusable = v is not None and not any(o.how == "velocities" for o in options)
+    if best.instants is not None:  # the median step of the instants taken
+        best.T = median_step(best.instants)
+    return best
+
+
+def _step_statistics(median: float, p25: float, p75: float) -> dict[str, float]:
+    """The log's step as a statistic (ms): its median, quartiles and their spread."""
+    return {
+        "median_ms": _ms(median),
+        "spread_ms": _ms(p75 - p25),
+        "p25_ms": _ms(p25),
+        "p75_ms": _ms(p75),
+    }
+
+
+def _grid_step_statistics(steps: dict[int, int], max_step: int, T: float) -> dict[str, float]:
+    """:func:`_step_statistics` of a grid's regular steps (counts per number of periods)."""
+    regular = sorted((v, c) for v, c in steps.items() if 1 <= v <= max_step)
+    if not regular:
+        return _step_statistics(T, T, T)
+    values = np.array([v for v, _ in regular], dtype=float) * T
+    cum = np.cumsum([c for _, c in regular])
+
+    def quantile(q: float) -> float:
+        return float(values[int(np.searchsorted(cum, q * cum[-1]))])
+
+    return _step_statistics(quantile(0.5), quantile(0.25), quantile(0.75))
+
+
+def _counts(n: int, runs: list[tuple[int, int]]) -> np.ndarray:
+    """A sample count that steps by 1 within a run and by 2 from one run to the next."""
+    g = np.ones(n, dtype=np.int64)
+    g[0] = 0
+    for a, _ in runs[1:]:
+        g[a] = 2
+    return np.cumsum(g)
 
 
 @contextmanager
@@ -437,8 +520,16 @@ def condition(
         t, q, u, gap_after = t[order], q[order], u[order], gap_after[order]
         v = v[order] if v is not None else None
 
-    # 3. Repeated samples.
-    dup_stamp = repeats(t)
+    # 3. Repeated samples. A row stamped as the row before is a repeat when it reads the same
+    # positions too; one that moved on is a sample of its own that shares the stamp (a coarse
+    # or queued host clock), and the placement gives it its own instant.
+    same = repeats(t)
+    moved_on = np.zeros(len(same), dtype=bool)
+    for s in spans(len(same)):
+        rows = same[s]
+        moved_on[s] = np.any(q[rows] != q[rows - 1], axis=1)
+    dup_stamp = same[~moved_on]
+    defects["shared_stamps"] = int(moved_on.sum())
     resolution = _position_resolution(q)
     moving_step = _MOVING_RESOLUTIONS * resolution
     T_guess = float(sample_time) if sample_time is not None else median_step(t)
@@ -468,10 +559,14 @@ def condition(
             f"{path}: {plural(len(t), 'usable sample')}; the observer needs at least {_MIN_SAMPLES}"
         )
 
-    # 4-5. Sample time and grid placement (see the module docstring).
-    T, g, placement, v_unusable, fit = _place(
-        t, q, v, sample_time, moving_step, warnings, path, stand_in
-    )
+    # 4-5. Sample time and placement (see the module docstring).
+    placed = _place(t, q, v, sample_time, moving_step, warnings, gap_after, stand_in)
+    if placed.instants is not None:
+        return _stamped(
+            raw, placed, path, fmt, joints, t, q, u, v, want_velocity, warnings, defects
+        )
+    T, g, placement, fit = placed.T, placed.grid, placed.how, placed.fit
+    v_unusable = placed.v_unusable
     clean = clean_clock(t, T)
     g = _with_breaks(g, gap_after)
     # (piece by piece: a long log's time base holds its times and grid, not temporaries of
@@ -498,11 +593,14 @@ def condition(
     }
     defects["jitter"] = jit
     defects["placement"] = placement
+    if placed.roughness:
+        defects["roughness"] = {k: float(f"{x:.4g}") for k, x in placed.roughness.items()}
     defects["logging"] = {
         "steps": pattern,
         "mean_step": round(mean_step, 6),
         "max_step": max_step,
     }
+    defects["steps"] = _grid_step_statistics(steps, max_step, T)
     # Jumps: steps beyond the logger's pattern (of 2 periods or more in a fixed-rate log).
     jumps = {v: c for v, c in steps.items() if v > max_step}
     skip_jumps = {v: c for v, c in jumps.items() if max_step == 1 and v <= MAX_SKIP}
@@ -581,6 +679,95 @@ def condition(
         warnings=warnings,
         defects=defects,
         signals=signals,
+    )
+
+
+def _stamped(
+    raw: RawSamples,
+    placed: _Placement,
+    path: str,
+    fmt: str,
+    joints: tuple[str, ...],
+    t: np.ndarray,
+    q: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray | None,
+    want_velocity: bool,
+    warnings: list[str],
+    defects: dict[str, Any],
+) -> JointLog:
+    """The JointLog of a log whose instants are its (regularised or smoothed) stamps: its
+    time the instants, its sample time their median step (a statistic), a gap wherever a
+    step is longer than :func:`.instants.gap_step` (step 7 of the module docstring)."""
+    assert placed.instants is not None
+    at = placed.instants
+    step = placed.T
+    runs = placed.runs
+    h = np.concatenate([np.diff(at[a:b]) for a, b in runs]) if runs else np.zeros(0)
+    steps = np.diff(t)
+    moved = np.abs(at - t)
+    p25, p75 = (float(np.percentile(h, x)) for x in (25, 75)) if h.size else (step, step)
+    jit = {
+        "step_min_ms": _ms(steps.min()) if steps.size else 0.0,
+        "step_median_ms": _ms(np.median(steps)) if steps.size else 0.0,
+        "step_max_ms": _ms(steps.max()) if steps.size else 0.0,
+        "std_ms": _ms(np.std(at - t - np.median(at - t))),
+        "max_abs_ms": _ms(moved.max()),
+        "clean_clock": False,
+    }
+    defects["jitter"] = jit
+    defects["placement"] = placed.how
+    defects["roughness"] = {k: float(f"{x:.4g}") for k, x in placed.roughness.items()}
+    defects["steps"] = _step_statistics(float(np.median(h)) if h.size else step, p25, p75)
+    defects["logging"] = {"steps": [1], "mean_step": 1.0, "max_step": 1}
+    gaps = len(runs) - 1
+    lost = [float(at[a] - at[a - 1]) for a, _ in runs[1:]]
+    defects["skips"] = 0
+    defects["skipped_samples"] = 0
+    defects["gaps"] = gaps
+    defects["gap_samples"] = int(sum(max(int(np.rint(x / step)) - 1, 1) for x in lost))
+    defects["samples"] = int(len(t))
+    defects["segments"] = gaps + 1
+    what = (
+        "instants from the steps the readings tell (a logger that polls the controller at "
+        "another rate)"
+        if placed.how == "motion"
+        else f"instants smoothed over {2 * instants.SMOOTH_HALF + 1} samples (a steady logger's "
+        "receive jitter taken out)"
+        if placed.how == "smoothed"
+        else "late deliveries spread back over the time their samples were taken"
+        if bool(np.any(moved > 0))
+        else "the stamps taken as the sample instants"
+    )
+    warnings.append(
+        f"timestamps on no controller grid (host stamps): steps from {jit['step_min_ms']:.3g} "
+        f"ms to {jit['step_max_ms']:.3g} ms, median {step * 1e3:.4g} ms (quartiles "
+        f"{p25 * 1e3:.4g}-{p75 * 1e3:.4g} ms); {what}; the observers step by each sample's "
+        "own interval"
+    )
+    if gaps:
+        warnings.append(
+            f"{plural(gaps, 'gap')} over {instants.gap_step(step) * 1e3:.4g} ms "
+            f"({plural(defects['gap_samples'], 'missing sample')}); the observers restart "
+            "after each"
+        )
+    time = at - at[0]
+    return JointLog(
+        path=path,
+        format=fmt,
+        joints=tuple(joints),
+        time=time,
+        start_time=float(raw.t0 + at[0]),
+        position=q,
+        torque=u,
+        sample_time=step,
+        grid=placed.grid,
+        max_step=1,
+        velocity=v if want_velocity else None,
+        warnings=warnings,
+        defects=defects,
+        signals=dict(raw.signals),
+        clock=placed.how,
     )
 
 

@@ -159,6 +159,7 @@ def replace_rows(
         warnings=list(log.warnings) if keep_meta else [],
         defects=dict(log.defects) if keep_meta else {},
         signals=dict(log.signals) if keep_meta else {},
+        clock=log.clock,
     )
 
 
@@ -288,10 +289,12 @@ def plan_csv(
     del t, good
     try:
         plan = condition(
-            raw, path, reader.cmap.name, joints, sample_time, False, stand_in=has_vel, consume=True
+            raw, path, reader.cmap.name, joints, sample_time, False, stand_in=True, consume=True
         )
     except NeedsValues as err:
-        raise Unstreamable("placed from its velocities") from err
+        raise Unstreamable(
+            "its time base needs its values (timestamps on no fixed-rate grid)"
+        ) from err
     del raw
     source: RawRows = spill if spill.complete else CsvRows(reader)
     return streamed_log(plan, rows, source, want_velocity and has_vel)

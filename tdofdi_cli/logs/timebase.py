@@ -78,10 +78,19 @@ class GridFit:
     def fits(self) -> bool:
         """No two samples on one grid point, every stamp within half a period of its own, and
         99 % of them within ``FIT_QUANTILE_LIMIT`` periods."""
-        T = self.sample_time
-        if not _plausible(self.grid, self.t_rel, self.phase, T, self.grid.size):
+        if not self.within_half:
             return False
-        return percentile(self.residuals(absolute=True), 99.0) < FIT_QUANTILE_LIMIT * T
+        return (
+            percentile(self.residuals(absolute=True), 99.0) < FIT_QUANTILE_LIMIT * self.sample_time
+        )
+
+    @property
+    def within_half(self) -> bool:
+        """No two samples on one grid point, and every stamp within half a period of its own:
+        rounding recovers the grid (timestamp noise up to half a period, which :attr:`fits`
+        does not accept)."""
+        T = self.sample_time
+        return _plausible(self.grid, self.t_rel, self.phase, T, self.grid.size)
 
 
 def median_step(t_rel: np.ndarray) -> float:
@@ -206,9 +215,11 @@ def stamp_resolution(t_rel: np.ndarray, probe: int = 20000) -> float:
     return 0.0
 
 
-def grid_period(t_rel: np.ndarray) -> GridFit | None:
+def grid_period(t_rel: np.ndarray, loose: bool = False) -> GridFit | None:
     """The controller grid of sorted times: the largest period on which the stamps fit
-    (see the module docstring), or None (stamps that lag in bursts, a free-running clock)."""
+    (see the module docstring), or None (stamps that lag in bursts, a free-running clock).
+    ``loose``: a grid on which every stamp lies within half a period (:attr:`GridFit.within_half`)
+    is enough."""
     steps = diffs(t_rel, positive=True)
     n = count(steps)
     if n == 0:
@@ -226,6 +237,6 @@ def grid_period(t_rel: np.ndarray) -> GridFit | None:
             continue
         tried.append(T0)
         fit = fit_phase_grid(t_rel, T0)
-        if fit is not None and fit.fits:
+        if fit is not None and (fit.within_half if loose else fit.fits):
             return fit
     return None

@@ -348,10 +348,12 @@ class TopicPlan:
                 self.joints,
                 self.sample_time,
                 False,
-                self.has_vel,
+                True,
                 consume=True,
             )
         except NeedsValues as err:
-            raise Unstreamable("placed from its velocities") from err
+            raise Unstreamable(
+                "its time base needs its values (timestamps on no fixed-rate grid)"
+            ) from err
         trim_heap()
         return _streamed_log(plan, self.rows, self.source, self.want_velocity and self.has_vel)

@@ -48,21 +48,33 @@ class JointLog:
     warnings: list[str] = field(default_factory=list)
     defects: dict[str, Any] = field(default_factory=dict)
     signals: dict[str, Any] = field(default_factory=dict)
+    clock: str = "grid"
 
     @property
     def samples(self) -> int:
         return len(self.time)
 
     @property
+    def on_grid(self) -> bool:
+        """Whether the samples sit on a controller grid (``time`` = ``grid`` T); otherwise
+        ``time`` holds their instants (host stamps, :mod:`tdofdi_cli.logs.instants`) and
+        ``grid`` counts samples, stepping by 2 at each gap."""
+        return self.clock == "grid"
+
+    @property
     def variable_step(self) -> bool:
-        """Whether samples within a segment may be more than one controller period apart."""
-        return self.max_step > 1
+        """Whether consecutive samples within a segment may be more or less than one
+        controller period apart (a sub-sampled logger; instants off any grid)."""
+        return self.max_step > 1 or not self.on_grid
 
     @property
     def steps(self) -> np.ndarray:
         """(N,) s: each sample's interval since the one before (NaN for the first)."""
         out = np.full(self.samples, np.nan)
-        out[1:] = np.diff(self.grid) * self.sample_time
+        if self.on_grid:
+            out[1:] = np.diff(self.grid) * self.sample_time
+        else:
+            out[1:] = np.diff(self.time)
         return out
 
     @property
@@ -73,6 +85,8 @@ class JointLog:
         quantisation floor) use it."""
         if not self.variable_step or self.samples < 2:
             return self.sample_time
+        if not self.on_grid:
+            return self.sample_time  # the instants' median step
         steps = diffs(self.grid)
 
         def regular() -> Iterator[np.ndarray]:
