@@ -227,7 +227,10 @@ def detect_blocks(
     def let_go() -> None:  # the pages read and written, to the page cache (logs.spill.release)
         release(*held, log.time, log.grid)
 
-    for blk in path.blocks():
+    widened: str | None = None
+    for i, blk in enumerate(path.blocks()):
+        if i == 0:  # the log's own spread, from its first block (Thresholds.for_log)
+            th, widened = th.for_log(blk.stats)
         over, top = crossings(blk.stats, th.lower, th.upper)
         np.maximum(peak, top, out=peak)
         rows = np.flatnonzero(over.any(axis=1)) + blk.start
@@ -268,6 +271,8 @@ def detect_blocks(
         envelope=envelope,
         between=let_go,
     )
+    if widened:
+        report["warnings"].append(widened)
     return report, res, values
 
 

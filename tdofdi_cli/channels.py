@@ -20,10 +20,12 @@ bounded (0.4 s), like every statistic here: a window statistic, not an unbounded
 that a log processed block by block gives the same numbers as the whole log. An event first
 seen on it has its onset at the start of the change (:func:`change_start`).
 
-With the momentum observer (``--observer momentum``, :mod:`tdofdi_cli.momentum`) there are
-two: ``r_pos`` is the same position-consistency channel (Δ³q with backward-difference
-velocities), ``r_tau`` holds the momentum residual r (N m), already a low-pass of the
-unmodelled torque, so no filtered channel (:func:`channel_groups`).
+With the momentum observer (``--observer momentum``, :mod:`tdofdi_cli.momentum`) the four
+are: ``r_pos`` the position-consistency channel (Δ³q on a constant step), ``r_tau`` the
+momentum residual r (N m), a low-pass of the unmodelled torque that keeps its level (a
+payload the model lacks, a push that lasts), and ``f_tau`` and ``s_tau`` the same window
+steps of its per-interval momentum balance e, which see a change of the unmodelled torque
+through a model error that varies slowly (the time-delayed compensation at window scale).
 
 Why the filtered channel: with backward-difference velocities the torque residual carries
 encoder quantisation amplified by M̂/T² (up to 4 Δ M̂/T²: 20 N m on the PUMA's shoulder at
@@ -93,15 +95,38 @@ def quiet_seconds(sample_time: float) -> float:
     return max(QUIET, (SIGNATURE_SAMPLES + 2) * sample_time, 2 * m * sample_time)
 
 
-def statistic_names(joints: tuple[str, ...] | list[str], groups: int = 4) -> list[str]:
+# The statistics each method monitors, in column order.
+LAYOUTS: dict[str, tuple[str, ...]] = {
+    "td": ("r_pos", "r_tau", "f_tau", "s_tau"),
+    "momentum": ("r_pos", "r_tau", "f_tau", "s_tau"),
+}
+
+
+def layout(observer: str, groups: int | None = None) -> tuple[str, ...]:
+    """The first ``groups`` (default: all) statistics of the method ``observer``."""
+    names = LAYOUTS.get(observer, LAYOUTS["td"])
+    return names if groups is None else names[:groups]
+
+
+def group_slice(observer: str, name: str, n: int) -> slice | None:
+    """The columns of statistic ``name`` in the method's layout (n joints), or None."""
+    names = layout(observer)
+    if name not in names:
+        return None
+    g = names.index(name)
+    return slice(g * n, (g + 1) * n)
+
+
+def statistic_names(
+    joints: tuple[str, ...] | list[str], groups: int = 4, observer: str = "td"
+) -> list[str]:
     """Component names of the first ``groups`` statistics, joint by joint within each."""
-    return [f"{g}.{j}" for g in list(GROUPS)[:groups] for j in joints]
+    return [f"{g}.{j}" for g in layout(observer, groups) for j in joints]
 
 
 def channel_groups(res: Residuals) -> int:
-    """How many statistics the residuals' method has: 4 (:data:`GROUPS`) for the
-    time-delayed observer, 2 for the momentum observer (its r is filtered already)."""
-    return 2 if res.observer == "momentum" else len(GROUPS)
+    """How many statistics the residuals' method monitors (:data:`LAYOUTS`)."""
+    return len(layout(res.observer))
 
 
 def prediction_error(res: Residuals) -> np.ndarray:
@@ -119,6 +144,19 @@ def prediction_error(res: Residuals) -> np.ndarray:
     return out
 
 
+def windowed(res: Residuals, slow: bool = False) -> np.ndarray:
+    """What a window channel steps through: the torque prediction error e, except for the
+    momentum observer's slow channel, which steps through its residual r itself (e
+    low-passed: one sample whose instant is off, a host stamp's, is an impulse pair of e
+    that r averages away). The momentum observer's filtered channel has values on a log
+    whose samples sit on a controller grid only (:func:`statistics`): on host stamps a
+    10 ms step of e is the noise of the instants (up to 90 times its calibrated bound on
+    unseen healthy logs of the class, ``tests/hostclass.py``)."""
+    if res.observer == "momentum" and slow:
+        return res.torque
+    return prediction_error(res)
+
+
 def filtered_torque(
     res: Residuals, m: int | None = None, out: np.ndarray | None = None
 ) -> np.ndarray:
@@ -133,7 +171,7 @@ def filtered_torque(
     array to write it into."""
     m = m or filter_length(res.step)
     per_sample = res.step / res.sample_time  # controller periods per logged sample
-    e = prediction_error(res)
+    e = windowed(res)
     compensated = res.delay_compensation
     width = 2 * m if compensated else m
 
@@ -217,7 +255,7 @@ def slow_torque(res: Residuals, out: np.ndarray | None = None) -> np.ndarray:
     :func:`filtered_torque`). ``out``: an (N, n) array to write it into."""
     a, b = slow_lengths(res.step)
     per_sample = res.step / res.sample_time  # controller periods per logged sample
-    e = prediction_error(res)
+    e = windowed(res, slow=True)
     return window_step(e, res.grid, a, b, res.delay_compensation, out, per_sample, res.row0)
 
 
@@ -248,18 +286,16 @@ def window_step(
 
 
 def statistics(res: Residuals, share: bool = False, groups: int = 4) -> np.ndarray:
-    """What detection compares with thresholds: the first ``groups`` (3 or 4) of
-    [r_pos, r_tau, f_tau, s_tau], (N, groups n); for the momentum observer [r_pos, r_tau],
-    ``res.values`` itself.
+    """What detection compares with thresholds: the first ``groups`` (3 or 4) statistics of
+    the residuals' method (:data:`LAYOUTS`), (N, groups n).
 
     ``share``: afterwards ``res.values`` is a view of the first 2n columns (the same numbers),
     so that the log-sized residuals are held once, not twice, while detection runs; when the
     residuals were computed with room for the channels (``compute_residuals(...,
     spare_columns=(groups - 2) n)``), that array is used and nothing is copied."""
-    if channel_groups(res) == 2:
-        return res.values
     N, n2 = res.values.shape
     n = n2 // 2
+    groups = min(groups, channel_groups(res))
     width = n2 + (groups - 2) * n
     base = res.values.base
     if (
@@ -275,9 +311,14 @@ def statistics(res: Residuals, share: bool = False, groups: int = 4) -> np.ndarr
         stats[:, :n2] = res.values
         if share:
             res.values = stats[:, :n2]
-    filtered_torque(res, out=stats[:, n2 : n2 + n])
-    if groups >= 4:
-        slow_torque(res, out=stats[:, n2 + n : n2 + 2 * n])
+    for g, name in enumerate(layout(res.observer, groups)[2:], start=2):
+        out = stats[:, g * n : (g + 1) * n]
+        if name == "f_tau" and res.observer == "momentum" and not res.on_grid:
+            out[:] = np.nan  # steps of a few samples of e: the instants' noise (windowed)
+        elif name == "f_tau":
+            filtered_torque(res, out=out)
+        else:
+            slow_torque(res, out=out)
     return stats
 
 
@@ -287,8 +328,8 @@ def monitored(res: Residuals, groups: int) -> tuple[list[str], np.ndarray]:
     them)."""
     groups = min(groups, channel_groups(res))
     if groups <= 2:
-        return statistic_names(res.joints, 2), res.values
-    return statistic_names(res.joints, groups), statistics(res, groups=groups)
+        return statistic_names(res.joints, 2, res.observer), res.values
+    return statistic_names(res.joints, groups, res.observer), statistics(res, groups=groups)
 
 
 def normalised(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

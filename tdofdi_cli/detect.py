@@ -62,7 +62,6 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.channels import (
-    GROUPS,
     SIGNATURE_SAMPLES,
     SLOW_SECONDS,
     abs_normalised,
@@ -71,11 +70,14 @@ from tdofdi_cli.channels import (
     crossings,
     filter_length,
     find_events,
+    group_slice,
+    layout,
     prediction_error,
     quiet_seconds,
     slow_lengths,
     statistic_names,
     statistics,
+    windowed,
 )
 from tdofdi_cli.envelope import log_envelope, outside
 from tdofdi_cli.logs.types import JointLog, segment_start
@@ -83,6 +85,7 @@ from tdofdi_cli.model import NominalModel
 from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.observer import ObserverConfig, Residuals
 from tdofdi_cli.thresholds import Thresholds
+from tdofdi_cli.wallclock import plural
 
 # Samples after the onset over which the signature is read, and before it for the baseline.
 WINDOW = SIGNATURE_SAMPLES
@@ -167,7 +170,10 @@ def isolate(
     Mfull = model.inertia(log.position[k0])
     Mdiag = np.diag(Mfull)
     q_j = log.position[max(0, k0 - 1) : hi, j]
-    frozen = len(q_j) > 3 and bool(np.all(q_j == q_j[0]))
+    # A reading that stopped: identical from the onset on, after it moved just before (a
+    # joint at rest reads the same too, and is no sensor fault).
+    q_pre = log.position[pre, j] if pre.size else q_j[:0]
+    frozen = len(q_j) > 3 and bool(np.all(q_j == q_j[0])) and bool(np.any(q_pre != q_j[0]))
     if frozen or persistence <= PERSISTENCE:
         seg_start = segment_start(res.grid, k0)
         clean_start = k0 > seg_start + config.warmup  # a quiet residual just before onset
@@ -193,7 +199,8 @@ def isolate(
     # Actuator: decouple the persistent torque step through the full inertia.
     dtau = P if config.inertia == "full" else Mfull @ (P / Mdiag)
     # The step's scale: the filtered channel's bound when there is one (it sees steps).
-    scale = th.upper[2 * n : 3 * n] if len(th.upper) >= 3 * n else th.upper[n : 2 * n]
+    fs = group_slice(res.observer, "f_tau", n)
+    scale = th.upper[fs] if fs is not None and len(th.upper) >= fs.stop else th.upper[n : 2 * n]
     if reach is None:
         ja = int(np.argmax(np.where(allowed, np.abs(dtau) / scale, -1.0)))
     else:
@@ -206,6 +213,60 @@ def isolate(
         rate=None,
         persistence=persistence,
     )
+
+
+# Either side of a position-channel crossing, the readings a step of the reading is looked
+# for in: at least this many samples, and this long.
+MOVED_SAMPLES = 6
+MOVED_SECONDS = 0.03
+# How much better (F statistic) a step or a kink at the crossing must explain the readings.
+MOVED_F = 30.0
+
+
+def reading_moved(log: JointLog, j: int, k: int) -> bool:
+    """Whether joint j's reading changed course at sample k, as a sensor fault makes it
+    (a bias steps it, a drift bends it, a freeze stops it) and a sample off its instant
+    or a stale read does not (one sample off, the rest on course): the readings either
+    side (:data:`MOVED_SAMPLES`, :data:`MOVED_SECONDS`, within k's segment), fitted by a
+    cubic in time with and without a step and a kink at t_k, the F statistic of the step
+    and kink over :data:`MOVED_F`. True where there are too few readings to tell."""
+    t = log.time
+    g = log.grid
+    lo = segment_start(g, k)
+    a = max(lo, min(k - MOVED_SAMPLES, int(np.searchsorted(t, t[k] - MOVED_SECONDS))))
+    b = min(log.samples, max(k + MOVED_SAMPLES, int(np.searchsorted(t, t[k] + MOVED_SECONDS))))
+    rows = np.arange(a, b)
+    if k - a < 4 or b - k < 4:
+        return True
+    x = (t[rows] - t[k]) / max(float(t[b - 1] - t[a]), 1e-12)
+    y = np.asarray(log.position[rows, j], dtype=float)
+    y = y - y.mean()
+    after = (rows >= k).astype(float)
+    base = np.vander(x, 4)
+    full = np.column_stack([base, after, after * x])
+    sse = []
+    for X in (base, full):
+        coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+        sse.append(float(np.sum((y - X @ coef) ** 2)))
+    dof = len(rows) - full.shape[1]
+    if dof <= 0 or sse[1] <= 0:
+        return sse[0] > 0
+    return (sse[0] - sse[1]) / 2 / (sse[1] / dof) > MOVED_F
+
+
+def _external(sig: Signature, stats: np.ndarray, th: Thresholds, rows: slice, n: int) -> Signature:
+    """An event that a torque channel saw first (the momentum residual or a window step of
+    e) and the position channel did not: an actuator fault or an external torque (a
+    collision, a push, a payload), on the joint whose momentum residual stands highest over
+    its bound, sized by it; a frozen reading stays a sensor fault."""
+    if sig.type == "actuator" or sig.mode == "freeze":
+        return sig
+    tau = slice(n, 2 * n)
+    nu = abs_normalised(stats[rows, tau], th.lower[tau], th.upper[tau])
+    j = int(np.argmax(nu.max(axis=0)))
+    seg = stats[rows, n + j]
+    size = float(seg[int(np.nanargmax(np.abs(seg)))])
+    return Signature(j, "actuator", size, "N m", None, sig.persistence)
 
 
 def _level(late: np.ndarray) -> np.ndarray:
@@ -235,7 +296,9 @@ def slow_signature(
     through M̂ at the onset ``k0``."""
     n = len(res.joints)
     ja = int(np.argmax(ratio))
-    step = np.nan_to_num(stats[k_peak, 3 * n : 4 * n])
+    slow = group_slice(res.observer, "s_tau", n)
+    assert slow is not None
+    step = np.nan_to_num(stats[k_peak, slow])
     Mfull = model.inertia(log.position[k0])
     dtau = step if config.inertia == "full" else Mfull @ (step / np.diag(Mfull))
     return Signature(ja, "actuator", float(dtau[ja]), "N m", None, 1.0)
@@ -270,9 +333,13 @@ def detect(
     n = len(res.joints)
     groups = len(th.components) // n
     stats = statistics(res, share=True, groups=groups) if groups >= 3 else res.values
+    th, widened = th.for_log(stats)
     over, peak = crossings(stats, th.lower, th.upper)
     events = find_events(np.asarray(over.any(axis=1)), res.time, quiet_seconds(res.step))
-    return report_events(log, res, th, model, config, stats, over, peak, events)
+    report = report_events(log, res, th, model, config, stats, over, peak, events)
+    if widened:
+        report["warnings"].append(widened)
+    return report
 
 
 def report_events(
@@ -299,8 +366,8 @@ def report_events(
     (:mod:`tdofdi_cli.blocks`) passes arrays whose other rows were never computed."""
     n = len(res.joints)
     groups = stats.shape[1] // n
-    names = statistic_names(res.joints, groups)
-    channel_names = list(GROUPS)
+    names = statistic_names(res.joints, groups, res.observer)
+    channel_names = list(layout(res.observer, groups))
     m = filter_length(res.step)
     faults: list[dict[str, Any]] = []
     alarms: list[dict[str, Any]] = []
@@ -309,11 +376,11 @@ def report_events(
     # at e's change point within 2 m_onset samples; r_pos is prompt (as td's first 2n).
     momentum = isinstance(config, MomentumConfig)
     e = prediction_error(res) if groups >= 3 or momentum else None
-    prompt = n if momentum else 2 * n  # the components that see a fault at once
-    m_onset = config.onset_window(res.sample_time) if isinstance(config, MomentumConfig) else m
+    m_onset = config.onset_window(res.step) if isinstance(config, MomentumConfig) else m
     a_slow, b_slow = slow_lengths(res.step)
     last_fault: tuple[float, str] | None = None  # end of the last event and its fault's joint
     previous_end = -1
+    ignored = 0  # position-channel crossings that left the reading where it was
     quiet = quiet_seconds(res.step)
 
     def when(k: int) -> dict[str, float]:
@@ -332,30 +399,44 @@ def report_events(
         head = over[first : min(last, first + WINDOW) + 1].reshape(-1, groups, n)
         group = int(np.flatnonzero(head.any(axis=(0, 2)))[0])
         k_fire = first + int(np.flatnonzero(head[:, group].any(axis=1))[0])
+        if group == 0:
+            j0 = int(np.flatnonzero(head[k_fire - first, 0])[0])
+            if not reading_moved(log, j0, k_fire):
+                # The position channel crossed and the reading is where it was (one sample
+                # off its instant or stale, on a host recorder): no sensor fault; the event
+                # is a torque channel's if one crossed in it, else nothing.
+                torque = over[rows].reshape(-1, groups, n)[:, 1:]
+                if not torque.any():
+                    ignored += 1
+                    continue
+                rel = np.flatnonzero(torque.any(axis=2).any(axis=0))[0]
+                group = 1 + int(rel)
+                hit = over[first : last + 1].reshape(-1, groups, n)[:, group]
+                k_fire = first + int(np.flatnonzero(hit.any(axis=1))[0])
         gc = slice(group * n, (group + 1) * n)
         nu_fire = abs_normalised(stats[k_fire : k_fire + 1, gc], th.lower[gc], th.upper[gc])
         fired = group * n + int(np.argmax(np.where(over[k_fire, gc], nu_fire[0], -1.0)))
         channel = channel_names[group]
         crossed = np.asarray(over[rows].reshape(-1, groups, n).any(axis=(0, 1)))
-        if momentum:
-            assert e is not None
-            if not over[first, :prompt].any():
-                # First seen on the lagging r: place the onset at e's change point.
-                nu0 = abs_normalised(stats[first : first + 1], th.lower, th.upper)[0, prompt:]
-                j = int(np.argmax(nu0)) % n
-                onset = change_point(e[:, j], first, m_onset)
-                while onset > 0 and not np.isfinite(res.values[onset - 1]).all():
-                    onset += 1  # never before the run's first residual
+        if momentum and channel == "r_tau":
+            # First seen on the lagging r: the onset where r's rise began (a level, then a
+            # step and a ramp: a first-order lag's response to a step or a ramp of torque).
+            j = fired % n
+            onset = change_start(windowed(res, slow=True)[:, j], k_fire, 4 * m_onset)
+            while onset > 0 and not np.isfinite(res.values[onset - 1]).all():
+                onset += 1  # never before the run's first residual
             reach = min(last, first + 2 * m_onset)
             sig = isolate(log, res, th, model, config, onset, stats, crossed, reach)
+            sig = _external(sig, stats, th, rows, n)
         elif e is not None and channel == "s_tau":
             # First seen on the slow channel: the start of the change of e.
-            slow = slice(3 * n, 4 * n)
+            slow = group_slice(res.observer, "s_tau", n)
+            assert slow is not None
             nu_rows = abs_normalised(stats[rows, slow], th.lower[slow], th.upper[slow])
-            ratio = np.where(over[rows, 3 * n : 4 * n].any(axis=0), nu_rows.max(axis=0), 0.0)
+            ratio = np.where(over[rows, slow].any(axis=0), nu_rows.max(axis=0), 0.0)
             j = int(np.argmax(ratio))
             k_peak = first + int(np.argmax(nu_rows[:, j]))
-            onset = change_start(e[:, j], first, a_slow + 2 * b_slow)
+            onset = change_start(windowed(res, slow=True)[:, j], first, a_slow + 2 * b_slow)
             while onset > 0 and not np.isfinite(res.values[onset - 1]).all() and onset < first:
                 onset += 1  # never before the run's first residual
             fresh = onset > previous_end + 1
@@ -370,6 +451,8 @@ def report_events(
                 while onset > 0 and not np.isfinite(res.values[onset - 1]).all():
                     onset += 1  # never before the run's first residual
             sig = isolate(log, res, th, model, config, onset, stats, crossed)
+            if momentum and channel == "f_tau":
+                sig = _external(sig, stats, th, rows, n)
         primary = {
             "joint": res.joints[sig.joint],
             "type": sig.type,
@@ -446,10 +529,18 @@ def report_events(
         }
         for i, jn in enumerate(res.joints)
     ]
+    notes = []
+    if ignored:
+        notes.append(
+            f"{plural(ignored, 'crossing')} of the position channel with the reading back on "
+            "its course right after (a sample off its instant or stale, as host recorders "
+            "write them): not sensor faults"
+        )
     report = {
         "log": log.path,
         "status": "fault" if faults else "healthy",
         "sample_time": round(float(res.sample_time), 12),
+        **_step_fields(log),
         "samples": int(log.samples),
         "start_time": _seconds(res.start_time),
         "duration": _seconds(res.time[-1] - res.time[0]) if log.samples else 0.0,
@@ -457,11 +548,35 @@ def report_events(
         "alarms": alarms,
         "joints": joints,
         "warnings": list(log.warnings)
-        + (envelope_warnings(log, th) if envelope is None else envelope),
+        + step_warnings(log, th)
+        + (envelope_warnings(log, th) if envelope is None else envelope)
+        + notes,
     }
     from tdofdi_cli.events import annotate
 
     return annotate(report, log, res, model, config.inertia, between)
+
+
+# A log's typical step this far beyond the calibration logs' (a factor either way) is
+# outside the calibrated range.
+STEP_RANGE = 1.25
+
+
+def step_warnings(log: JointLog, th: Thresholds) -> list[str]:
+    """A warning when the log's typical step lies outside the calibration logs' range (the
+    bounds hold for the steps they were calibrated on; another step's noise is met by
+    scaling each bound to the log's own spread, :meth:`Thresholds.for_log`)."""
+    steps = [x.get("log_step") for x in th.statistics.get("logs", []) if x.get("log_step")]
+    if not steps or log.samples < 2:
+        return []
+    lo, hi, mine = min(steps), max(steps), log.log_step
+    if lo / STEP_RANGE <= mine <= hi * STEP_RANGE:
+        return []
+    return [
+        f"steps of {mine * 1e3:.4g} ms (median), outside the {lo * 1e3:.4g}-{hi * 1e3:.4g} ms "
+        "of the calibration logs: each bound is held to at least the log's own spread; "
+        "calibrate on logs at this rate for bounds made for it"
+    ]
 
 
 def envelope_warnings(
@@ -474,6 +589,18 @@ def envelope_warnings(
     if not calibrated or log.samples < 3:
         return []
     return outside(log_envelope(log) if envelope is None else envelope, calibrated, log.joints)
+
+
+def _step_fields(log: JointLog) -> dict[str, float]:
+    """The report's ``step_median`` and ``step_spread`` (s): the log's step as a statistic
+    (the quartiles' distance), from its time base."""
+    st = log.defects.get("steps")
+    if not st:
+        return {}
+    return {
+        "step_median": round(st["median_ms"] * 1e-3, 12),
+        "step_spread": round(st["spread_ms"] * 1e-3, 12),
+    }
 
 
 def _seconds(t: float) -> float:

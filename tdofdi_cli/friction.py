@@ -127,15 +127,21 @@ def _nonnegative_lstsq(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]
     return best
 
 
-def _best_fit(vs: list[np.ndarray], ys: list[np.ndarray]) -> tuple[float, np.ndarray]:
+def _best_fit(
+    vs: list[np.ndarray], ys: list[np.ndarray], constant: bool = True
+) -> tuple[float, np.ndarray]:
     """(v_ε, [B, F_c]) of the least squared error over :data:`FIT_VELOCITIES`, a constant per
-    log left free (each log's columns and y less their means)."""
-    y = np.concatenate([x - x.mean() for x in ys])
+    log left free when ``constant`` (each log's columns and y less their means)."""
+
+    def centred(x: np.ndarray) -> np.ndarray:
+        return x - x.mean() if constant else x
+
+    y = np.concatenate([centred(x) for x in ys])
     best: tuple[float, np.ndarray, float] | None = None
     for ve in FIT_VELOCITIES:
         X = np.concatenate(
             [
-                np.column_stack([v - v.mean(), s - s.mean()])
+                np.column_stack([centred(v), centred(s)])
                 for v, s in ((v, smooth_sign(v, ve)) for v in vs)
             ]
         )
@@ -156,6 +162,7 @@ def identify_friction(
     errors: list[np.ndarray],
     viscous: np.ndarray,
     coulomb: np.ndarray,
+    constant: bool = True,
 ) -> FrictionFit:
     """B, F_c and v_ε per joint by least squares, B, F_c >= 0 (:class:`FrictionFit`).
 
@@ -167,7 +174,9 @@ def identify_friction(
     :data:`FIT_VELOCITIES` (the least squared error). A joint that did not move both ways
     (:data:`FIT_MIN_SAMPLES` samples beyond :data:`FIT_MOVING` rad/s each way) keeps
     ``viscous`` and ``coulomb`` (``--friction fit`` gives zeros) and v_ε =
-    :data:`FRICTION_VELOCITY`."""
+    :data:`FRICTION_VELOCITY`. Without ``constant`` (a residual that keeps e's level: the
+    momentum observer's) no constant is left free, and a joint that moved one way and
+    rested (as many samples under a tenth of :data:`FIT_MOVING`) shows its friction too."""
     n = len(viscous)
     B = np.asarray(viscous, dtype=float).copy()
     Fc = np.asarray(coulomb, dtype=float).copy()
@@ -185,11 +194,14 @@ def identify_friction(
             continue
         before[j] = _demeaned_rms(ys)
         vall = np.concatenate(vs)
-        moved = min((vall > FIT_MOVING).sum(), (vall < -FIT_MOVING).sum())
+        ways = sorted([(vall > FIT_MOVING).sum(), (vall < -FIT_MOVING).sum()])
+        if not constant:  # rest tells the level friction adds to: one way is enough
+            ways[0] = min(ways[1], (np.abs(vall) < 0.1 * FIT_MOVING).sum())
+        moved = ways[0]
         if moved < FIT_MIN_SAMPLES:
             after[j] = _demeaned_rms([y - joint_friction(v, B[j], Fc[j]) for v, y in zip(vs, ys)])
             continue
-        best = _best_fit(vs, ys)
+        best = _best_fit(vs, ys, constant)
         # Robust to a fault or a glitch in a calibration log (a sensor fault's impulse is
         # 100 times the healthy e): refit without the samples the first fit leaves more
         # than FIT_OUTLIER robust standard deviations off.
@@ -202,7 +214,7 @@ def identify_friction(
             keep = np.split(np.abs(r) <= FIT_OUTLIER * sigma, np.cumsum([len(v) for v in vs])[:-1])
             vs = [v[k] for v, k in zip(vs, keep) if k.sum() >= 2]
             ys = [y[k] for y, k in zip(ys, keep) if k.sum() >= 2]
-            best = _best_fit(vs, ys)
+            best = _best_fit(vs, ys, constant)
         eps[j], (B[j], Fc[j]) = best[0], best[1]
         ok[j] = True
         after[j] = _demeaned_rms(

@@ -43,20 +43,26 @@ def fit_friction(
     logs: list[JointLog], model: NominalModel, config: ObserverConfig | MomentumConfig
 ) -> FrictionFit:
     """B, F_c and v_ε per joint from fault-free ``logs`` (see the module docstring); joints
-    that did not move both ways get none (zero). ``config``: the observer the
-    thresholds are for (the momentum observer's friction is the same physics: the fit runs on
-    the time-delayed prediction error with the same velocity source)."""
-    if isinstance(config, MomentumConfig):
-        td = ObserverConfig(velocity=config.velocity, friction="fit")
-    else:
-        td = replace(config, friction="fit", delay_compensation=True)
+    whose motion does not show the friction get none (zero). ``config``: the observer the
+    thresholds are for. The momentum observer's unmodelled torque is its momentum balance e
+    (the same physics, n̂_p at v(k−1)), whose level nothing removes: its fit has no constant
+    per log, and one direction of motion with the arm at rest shows the Coulomb term."""
     n = model.n
     zero = model.with_friction(None)
     unit = model.with_friction(_fixed(n, 1.0, 0.0))
+    momentum = isinstance(config, MomentumConfig)
     velocities, errors = [], []
     for log in logs:
-        e0 = prediction_error(compute_residuals(log, zero, td, prediction=True))
-        e1 = prediction_error(compute_residuals(log, unit, td, prediction=True))
+        if isinstance(config, MomentumConfig):
+            from tdofdi_cli.momentum import compute_residuals as momentum_residuals
+
+            cfg = replace(config, friction="fit")
+            e0 = prediction_error(momentum_residuals(log, zero, cfg))
+            e1 = prediction_error(momentum_residuals(log, unit, cfg))
+        else:
+            td = replace(config, friction="fit", delay_compensation=True)
+            e0 = prediction_error(compute_residuals(log, zero, td, prediction=True))
+            e1 = prediction_error(compute_residuals(log, unit, td, prediction=True))
         velocities.append(e1 - e0)  # B v(k-1) with B = 1
         errors.append(e0)
-    return identify_friction(velocities, errors, np.zeros(n), np.zeros(n))
+    return identify_friction(velocities, errors, np.zeros(n), np.zeros(n), constant=not momentum)

@@ -8,22 +8,30 @@ M q̈ + C q̇ + g + τ_f = τ + τ_ext and the identity Ṁ = C + Cᵀ give
 
 so the residual r(t) = K_O [p(t) − p(0) − ∫ (u − n̂_p + r) ds] obeys ṙ = K_O (τ_ext − r):
 a first-order low-pass of the unmodelled torque (actuator fault, collision, model error),
-per joint with gain K_O (1/s), needing no acceleration. Discretised with the log's period T
-and the command u(k) held over [kT, (k+1)T]:
+per joint with gain K_O (1/s), needing no acceleration. Discretised on each sample's own
+interval h_k = t_k − t_(k−1) (the log's instants: a controller grid, or host stamps,
+:mod:`tdofdi_cli.logs.instants`), with the command u(k−1) held over it and the unmodelled
+torque taken constant over it, the momentum balance of the interval
 
-    r(k) = K_O [p(k) − p(k0) − Σ_{j=k0}^{k-1} T (u(j) − n̂_p(j) + r(j))],     r(k0) = 0,
+    Δs(k) = p(k) − p(k−1) − h_k (u(k−1) − n̂_p(k−1)),     e(k) = Δs(k) / h_k,
 
-which is the recursion r(k) = (1 − K_O T) r(k−1) + K_O Δs(k) on the momentum balance
-Δs(k) = p(k) − p(k−1) − T (u(k−1) − n̂_p(k−1)); 0 < K_O T ≤ 1 keeps it a monotone
-(non-oscillating) low-pass. v is the backward difference (eq. 12 of the paper) or the logged
-velocity, as for the time-delayed observer, and p(k) = M̂(q(k)) v(k), n̂_p with the full
-model (the identity Ṁ = C + Cᵀ needs the full M̂ and Christoffel C; the time-delayed
-observer's ``dynamics``/``inertia`` simplifications do not apply).
+is e's integral over it, and the low-pass is exact for that input (zero-order hold):
+
+    r(k) = a_k r(k−1) + (1 − a_k) e(k),     a_k = exp(−K_O h_k),     r(k0) = 0,
+
+which is stable and monotone (non-oscillating) for any step: a log at 50 Hz and one at
+1 kHz filter the same unmodelled torque with the same time constant 1/K_O, so the residual
+means the same at any rate. (To first order in K_O h it is the Euler sum
+r(k) = K_O [p(k) − p(k0) − Σ h_j (u(j) − n̂_p(j) + r(j))].) v is the backward difference
+(eq. 12 of the paper, over h_k) or the logged velocity, as for the time-delayed observer,
+and p(k) = M̂(q(k)) v(k), n̂_p with the full model (the identity Ṁ = C + Cᵀ needs the full
+M̂ and Christoffel C; the time-delayed observer's ``dynamics``/``inertia`` simplifications
+do not apply).
 
 Two implementations, as for the time-delayed observer:
 
-- :func:`reference_segment`: the sum above literally, sample by sample, with ``pin.crba``,
-  ``pin.computeCoriolisMatrix`` and ``pin.computeGeneralizedGravity``;
+- :func:`reference_segment`: the recursion above literally, sample by sample, with
+  ``pin.crba``, ``pin.computeCoriolisMatrix`` and ``pin.computeGeneralizedGravity``;
 - :func:`batch_segment`: the whole log at once: p by one ``rneaInParallel`` pass on the
   gravity-free model (rnea(q, 0, v) = M̂ v), g by one pass, Cᵀv from 2n passes by
   polarisation (below), and the recursion as a blocked geometric cumulative sum
@@ -36,16 +44,19 @@ Christoffel symbols of the first kind are symmetric in their last two indices), 
 
 What detection watches (:class:`~tdofdi_cli.observer.Residuals` with the same layout):
 
-- ``r_tau`` is the momentum residual r (N m). A torque fault δ on joint i from k_f shows as
-  r_i(k) = δ (1 − (1 − K_O T)^(k − k_f)) (decoupled: the full M̂ is used), a lasting level.
+- ``r_tau`` is the momentum residual r (N m). A torque fault δ on joint i from t_f shows as
+  r_i(t) = δ (1 − exp(−K_O (t − t_f))) (decoupled: the full M̂ is used), a lasting level.
 - ``r_pos`` is the position-consistency channel: this method has no position residual, so
-  the paper's r_pos with measured-state evaluation is kept, η_q(k) = q(k) − q(k−1) − T v(k−1)
-  differenced, which with backward-difference velocities is Δ³q(k), model-free and the same
-  numbers as the time-delayed observer's r_pos. A reading that jumps, drifts or freezes
-  breaks it at once (bias b: +b, −2b, +b; drift at rate ρ: a kink ρT), while an actuator
-  fault moves q only through the plant (δ T² / M per period): sensor faults cross r_pos
-  first, actuator faults r_tau.
-- ``prediction`` is e(k) = Δs(k) / T (N m), the per-sample momentum balance that r filters:
+  a model-free one is kept. With backward-difference velocities it is the third divided
+  difference of the readings scaled to a step, r_pos(k) = 6 h̄³ q[t_(k−3), .., t_k] with
+  h̄ = (t_k − t_(k−3)) / 3: on a constant step exactly Δ³q(k), the time-delayed observer's
+  r_pos, and on any steps zero for a reading that moves as a quadratic in time (the step
+  pattern of a host recorder leaves no trace of the acceleration in it). With logged
+  velocities, η_q(k) = q(k) − q(k−1) − h_k v(k−1) differenced. A reading that jumps, drifts
+  or freezes breaks it at once (bias b: +b, −2b, +b on a constant step; drift at rate ρ: a
+  kink ρh), while an actuator fault moves q only through the plant (δ h² / M per step):
+  sensor faults cross r_pos first, actuator faults r_tau.
+- ``prediction`` is e(k) = Δs(k) / h_k (N m), the per-interval momentum balance that r filters:
   isolation reads its shape after the onset as for the time-delayed observer (an actuator
   step makes e step and stay; a sensor fault makes it an impulse pair, or one impulse for a
   drift, that returns), which sees through r's lag.
@@ -66,11 +77,11 @@ from tdofdi_cli.settings import check, default
 if TYPE_CHECKING:
     from tdofdi_cli.model import Friction, NominalModel
 
-# K_O's default (settings.py, ``momentum_gain``): 50 1/s, a time constant of 20 ms, 20 samples
-# at 1 kHz and 4 at 200 Hz (K_O T = 0.25). ``benchmarks/compare_observers.py --only gains``
-# shows the trade-off: the bound is set by the unmodelled torque (payload, friction) that r
-# passes through at any gain, and by quantisation noise (up to 2 K_O M̂ Δ / T) that grows
-# with K_O, while the lag 1/K_O (the detection delay) grows as K_O falls.
+# K_O's default (settings.py, ``momentum_gain``). ``benchmarks/compare_observers.py --only
+# gains`` shows the trade-off: the bound is set by the unmodelled torque (payload, friction)
+# that r passes through at any gain, and by the velocity's noise (quantisation, up to
+# 2 K_O M̂ Δ / h, and on host stamps the instants' error), which grows with K_O, while the
+# lag 1/K_O (the detection delay) grows as K_O falls.
 # Samples per batch of the rnea passes (2n + 2 of them): bounds memory, amortises overhead.
 _CHUNK = 16384
 # Largest a^-j a block of the geometric cumulative sum may hold (a^-B times the inputs must
@@ -92,31 +103,22 @@ class MomentumConfig:
     # What detection and isolation read from either observer's configuration.
     observer = "momentum"
     inertia = "full"  # r is decoupled through the full M̂ already
-    delay_compensation = False
+    delay_compensation = True  # the window channels of e are steps (tdofdi_cli.channels)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "gain", check("momentum_gain", self.gain))
         object.__setattr__(self, "velocity", check("velocity", self.velocity))
         object.__setattr__(self, "friction", check("friction", self.friction))
 
-    def gains(self, n: int, sample_time: float | None = None) -> np.ndarray:
-        """K_O per joint, (n,); with ``sample_time``, checks 0 < K_O T <= 1."""
+    def gains(self, n: int) -> np.ndarray:
+        """K_O per joint, (n,)."""
         if len(self.gain) == 1:
-            K = np.full(n, float(self.gain[0]))
-        elif len(self.gain) == n:
-            K = np.asarray(self.gain, dtype=float)
-        else:
-            raise BadOptions(
-                f"--momentum-gain has {len(self.gain)} values; give one, or one per joint ({n})"
-            )
-        if sample_time is not None and np.any(K * sample_time > 1.0 + 1e-12):
-            worst = float(K.max())
-            raise BadOptions(
-                f"--momentum-gain {worst:g} is too high for T = {sample_time * 1e3:.4g} ms: "
-                f"K_O T must be at most 1 (K_O <= {1.0 / sample_time:g} 1/s), or the discrete "
-                "residual oscillates"
-            )
-        return K
+            return np.full(n, float(self.gain[0]))
+        if len(self.gain) == n:
+            return np.asarray(self.gain, dtype=float)
+        raise BadOptions(
+            f"--momentum-gain has {len(self.gain)} values; give one, or one per joint ({n})"
+        )
 
     @property
     def warmup(self) -> int:
@@ -124,24 +126,36 @@ class MomentumConfig:
         needs q(k-1), and the position-consistency channel two velocities more."""
         return (1 if self.velocity == "difference" else 0) + 2
 
-    def onset_window(self, sample_time: float) -> int:
+    def onset_window(self, step: float) -> int:
         """m such that detection looks back 2m samples from a crossing of r for the fault's
         onset (``detect.change_point``): 3/K_O, the time r takes to cross for a fault 5 %
-        above the bound (δ (1 − e^{−3}) = 0.95 δ), for the slowest joint."""
+        above the bound (δ (1 − e^{−3}) = 0.95 δ), for the slowest joint, in samples of the
+        log's typical ``step``."""
         K = min(self.gain)
-        return max(2, int(np.ceil(1.5 / (K * sample_time))))
+        return max(2, int(np.ceil(1.5 / (K * step))))
 
     def quantisation_floor(
-        self, resolution: np.ndarray, inertia_max: np.ndarray, T: float
+        self, resolution: np.ndarray, inertia_max: np.ndarray, T: float, m: int, a: int
     ) -> np.ndarray:
-        """The smallest honest bound per component [r_pos, r] from the encoder resolution Δ:
-        r_pos is Δ³q (up to 4 Δ, as for the time-delayed observer); in r, a reading's error
-        moves v by up to Δ / T, so p by M̂ Δ / T, and r = K_O (p(k) − a low-pass of p) by up
-        to 2 K_O M̂ Δ / T. With logged velocities: 2 Δ on positions, nothing counted on r."""
+        """The smallest honest bound per component [r_pos, r, f_tau, s_tau] from the encoder
+        resolution Δ: r_pos is Δ³q (up to 4 Δ, as for the time-delayed observer); in r, a
+        reading's error moves v by up to Δ / T, so p by M̂ Δ / T, and r = K_O (p(k) − a
+        low-pass of p) by up to 2 K_O M̂ Δ / T, which the slow channel's step of window means
+        of r averages over its a samples; e = Δp / T by up to 4 M̂ Δ / T², which the
+        filtered channel's step averages over its m. With logged velocities: 2 Δ on
+        positions, nothing counted on the torques."""
         K = self.gains(len(resolution))
         if self.velocity == "difference":
-            return np.concatenate([4 * resolution, 2 * K * inertia_max * resolution / T])
-        return np.concatenate([2 * resolution, np.zeros_like(resolution)])
+            r = 2 * K * inertia_max * resolution / T
+            e = 4 * inertia_max * resolution / T**2
+            return np.concatenate([4 * resolution, r, e / m, r / a])
+        zero = np.zeros_like(resolution)
+        return np.concatenate([2 * resolution, zero, zero, zero])
+
+    def episode(self, step: float) -> int:
+        """Samples within which r's exceedances are one episode: 3/K_O, its memory (the
+        slowest joint's), at the log's typical ``step``."""
+        return max(3, int(np.ceil(3.0 / (min(self.gain) * step))))
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -221,83 +235,105 @@ def momentum_terms_reference(
 
 # -- the first-order recursion, batch ----------------------------------------------------------
 def first_order(x: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """y(k) = a y(k−1) + x(k), y(−1) = 0, per column: x (L, n), a (n,) in [0, 1).
+    """y(k) = a(k) y(k−1) + x(k), y(−1) = 0, per column: x (L, n), a (L, n) or (n,) in (0, 1).
 
-    Blocked geometric cumulative sum: within a block starting at s with carry c = y(s−1),
-    y(s+i) = a^i [a c + Σ_{j<=i} a^-j x(s+j)]; a block is short enough that a^-j stays finite
-    (``_GEOMETRIC_RANGE``). Rounding: about B eps max|x| / (1 − a), B the block length.
+    Blocked geometric cumulative sum: with A(i) = a(s+1) .. a(s+i) the product over a block
+    starting at s with carry c = y(s−1), y(s+i) = A(i) [a(s) c + Σ_{j<=i} x(s+j) / A(j)]; a
+    block is short enough that 1/A stays finite (``_GEOMETRIC_RANGE``). Rounding: about
+    B eps max|x| / (1 − a), B the block length.
     """
     x = np.asarray(x, dtype=float)
     L, n = x.shape
-    a = np.asarray(a, dtype=float)
+    a = np.broadcast_to(np.asarray(a, dtype=float), (L, n))
     y = np.empty_like(x)
     if L == 0:
         return y
-    if np.all(a == 0.0):
-        y[:] = x
-        return y
-    la = np.log(np.where(a > 0, a, 1.0))  # a = 0 columns: y = x, handled below
-    B = int(min(_BLOCK, L, max(1, np.floor(_GEOMETRIC_RANGE / max(float(-la.min()), 1e-300)))))
-    i = np.arange(B)[:, None]
-    up = np.exp(i * la)  # a^i
-    down = np.exp(-i * la)  # a^-i
+    zero = np.all(a == 0.0, axis=0)  # y = x
+    la = np.log(np.where(zero, 1.0, np.maximum(a, 1e-300)))  # < 0
+    worst = float(-la.min()) if la.size else 0.0
+    B = int(min(_BLOCK, L, max(1, np.floor(_GEOMETRIC_RANGE / max(worst, 1e-300)))))
     carry = np.zeros(n)
     for s in range(0, L, B):
         e = min(L, s + B)
-        m = e - s
-        blk = np.cumsum(x[s:e] * down[:m], axis=0)
-        blk += a * carry
-        blk *= up[:m]
+        cum = np.cumsum(la[s:e], axis=0)  # log of a(s) .. a(s+i)
+        cum -= la[s]  # log A(i), A(0) = 1
+        blk = np.cumsum(x[s:e] * np.exp(-cum), axis=0)
+        blk += a[s] * carry
+        blk *= np.exp(cum)
         y[s:e] = blk
         carry = blk[-1]
-    zero = a == 0.0
     if zero.any():
         y[:, zero] = x[:, zero]
     return y
 
 
 # -- one segment ----------------------------------------------------------------------------------
-def _position_channel(q: np.ndarray, v: np.ndarray, T: float, z0: int) -> np.ndarray:
-    """r_pos(k) = η_q(k) − η_q(k−1), η_q(k) = q(k) − q(k−1) − T v(k−1), (L, n), NaN before
-    sample z0 + 2 (Δ³q with backward-difference velocities)."""
+def _position_channel(
+    q: np.ndarray, v: np.ndarray, h: np.ndarray, z0: int, logged: bool
+) -> np.ndarray:
+    """r_pos (L, n), NaN before sample z0 + 2 (module docstring): with backward-difference
+    velocities 6 h̄³ q[t_(k−3), .., t_k] (h[k] = t_k − t_(k−1)); with logged velocities
+    η_q(k) − η_q(k−1), η_q(k) = q(k) − q(k−1) − h_k v(k−1)."""
     L, n = q.shape
     out = np.full((L, n), np.nan)
-    if L > z0 + 2:
-        eta = q[z0 + 1 :] - q[z0:-1] - T * v[z0:-1]  # η_q(k), k = z0+1 .. L-1
+    if L <= z0 + 2:
+        return out
+    if logged:
+        eta = q[z0 + 1 :] - q[z0:-1] - h[z0 + 1 :, None] * v[z0:-1]  # k = z0+1 .. L-1
         out[z0 + 2 :] = eta[1:] - eta[:-1]
+        return out
+    d1 = np.diff(q, axis=0) / h[1:, None]  # q[t_(k-1), t_k], k = 1 .. L-1
+    span2 = (h[1:-1] + h[2:])[:, None]
+    d2 = (d1[1:] - d1[:-1]) / span2  # q[t_(k-2), t_(k-1), t_k], k = 2 ..
+    span3 = (h[1:-2] + h[2:-1] + h[3:])[:, None]
+    d3 = (d2[1:] - d2[:-1]) / span3  # k = 3 ..
+    out[3:] = 6.0 * (span3 / 3.0) ** 3 * d3
     return out
+
+
+def _steps(h: float | np.ndarray, L: int) -> np.ndarray:
+    """(L,) steps h[k] = t_k − t_(k−1) from one step or an array (h[0] unused)."""
+    if np.ndim(h) == 0:
+        return np.full(L, float(h))
+    return np.asarray(h, dtype=float)
 
 
 def batch_segment(
     q: np.ndarray,
     v: np.ndarray,
     u: np.ndarray,
-    T: float,
+    h: float | np.ndarray,
     model: NominalModel,
     config: MomentumConfig,
     terms: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """[r_pos, r] (L, 2n) and the momentum balance e (L, n) of one segment, NaN in warm-up
-    (e is defined from z0 + 1, one sample after the first state). ``terms``: p and n̂_p of
-    the segment's rows (:func:`momentum_terms`; rows before the first state are not read),
-    computed here when not given."""
+    (e is defined from z0 + 1, one sample after the first state). ``h``: the sample time, or
+    the (L,) steps (``h[k]`` = t_k − t_(k−1)). ``terms``: p and n̂_p of the segment's rows
+    (:func:`momentum_terms`; rows before the first state are not read), computed here when
+    not given."""
     L, n = q.shape
     out = np.full((L, 2 * n), np.nan)
     e = np.full((L, n), np.nan)
     z0 = 1 if config.velocity == "difference" else 0
     if L <= config.warmup:
         return out, e
-    K = config.gains(n, T)
+    K = config.gains(n)
+    hs = _steps(h, L)
     if terms is None:
         p, n_p = momentum_terms(model, q[z0:], v[z0:], config.friction)
     else:
         p, n_p = terms[0][z0:], terms[1][z0:]
-    ds = p[1:] - p[:-1]  # Δs(k), k = z0+1 .. L-1
-    ds -= T * (u[z0:-1] - n_p[:-1])
-    e[z0 + 1 :] = ds / T
-    r = first_order(K * ds, 1.0 - K * T)
+    hk = hs[z0 + 1 :, None]  # the step into k = z0+1 .. L-1
+    ds = p[1:] - p[:-1]  # Δs(k)
+    ds -= hk * (u[z0:-1] - n_p[:-1])
+    ek = ds / hk
+    e[z0 + 1 :] = ek
+    a = np.exp(-K * hk)
+    r = first_order((1.0 - a) * ek, a)
     first = config.warmup
-    out[first:, :n] = _position_channel(q, v, T, z0)[first:]
+    logged = config.velocity == "logged"
+    out[first:, :n] = _position_channel(q, v, hs, z0, logged)[first:]
     out[first:, n:] = r[first - z0 - 1 :]
     return out, e
 
@@ -306,32 +342,41 @@ def reference_segment(
     q: np.ndarray,
     v: np.ndarray,
     u: np.ndarray,
-    T: float,
+    h: float | np.ndarray,
     model: NominalModel,
     config: MomentumConfig,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`batch_segment` by the definition, sample by sample: r(k) = K_O [p(k) − p(k0)
-    − Σ_{j<k} T (u(j) − n̂_p(j) + r(j))] with the running sum, Pinocchio's Coriolis matrix."""
+    """:func:`batch_segment` by the definition, sample by sample: r(k) = a_k r(k−1) +
+    (1 − a_k) Δs(k)/h_k with Pinocchio's Coriolis matrix, and the position channel from its
+    divided differences (or η_q with logged velocities) written out."""
     L, n = q.shape
     out = np.full((L, 2 * n), np.nan)
     e = np.full((L, n), np.nan)
     z0 = 1 if config.velocity == "difference" else 0
     if L <= config.warmup:
         return out, e
-    K = config.gains(n, T)
-    p0, np0 = momentum_terms_reference(model, q[z0], v[z0], config.friction)
-    integral = np.zeros(n)
+    K = config.gains(n)
+    hs = _steps(h, L)
+    t = np.concatenate([[0.0], np.cumsum(hs[1:])])
     r = np.zeros(n)  # r(z0)
-    p_prev, np_prev = p0, np0
+    p_prev, np_prev = momentum_terms_reference(model, q[z0], v[z0], config.friction)
     for k in range(z0 + 1, L):
-        integral += T * (u[k - 1] - np_prev + r)  # the sum up to j = k-1
+        hk = hs[k]
         pk, npk = momentum_terms_reference(model, q[k], v[k], config.friction)
-        r = K * (pk - p0 - integral)
-        e[k] = (pk - p_prev - T * (u[k - 1] - np_prev)) / T
+        e[k] = (pk - p_prev - hk * (u[k - 1] - np_prev)) / hk
+        a = np.exp(-K * hk)
+        r = a * r + (1.0 - a) * e[k]
         if k >= config.warmup:
-            eta_k = q[k] - q[k - 1] - T * v[k - 1]
-            eta_prev = q[k - 1] - q[k - 2] - T * v[k - 2]
-            out[k, :n] = eta_k - eta_prev
+            if config.velocity == "logged":
+                eta_k = q[k] - q[k - 1] - hk * v[k - 1]
+                eta_prev = q[k - 1] - q[k - 2] - hs[k - 1] * v[k - 2]
+                out[k, :n] = eta_k - eta_prev
+            else:
+                c = np.zeros(n)  # the divided difference q[t_(k-3), .., t_k], by its sum
+                for i in range(k - 3, k + 1):
+                    w = np.prod([t[i] - t[j] for j in range(k - 3, k + 1) if j != i])
+                    c += q[i] / w
+                out[k, :n] = 6.0 * ((t[k] - t[k - 3]) / 3.0) ** 3 * c
             out[k, n:] = r
         p_prev, np_prev = pk, npk
     return out, e
@@ -353,25 +398,23 @@ def compute_residuals(
             f"{log.path}: log joints {', '.join(log.joints)} differ from the model's "
             f"{', '.join(model.joints)}"
         )
-    if log.variable_step:
-        # The discretisation above assumes one sample per controller period (the held command
-        # u(k) over [kT, (k+1)T]); the time-delayed observer handles variable steps.
-        raise BadLog(
-            f"{log.path}: --observer momentum needs one logged sample per controller period; "
-            "this log's samples are sub-sampled or of variable step (use --observer td)"
-        )
-    config.gains(model.n, log.sample_time)  # bad gains before any work
+    config.gains(model.n)  # bad gains before any work
     if config.velocity == "logged" and log.velocity is None:
         raise BadLog(f"{log.path}: --velocity logged, but the log has no velocities")
     n = model.n
     values = np.full((log.samples, 2 * n + spare_columns), np.nan)[:, : 2 * n]
     pred = np.full((log.samples, n), np.nan)
     T = log.sample_time
+    steps = log.steps if log.variable_step else None
     segments = log.segments()
+
+    def step(a: int, b: int) -> float | np.ndarray:
+        return T if steps is None else steps[a:b]
+
     if config.velocity == "difference":
         v_all = np.empty_like(log.position)
         for a, b in segments:
-            v_all[a:b] = measured_velocity(log.position[a:b], T)
+            v_all[a:b] = measured_velocity(log.position[a:b], step(a, b))
     else:
         v_all = log.velocity  # type: ignore[assignment]
     if method == "batch":
@@ -382,9 +425,9 @@ def compute_residuals(
         q, u, v = log.position[a:b], log.torque[a:b], v_all[a:b]
         if method == "batch":
             seg = (terms[0][a:b], terms[1][a:b])
-            values[a:b], pred[a:b] = batch_segment(q, v, u, T, model, config, seg)
+            values[a:b], pred[a:b] = batch_segment(q, v, u, step(a, b), model, config, seg)
         else:
-            values[a:b], pred[a:b] = reference_segment(q, v, u, T, model, config)
+            values[a:b], pred[a:b] = reference_segment(q, v, u, step(a, b), model, config)
     return Residuals(
         joints=model.joints,
         time=log.time,
@@ -394,6 +437,8 @@ def compute_residuals(
         grid=log.grid,
         warnings=list(log.warnings),
         prediction=pred,
-        delay_compensation=False,
+        delay_compensation=True,  # the window channels of e are steps (channels.py)
         observer="momentum",
+        log_step=log.log_step,
+        on_grid=log.on_grid,
     )

@@ -154,6 +154,9 @@ class Residuals:
     # The log row of the first row here: 0 for a whole log, s - history for a block of rows
     # [s, e) of a longer one (tdofdi_cli.blocks); the window statistics' anchors count from it.
     row0: int = 0
+    # Whether the log's samples sit on a controller grid (JointLog.on_grid): a window channel
+    # that reads steps of a few samples (the momentum observer's filtered one) needs it.
+    on_grid: bool = True
 
     @property
     def step(self) -> float:
@@ -542,6 +545,7 @@ def compute_residuals(
         warnings=list(log.warnings),
         delay_compensation=config.delay_compensation,
         log_step=log.log_step,
+        on_grid=log.on_grid,
     )
     if prediction:
         if pred is None:

@@ -23,7 +23,7 @@ import numpy as np
 
 from tdofdi_cli import momentum
 from tdofdi_cli.blocks import BlockPath
-from tdofdi_cli.channels import GROUPS
+from tdofdi_cli.channels import GROUPS, layout
 from tdofdi_cli.errors import BadOptions, TdofdiError, ThresholdsMismatch
 from tdofdi_cli.logs import JointLog, read_log
 from tdofdi_cli.logs.stream import StreamedLog
@@ -120,27 +120,27 @@ def with_thresholds_model(settings: Settings, th: Thresholds) -> Settings:
 
 
 def with_thresholds_observer(settings: Settings, th: Thresholds) -> Settings:
-    """The observer settings recorded in the thresholds (dynamics, inertia, gains, delay
-    compensation, velocity source, friction) for every one the user did not set (on the
-    command line or in the settings file): detection must run the observer the thresholds
-    were calibrated with, as it takes their model. One the user set is kept, and
-    :func:`check_match` refuses it, naming both values, if it differs. The method
-    (``observer``) and ``momentum_gain`` are never adopted."""
+    """The observer settings recorded in the thresholds (the method, its gains, dynamics,
+    inertia, delay compensation, velocity source, friction) for every one the user did not
+    set (on the command line or in the settings file): detection must run the observer the
+    thresholds were calibrated with, as it takes their model (files without a method are
+    td's). One the user set is kept, and :func:`check_match` refuses it, naming both
+    values, if it differs; a method the user set takes none of the other method's
+    settings."""
     from tdofdi_cli.settings import check, default, specs
 
     known = specs()
-    adopt: dict[str, Any] = {}
-    recorded = th.config.get("observer", {})
-    # The method and the momentum gain are choices, never adopted: detection with another
-    # method (or gain) than the thresholds' is refused by check_match, naming both. Nor is
-    # anything adopted across methods (files without a method are td's).
-    if recorded.get("observer", "td") != settings.observer:
+    recorded = dict(th.config.get("observer", {}))
+    recorded.setdefault("observer", "td")
+
+    def user_set(key: str) -> bool:  # typed (even the default's value), or not the default
+        return key in settings.given or getattr(settings, key) != default(key)
+
+    if user_set("observer") and recorded["observer"] != settings.observer:
         return settings
+    adopt: dict[str, Any] = {}
     for key, value in recorded.items():
-        if key in ("observer", "momentum_gain") or key not in known or value is None:
-            continue
-        # set by the user: typed (even the default's value) or not the default
-        if key in settings.given or getattr(settings, key) != default(key):
+        if key not in known or value is None or user_set(key):
             continue
         adopt[key] = check(key, value)
     if adopt:
@@ -200,15 +200,12 @@ class Analysis:
         ``stream``: a long CSV file may be read for its time base only, its values then
         block by block (``logs.stream.StreamedLog``; when the block-wise path applies)."""
         s = self.settings
-        # Thresholds fix the controller period: the log is read with it (a fault in the
-        # positions never moves the time base) and only checked to be consistent with it.
-        T = s.sample_time
-        if T is None and self.thresholds is not None:
-            T = self.thresholds.sample_time
+        # The log's own time base, whatever the thresholds' logs had (their steps are a
+        # statistic that the bounds scale with, never a setting the log is read with).
         jlog = read_log(
             path,
             self.model.joints,
-            sample_time=T,
+            sample_time=s.sample_time,
             want_velocity=s.velocity == "logged",
             position_topic=s.position_topic,
             torque_topic=s.torque_topic,
@@ -229,7 +226,14 @@ class Analysis:
         the residuals so that detection holds one log-sized array)."""
         method = self.settings.implementation
         if isinstance(self.config, MomentumConfig):  # r, and e for isolation, in one pass
-            return momentum.compute_residuals(jlog, self.model, self.config, method=method)  # type: ignore[arg-type]
+            spare = (len(layout("momentum")) - 2) * self.model.n if detection else 0
+            return momentum.compute_residuals(
+                jlog,
+                self.model,
+                self.config,
+                method=method,
+                spare_columns=spare,  # type: ignore[arg-type]
+            )
         if not detection:
             return compute_residuals(jlog, self.model, self.config, method=method)  # type: ignore[arg-type]
         return compute_residuals(

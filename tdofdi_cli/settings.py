@@ -253,22 +253,22 @@ class Settings:
     )
     # the observer
     observer: str = setting(
-        "td",
+        "momentum",
         scope=OBSERVER,
-        choices=("td", "momentum"),
-        help="The method: td, the paper's time-delayed observer; or momentum, the "
-        "generalized-momentum residual (De Luca and Mattone; full model, first-order lag "
-        "1/K_O, see --momentum-gain). --dynamics, --inertia, --k1, --k2 and "
-        "--delay-compensation are td's only.",
+        choices=("momentum", "td"),
+        help="The method: momentum, the generalized-momentum residual (De Luca and Mattone; "
+        "full model, first-order lag 1/K_O, see --momentum-gain), which holds on logs as host "
+        "recorders write them; or td, the paper's time-delayed observer. --dynamics, "
+        "--inertia, --k1, --k2 and --delay-compensation are td's only.",
     )
     momentum_gain: tuple[float, ...] = setting(
-        (50.0,),
+        (15.0,),
         scope=OBSERVER,
         coerce=_momentum_gains,
         metavar="K[,K...]",
         what="a number or a list of numbers > 0 (1/s)",
         help="K_O of --observer momentum, 1/s, one value or one per joint; the residual "
-        "follows an unmodelled torque with time constant 1/K_O (default 20 ms); K_O T <= 1.",
+        "follows an unmodelled torque with time constant 1/K_O (default 67 ms).",
     )
     dynamics: str = setting(
         "gravity",
@@ -397,22 +397,23 @@ class Settings:
     )
     # calibration
     method: str = setting(
-        "tail",
+        "peak",
         scope=CALIBRATE,
-        choices=("tail", "extremes", "quantile"),
-        help="tail: each bound where the statistic is expected to cross once in 100 h of logs "
-        "(a model of its tail and of how extremes grow with duration), times 1 + margin; "
+        choices=("peak", "tail", "extremes", "quantile"),
+        help="peak: the largest magnitude each statistic reached in the calibration logs, "
+        "times 1 + margin; tail: where the statistic is expected to cross once in 100 h of "
+        "logs (a model of its tail and of how extremes grow with duration), times 1 + margin; "
         "extremes: observed extremes pushed out by the margin (the paper's inspection); "
-        "quantile: the --quantile quantiles pushed out by the margin.",
+        "quantile: the --quantile quantiles pushed out by the margin. Bounds are symmetric.",
     )
     margin: float = setting(
-        0.5,
+        1.0,
         scope=CALIBRATE,
         coerce=nonnegative_finite,
         metavar="FRACTION",
         what="a finite number >= 0",
-        help="Room beyond what the calibration logs showed: for --method tail a fraction of "
-        "each bound, for extremes and quantile of the component's observed range.",
+        help="Room beyond what the calibration logs showed: for --method peak and tail a "
+        "fraction of each bound, for extremes and quantile of the component's observed range.",
     )
     quantile: float | None = setting(
         None,

@@ -49,7 +49,7 @@ import datetime as _dt
 import json
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +62,7 @@ from tdofdi_cli.channels import (
     crossings,
     filter_length,
     find_events,
+    layout,
     normalised,
     quiet_seconds,
     slow_lengths,
@@ -77,6 +78,7 @@ from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.observer import ObserverConfig, Residuals
 from tdofdi_cli.settings import check, default
 from tdofdi_cli.tails import TARGET_HOURS, expected_rate, tail_bounds
+from tdofdi_cli.wallclock import plural
 
 log = logging.getLogger(__name__)
 
@@ -100,6 +102,9 @@ class Thresholds:
     margin: float = default("margin")
     quantile: float | None = None
     floor: np.ndarray | None = None
+    # Per component, the noisiest calibration log's spread (:func:`spread`): a log noisier
+    # than that (another step, another recorder) gets its bounds widened in proportion.
+    spread: np.ndarray | None = None
     statistics: dict[str, Any] = field(default_factory=dict)
     leave_one_out: list[dict[str, Any]] = field(default_factory=list)
     created: str = ""
@@ -123,6 +128,31 @@ class Thresholds:
         except (KeyError, TypeError, ValueError) as err:
             raise BadThresholds(f"thresholds: damaged friction_fit ({err})") from err
 
+    def for_log(self, stats: np.ndarray) -> tuple[Thresholds, str | None]:
+        """These bounds for a log whose statistics are ``stats`` (its first rows: at most a
+        block, the same in the whole-log and the block-wise path): each component's bounds
+        times max(1, its spread in the log over the calibration's, :func:`spread`), so that
+        a log whose step, timing or resolution make it noisier than every calibration log
+        (the healthy spread of each statistic grows with them: the module docstring) is held
+        to its own noise, not the calibration's; and what was widened, in words."""
+        if self.spread is None or len(self.spread) != stats.shape[1]:
+            return self, None
+        mine = spread(stats)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            factor = np.where(self.spread > 0, mine / self.spread, 1.0)
+        factor = np.where(np.isfinite(factor), np.maximum(factor, 1.0), 1.0)
+        if not np.any(factor > 1.0):
+            return self, None
+        th = replace(self, lower=self.lower * factor, upper=self.upper * factor)
+        wide = [(f, c) for f, c in zip(factor, self.components) if f >= WIDENED]
+        if not wide:
+            return th, None
+        worst = max(wide)
+        return th, (
+            f"noisier than the calibration logs: bounds of {plural(len(wide), 'component')} "
+            f"widened in proportion, up to x{worst[0]:.3g} ({worst[1]})"
+        )
+
     def normalised(self, values: np.ndarray) -> np.ndarray:
         """Residuals over their bound (:func:`tdofdi_cli.channels.normalised`)."""
         return normalised(values, self.lower, self.upper)
@@ -140,6 +170,7 @@ class Thresholds:
             "lower": [float(x) for x in self.lower],
             "upper": [float(x) for x in self.upper],
             "floor": None if self.floor is None else [float(x) for x in self.floor],
+            "spread": None if self.spread is None else [float(x) for x in self.spread],
             "statistics": self.statistics,
             "leave_one_out": self.leave_one_out,
         }
@@ -163,6 +194,7 @@ class Thresholds:
         if np.any(lower >= 0) or np.any(upper <= 0):
             raise BadThresholds(f"{source} is damaged: bounds must straddle zero")
         floor = data.get("floor")
+        spread_ = data.get("spread")
         return cls(
             components=comps,
             lower=lower,
@@ -172,6 +204,7 @@ class Thresholds:
             margin=float(data.get("margin", default("margin"))),
             quantile=data.get("quantile"),
             floor=None if floor is None else np.asarray(floor, dtype=float),
+            spread=None if spread_ is None else np.asarray(spread_, dtype=float),
             statistics=data.get("statistics", {}),
             leave_one_out=data.get("leave_one_out", []),
             created=data.get("created", ""),
@@ -276,16 +309,6 @@ def check_match(
                         f"friction fit {key} {_show(fit.get(key))} (thresholds) vs "
                         f"{_show(getattr(mine_fit, key))}"
                     )
-    if sample_time is not None:
-        m0 = want.get("detector", {}).get("filter_samples")
-        m1 = filter_length(sample_time if log_step is None else log_step)
-        if m0 is not None and m0 != m1:
-            diffs.append(f"filter window {m0} samples (thresholds) vs {m1}")
-        T0 = float(want["sample_time"])
-        if abs(sample_time - T0) > SAMPLE_TIME_TOLERANCE * T0:
-            diffs.append(
-                f"sample time {T0 * 1e3:.4g} ms (thresholds) vs {sample_time * 1e3:.4g} ms"
-            )
     if diffs:
         raise ThresholdsMismatch("thresholds do not match: " + "; ".join(diffs))
 
@@ -351,12 +374,17 @@ def quantisation_floor(
     return np.concatenate([2 * resolution, zero, zero, zero])
 
 
-def declustering_gaps(n: int, T: float) -> np.ndarray:
-    """Per component, the samples within which exceedances of a statistic's tail are one
-    episode: the observer's few samples for r, each window's length for the channels."""
+def declustering_gaps(
+    n: int, T: float, episode: int | None = None, observer: str = "td"
+) -> np.ndarray:
+    """Per component of the method's statistics, the samples within which exceedances of a
+    statistic's tail are one episode: the observer's few samples for r (``episode`` for a
+    residual with a longer memory: the momentum observer's), each window's length for the
+    channels."""
     a, b = slow_lengths(T)
     m = filter_length(T)
-    return np.concatenate([np.full(2 * n, 3), np.full(n, 2 * m), np.full(n, a + b)])
+    gap = {"r_pos": 3, "r_tau": 3 if episode is None else episode, "f_tau": 2 * m, "s_tau": a + b}
+    return np.concatenate([np.full(n, gap[g]) for g in layout(observer)])
 
 
 def bounds(
@@ -367,14 +395,33 @@ def bounds(
     floor: np.ndarray,
     sample_time: float,
     groups: int = len(GROUPS),
+    episode: int | None = None,
+    observer: str = "td",
 ) -> tuple[np.ndarray, np.ndarray, list[Any] | None]:
     """Lower and upper bounds per column of the healthy statistics (``logs``: one array per
     calibration log, rows with a NaN left out; the first ``groups`` statistics), and for
-    ``tail`` the fitted tails."""
+    ``tail`` the fitted tails (``episode``: :func:`declustering_gaps`). A column no log has
+    a value in (a channel the logs' time base cannot give: the momentum observer's filtered
+    one on host stamps) gets ±:data:`UNMONITORED`: it is not watched."""
+    seen = np.any([np.isfinite(x).any(axis=0) for x in logs], axis=0)
+    if not seen.all():
+        logs = [np.where(seen, x, 0.0) for x in logs]
+        lower, upper, fits = bounds(
+            logs,
+            method,
+            margin,
+            quantile,
+            np.where(seen, floor, 0.0),
+            sample_time,
+            groups,
+            episode,
+            observer,
+        )
+        return np.where(seen, lower, -UNMONITORED), np.where(seen, upper, UNMONITORED), fits
     fits = None
     if method == "tail":
         C = logs[0].shape[1]
-        gaps = declustering_gaps(C // groups, sample_time)[:C]
+        gaps = declustering_gaps(C // groups, sample_time, episode, observer)[:C]
         lo, hi, fits = tail_bounds(logs, sample_time, gaps)
         # never under what a fault-free log showed (a lone spike beyond the fitted tail)
         seen = np.vstack(logs)
@@ -384,6 +431,9 @@ def bounds(
         upper = np.maximum((1 + margin) * hi, 0.0)
         return (*_floored(lower, upper, floor), fits)
     stacked = np.vstack(logs)
+    if method == "peak":  # the largest magnitude seen, times 1 + margin
+        top = (1 + margin) * np.nanmax(np.abs(stacked), axis=0)
+        return (*_floored(-top, top, floor), fits)
     if method == "extremes":
         lo, hi = np.nanmin(stacked, axis=0), np.nanmax(stacked, axis=0)
     elif method == "quantile":
@@ -400,11 +450,39 @@ def bounds(
 def _floored(
     lower: np.ndarray, upper: np.ndarray, floor: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Never tighter than quantisation allows, and never zero (a bound must straddle zero)."""
+    """Symmetric, never tighter than quantisation allows, and never zero (a bound must
+    straddle zero). Symmetric: the side a few calibration logs left quiet is a guess (a
+    model error whose sign depends on the configuration, which another motion turns over:
+    on the real Panda log cut in pieces, a joint whose residual was negative in every
+    calibration piece was positive in the next one at ten times its positive bound)."""
     tiny = np.finfo(float).tiny
-    lower = np.minimum(lower, -np.maximum(floor, tiny))
-    upper = np.maximum(upper, np.maximum(floor, tiny))
-    return lower, upper
+    side = np.maximum(np.maximum(-lower, upper), np.maximum(floor, tiny))
+    return -side, side.copy()
+
+
+# The bound of a statistic that no calibration log had a value of: never crossed (finite, so
+# that the thresholds file stays JSON).
+UNMONITORED = float(np.finfo(float).max)
+# A component's bounds widened this many times or more are named in the log's warning.
+WIDENED = 1.5
+# Rows of a log's statistics its spread is taken on (a block: the whole-log and the
+# block-wise paths see the same rows).
+SPREAD_ROWS = 65536
+
+
+def spread(stats: np.ndarray, rows: int = SPREAD_ROWS) -> np.ndarray:
+    """Per column, the robust spread of a log's statistics over its first ``rows`` rows:
+    1.4826 times the median absolute deviation from the median (the standard deviation of
+    Gaussian noise; a fault that lasts a minority of the rows moves it little), NaN skipped;
+    0 for a column without values."""
+    x = stats[:rows]
+    out = np.zeros(x.shape[1])
+    for c in range(x.shape[1]):
+        v = x[:, c]
+        v = v[np.isfinite(v)]
+        if v.size:
+            out[c] = 1.4826 * float(np.median(np.abs(v - np.median(v))))
+    return out
 
 
 @dataclass
@@ -431,29 +509,15 @@ def calibrate(
     method = check("method", method)
     margin = check("margin", margin)
     quantile = check("quantile", quantile)
-    # One controller period per robot: logs agree on it; their logging may differ (a logger
-    # at 10.0 or 10.66 ms mean steps on the same 2 ms grid) while the filter window agrees.
-    T0 = runs[0].log.sample_time
-    m = filter_length(runs[0].log.log_step)
+    # Logs of one robot at any rates and step patterns calibrate together: every window is a
+    # duration, and each statistic's healthy spread is scaled to each log's step at detection.
     for run in runs[1:]:
-        T = run.log.sample_time
-        if abs(T - T0) > SAMPLE_TIME_TOLERANCE * T0:
-            raise BadOptions(
-                "logs disagree on the sample time (controller period): "
-                f"{runs[0].path} {T0 * 1e3:.4g} ms, {run.path} {T * 1e3:.4g} ms"
-            )
-        if filter_length(run.log.log_step) != m:
-            raise BadOptions(
-                f"logs disagree on the logging rate: {runs[0].path} every "
-                f"{runs[0].log.log_step * 1e3:.4g} ms, {run.path} every "
-                f"{run.log.log_step * 1e3:.4g} ms (filter windows of {m} and "
-                f"{filter_length(run.log.log_step)} samples)"
-            )
         if run.log.joints != runs[0].log.joints:
             raise BadOptions(f"logs disagree on joints: {runs[0].path} vs {run.path}")
-    T = float(np.mean([r.log.sample_time for r in runs]))
+    T = float(np.median([r.log.sample_time for r in runs]))
     # The quantisation floor grows as the step shrinks: the shortest typical step rules.
     T_log = float(min(r.log.log_step for r in runs))
+    m = filter_length(T_log)
     res_per_log = []
     full_stats = []
     for r in runs:
@@ -470,12 +534,15 @@ def calibrate(
     inertia_max = np.max([r.inertia_max for r in runs], axis=0)
     groups = channel_groups(runs[0].residuals)
     if isinstance(config, MomentumConfig):
-        floor = config.quantisation_floor(resolution, inertia_max, T_log)
+        floor = config.quantisation_floor(resolution, inertia_max, T_log, m, slow_lengths(T_log)[0])
     else:
         floor = quantisation_floor(resolution, inertia_max, T_log, config.velocity, m)
-    lower, upper, fits = bounds(res_per_log, method, margin, quantile, floor, T_log, groups)
+    episode = config.episode(T_log) if isinstance(config, MomentumConfig) else None
+    lower, upper, fits = bounds(
+        res_per_log, method, margin, quantile, floor, T_log, groups, episode, config.observer
+    )
 
-    names = statistic_names(runs[0].residuals.joints, groups)
+    names = statistic_names(runs[0].residuals.joints, groups, config.observer)
     th = Thresholds(
         components=names,
         lower=lower,
@@ -487,6 +554,7 @@ def calibrate(
         if method == "quantile"
         else None,
         floor=floor,
+        spread=np.max([spread(st) for st in full_stats], axis=0),
         created=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     )
     still = [
@@ -507,9 +575,9 @@ def calibrate(
                 "samples": int(len(v)),
                 "sample_time": r.log.sample_time,
                 "log_step": r.log.log_step,
-                "min": [float(x) for x in np.nanmin(v, axis=0)],
-                "max": [float(x) for x in np.nanmax(v, axis=0)],
-                "std": [float(x) for x in np.nanstd(v, axis=0)],
+                "min": _finite(v, np.nanmin),
+                "max": _finite(v, np.nanmax),
+                "std": _finite(v, np.nanstd),
                 "warnings": list(r.log.warnings),
             }
             for r, v in zip(runs, res_per_log)
@@ -527,7 +595,9 @@ def calibrate(
     if len(runs) > 1:
         for i, run in enumerate(runs):
             others = [v for j, v in enumerate(res_per_log) if j != i]
-            lo_i, hi_i, _ = bounds(others, method, margin, quantile, floor, T_log, groups)
+            lo_i, hi_i, _ = bounds(
+                others, method, margin, quantile, floor, T_log, groups, episode, config.observer
+            )
             over, peak = crossings(full_stats[i], lo_i, hi_i)
             alarm = np.asarray(over.any(axis=1))
             events = find_events(alarm, run.log.time, quiet_seconds(run.log.log_step))
@@ -543,6 +613,16 @@ def calibrate(
                 entry["stands_out"] = [names[c] for c in np.flatnonzero(peak > OUTLIER)]
             th.leave_one_out.append(entry)
     return th
+
+
+def _finite(v: np.ndarray, how: Any) -> list[float | None]:
+    """``how`` (a NaN-skipping reduction) of each column, None for a column without values."""
+    out: list[float | None] = []
+    for c in range(v.shape[1]):
+        col = v[:, c]
+        col = col[np.isfinite(col)]
+        out.append(float(how(col)) if col.size else None)
+    return out
 
 
 def save_thresholds(th: Thresholds) -> str:

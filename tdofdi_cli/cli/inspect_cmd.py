@@ -169,6 +169,12 @@ def render_table(r: dict[str, Any]) -> str:
             f"samples      {plural(r['samples']['kept'], 'sample')}{of}, {r['duration']:.4g} s"
         )
         lines.append(f"sample time  {r['sample_time'] * 1e3:.6g} ms ({r['sample_time_source']})")
+    if r.get("steps"):
+        st = r["steps"]
+        lines.append(
+            f"steps        median {st['median_ms']:.4g} ms, quartiles {st['p25_ms']:.4g}-"
+            f"{st['p75_ms']:.4g} ms (spread {st['spread_ms']:.3g} ms)"
+        )
     if r["jitter"]:
         jt = r["jitter"]
         lines.append(
