@@ -32,9 +32,11 @@ log streams (a long CSV file, an MCAP file or a bag: :mod:`tdofdi_cli.logs.strea
 time and grid index of every sample (16 bytes) and its event windows (about 1 MB an event
 at 1 kHz with 6 joints) are in temporary files, their pages let go after every block and
 event (:func:`.logs.spill.release`); otherwise the log itself (:class:`JointLog`:
-positions, torques, grid and time, 16 n + 16 bytes a sample) too. The momentum observer (a
-recursive filter), ``--implementation reference`` (eq. 19 sample by sample) and ``--plot``
-(a figure of the whole log) take the whole-log path; the report is the same either way.
+positions, torques, grid and time, 16 n + 16 bytes a sample) too. The momentum observer's
+recursive filter is computed by anchor chunks from a memory of rows before each, in both
+paths (:func:`tdofdi_cli.momentum.anchored_low_pass`), so it streams too;
+``--implementation reference`` (eq. 19 sample by sample) and ``--plot`` (a figure of the
+whole log) take the whole-log path; the report is the same either way.
 """
 
 from __future__ import annotations
@@ -60,20 +62,30 @@ from tdofdi_cli.logs.spill import paged_zeros, release
 from tdofdi_cli.logs.stream import StreamedLog
 from tdofdi_cli.logs.types import JointLog, segment_start
 from tdofdi_cli.model import NominalModel
+from tdofdi_cli.momentum import MomentumConfig, memory_rows
+from tdofdi_cli.momentum import compute_residuals as momentum_residuals
 from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
 
 
-def history(config: ObserverConfig, sample_time: float, log_step: float) -> int:
+def history(config: ObserverConfig | MomentumConfig, sample_time: float, log_step: float) -> int:
     """Rows before a block that its first row's residuals and statistics read (see the
-    module docstring), plus one: the prediction error is defined one row before r."""
+    module docstring), plus one: the prediction error is defined one row before r. The
+    momentum observer's r of a row is computed from its anchor chunk's start less
+    :func:`~tdofdi_cli.momentum.memory_rows` (:func:`~tdofdi_cli.momentum.anchored_low_pass`),
+    and the window statistics read the chunk before: a chunk and that memory more."""
     m = filter_length(log_step)
     a, b = slow_lengths(log_step)
     per_sample = log_step / sample_time
     widths = (2 * m, a + b) if config.delay_compensation else (m, a)
-    return config.warmup + max(reach(w, per_sample) for w in widths) + 1
+    rows = config.warmup + max(reach(w, per_sample) for w in widths) + 1
+    if isinstance(config, MomentumConfig):
+        rows += ANCHOR + memory_rows(config, log_step)
+    return rows
 
 
-def event_margins(config: ObserverConfig, sample_time: float, log_step: float) -> tuple[int, int]:
+def event_margins(
+    config: ObserverConfig | MomentumConfig, sample_time: float, log_step: float
+) -> tuple[int, int]:
     """Rows before an event's first crossing and after its last that detection reads:
     the onset placed back by up to the slow channel's change window (a + 2b samples) or 2m,
     the isolation's baseline (3 PRE periods) and the mode's (PRE_SECONDS), the signature and
@@ -124,7 +136,7 @@ class BlockPath:
         self,
         log: JointLog,
         model: NominalModel,
-        config: ObserverConfig,
+        config: ObserverConfig | MomentumConfig,
         block_size: int,
         groups: int = 4,
     ) -> None:
@@ -146,13 +158,16 @@ class BlockPath:
         spare = (self.groups - 2) * n if self.groups >= 3 else 0
         rows = self.log.rows(lo, stop) if isinstance(self.log, StreamedLog) else None
         part = rows_of(self.log, lo, stop) if rows is None else rows
-        res = compute_residuals(
-            part,
-            self.model,
-            self.config,
-            prediction=True,
-            spare_columns=spare,
-        )
+        if isinstance(self.config, MomentumConfig):
+            res = momentum_residuals(part, self.model, self.config, spare_columns=spare, row0=lo)
+        else:
+            res = compute_residuals(
+                part,
+                self.model,
+                self.config,
+                prediction=True,
+                spare_columns=spare,
+            )
         res.log_step = self.log_step
         res.row0 = lo
         stats = statistics(res, share=True, groups=self.groups) if self.groups >= 3 else res.values
@@ -170,8 +185,11 @@ class BlockPath:
             grid=self.log.grid[start:stop],
             prediction=res.prediction[k:],
             delay_compensation=res.delay_compensation,
+            observer=res.observer,
             log_step=self.log_step,
             row0=start,
+            on_grid=res.on_grid,
+            lag=res.lag,
         )
         v = None if part.velocity is None else part.velocity[k:]
         return Block(start, stop, piece, stats[k:], (part.position[k:], part.torque[k:], v))
@@ -256,7 +274,10 @@ def detect_blocks(
         warnings=list(log.warnings),
         prediction=pred,
         delay_compensation=path.config.delay_compensation,
+        observer=path.config.observer,
         log_step=path.log_step,
+        on_grid=log.on_grid,
+        lag=path.config.lag,
     )
     report = report_events(
         log,

@@ -152,6 +152,12 @@ class MomentumConfig:
         zero = np.zeros_like(resolution)
         return np.concatenate([2 * resolution, zero, zero, zero])
 
+    @property
+    def lag(self) -> float:
+        """s after a change of the unmodelled torque that r may still cross its bound for
+        the first time: 3/K_O of the slowest joint (95 % of the step)."""
+        return 3.0 / min(self.gain)
+
     def episode(self, step: float) -> int:
         """Samples within which r's exceedances are one episode: 3/K_O, its memory (the
         slowest joint's), at the log's typical ``step``."""
@@ -316,7 +322,7 @@ def batch_segment(
     out = np.full((L, 2 * n), np.nan)
     e = np.full((L, n), np.nan)
     z0 = 1 if config.velocity == "difference" else 0
-    if L <= config.warmup:
+    if L < z0 + 2:  # e needs two states
         return out, e
     K = config.gains(n)
     hs = _steps(h, L)
@@ -329,6 +335,8 @@ def batch_segment(
     ds -= hk * (u[z0:-1] - n_p[:-1])
     ek = ds / hk
     e[z0 + 1 :] = ek
+    if L <= config.warmup:  # e only: the residuals need more history
+        return out, e
     a = np.exp(-K * hk)
     r = first_order((1.0 - a) * ek, a)
     first = config.warmup
@@ -353,7 +361,7 @@ def reference_segment(
     out = np.full((L, 2 * n), np.nan)
     e = np.full((L, n), np.nan)
     z0 = 1 if config.velocity == "difference" else 0
-    if L <= config.warmup:
+    if L < z0 + 2:  # e needs two states
         return out, e
     K = config.gains(n)
     hs = _steps(h, L)
@@ -382,17 +390,63 @@ def reference_segment(
     return out, e
 
 
+# r's memory: its filter restarted this many time constants back gives its value to
+# e^-MEMORY of its level (below float64 rounding).
+MEMORY = 40.0
+
+
+def memory_rows(config: MomentumConfig, step: float) -> int:
+    """Rows back that r is computed from (:data:`MEMORY` time constants of the slowest
+    joint at the log's typical ``step``)."""
+    return int(np.ceil(MEMORY / (min(config.gain) * step)))
+
+
+def anchored_low_pass(
+    e: np.ndarray,
+    h: np.ndarray,
+    K: np.ndarray,
+    runs: list[tuple[int, int]],
+    row0: int,
+    memory: int,
+) -> np.ndarray:
+    """r(k) = a_k r(k−1) + (1 − a_k) e(k), a_k = exp(−K h_k), over the rows ``runs`` of e
+    ([first row with e, stop) of each segment), computed anchor chunk by anchor chunk: the
+    rows of each chunk [A, A + ANCHOR) (A a multiple of :data:`tdofdi_cli.channels.ANCHOR`
+    in log rows, ``row0`` the log row of the first row here) are the filter started from
+    rest ``memory`` rows before A (or at its run's first row). The same numbers as one pass,
+    to e^-MEMORY, and for a block of rows computed from ``memory`` rows before it the very
+    same numbers: the block-wise path (:mod:`tdofdi_cli.blocks`) gives the whole log's."""
+    from tdofdi_cli.channels import ANCHOR
+
+    out = np.full(e.shape, np.nan)
+    for a, b in runs:
+        if b <= a:
+            continue
+        first = (row0 + a) // ANCHOR * ANCHOR - row0  # the chunk of row a, local rows
+        for A in range(first, b, ANCHOR):
+            lo, keep, hi = max(a, A - memory), max(a, A), min(b, A + ANCHOR)
+            if hi <= keep:
+                continue
+            ak = np.exp(-K * h[lo:hi, None])
+            y = first_order((1.0 - ak) * e[lo:hi], ak)
+            out[keep:hi] = y[keep - lo :]
+    return out
+
+
 def compute_residuals(
     log: JointLog,
     model: NominalModel,
     config: MomentumConfig,
     method: Method = "batch",
     spare_columns: int = 0,
+    row0: int = 0,
 ) -> Residuals:
     """The momentum residuals of a whole log, segment by segment (r restarts at 0 at gaps),
     with the momentum balance e in ``Residuals.prediction`` (see the module docstring).
 
-    ``spare_columns``: as :func:`tdofdi_cli.observer.compute_residuals`."""
+    ``spare_columns``: as :func:`tdofdi_cli.observer.compute_residuals`. ``row0``: the log
+    row of this log's first row (a block's rows, :mod:`tdofdi_cli.blocks`): the batch path's
+    r is computed by anchor chunks (:func:`anchored_low_pass`)."""
     if tuple(log.joints) != tuple(model.joints):
         raise BadLog(
             f"{log.path}: log joints {', '.join(log.joints)} differ from the model's "
@@ -428,6 +482,16 @@ def compute_residuals(
             values[a:b], pred[a:b] = batch_segment(q, v, u, step(a, b), model, config, seg)
         else:
             values[a:b], pred[a:b] = reference_segment(q, v, u, step(a, b), model, config)
+    if method == "batch" and log.samples:
+        z0 = 1 if config.velocity == "difference" else 0
+        h = np.full(log.samples, T) if steps is None else steps
+        runs = [(a + z0 + 1, b) for a, b in segments]
+        r = anchored_low_pass(
+            pred, h, config.gains(n), runs, row0, memory_rows(config, log.log_step)
+        )
+        for a, b in segments:  # the warm-up rows have no residual
+            r[a : min(b, a + config.warmup)] = np.nan
+        values[:, n:] = r
     return Residuals(
         joints=model.joints,
         time=log.time,
@@ -441,4 +505,5 @@ def compute_residuals(
         observer="momentum",
         log_step=log.log_step,
         on_grid=log.on_grid,
+        lag=config.lag,
     )

@@ -86,6 +86,7 @@ class ObserverConfig:
     friction: Friction = default("friction")
 
     observer = "td"  # the method; tdofdi_cli.momentum.MomentumConfig is the other
+    lag = 0.0  # s after a change that the residual may still cross (Residuals.lag)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -157,6 +158,9 @@ class Residuals:
     # Whether the log's samples sit on a controller grid (JointLog.on_grid): a window channel
     # that reads steps of a few samples (the momentum observer's filtered one) needs it.
     on_grid: bool = True
+    # How long after a change of the unmodelled torque the residual may still be crossing
+    # its bound, s (the momentum observer's 3/K_O; none for the time-delayed observer).
+    lag: float = 0.0
 
     @property
     def step(self) -> float:

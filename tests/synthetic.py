@@ -19,9 +19,16 @@ def synthetic_log(
 
 
 def kinematic_log(
-    model: NominalModel, grid: np.ndarray, T: float = 1e-3, seed: int = 0, start: float = 0.0
+    model: NominalModel,
+    grid: np.ndarray,
+    T: float = 1e-3,
+    seed: int = 0,
+    start: float = 0.0,
+    full: bool = False,
 ) -> JointLog:
-    """:func:`synthetic_log`'s motion sampled at grid points ``grid`` of period T."""
+    """:func:`synthetic_log`'s motion sampled at grid points ``grid`` of period T. Its torque
+    is the time-delayed observer's default model (gravity and the diagonal of M̂), or with
+    ``full`` the full inverse dynamics M̂ q̈ + C q̇ + g (the momentum observer's model)."""
     rng = np.random.default_rng(seed)
     n = model.n
     t = grid * T
@@ -29,14 +36,21 @@ def kinematic_log(
     amps = rng.uniform(0.2, 0.5, (2, n))
     phase = rng.uniform(0, 2 * np.pi, (2, n))
     q = np.zeros((len(t), n))
+    qd = np.zeros((len(t), n))
     qdd = np.zeros((len(t), n))
     for a, f, p in zip(amps, freqs, phase):
         w = 2 * np.pi * f
         q += a * np.sin(np.outer(t, w) + p)
+        qd += a * w * np.cos(np.outer(t, w) + p)
         qdd -= a * w**2 * np.sin(np.outer(t, w) + p)
     q = np.round(q / 1e-6) * 1e-6
-    terms = model.batch_terms(q, None, "gravity", "diagonal")
-    u = terms.inertia * qdd + terms.bias + rng.normal(0.0, 0.05, q.shape)
+    if full:
+        qc = np.asfortranarray(model.configuration(q))
+        tau = model.rnea(qc, model.columns(qd), model.columns(qdd))
+        u = model.to_log(tau.T) + rng.normal(0.0, 0.05, q.shape)
+    else:
+        terms = model.batch_terms(q, None, "gravity", "diagonal")
+        u = terms.inertia * qdd + terms.bias + rng.normal(0.0, 0.05, q.shape)
     joints = tuple(model.joints)
     return JointLog("<synthetic>", "memory", joints, t, start, q, u, T, grid.astype(np.int64))
 

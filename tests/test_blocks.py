@@ -86,8 +86,9 @@ def _gaps_at_edges() -> np.ndarray:
     return np.array(g)
 
 
-def _case(model: NominalModel, name: str) -> tuple[JointLog, float, int]:
-    """(log, controller period, logged every k periods) of one test case."""
+def _case(model: NominalModel, name: str, full: bool = False) -> tuple[JointLog, float, int]:
+    """(log, controller period, logged every k periods) of one test case (``full``: the
+    torque of the full model, :func:`kinematic_log`)."""
     T, every = 1e-3, 1
     grid = np.arange(ROWS)
     if name == "sub-sampled":  # a 2 ms controller logged every 5 periods
@@ -95,7 +96,7 @@ def _case(model: NominalModel, name: str) -> tuple[JointLog, float, int]:
         grid = np.arange(ROWS) * 5
     if name == "gaps at edges":
         grid = _gaps_at_edges()
-    log = kinematic_log(model, grid, T, start=1.7e9 if name == "jitter" else 0.0)
+    log = kinematic_log(model, grid, T, start=1.7e9 if name == "jitter" else 0.0, full=full)
     q, u = log.position, log.torque
     if name in ("onsets at edges", "gaps at edges", "sub-sampled", "jitter"):
         u[EDGE:, 1] += 12.0  # an actuator fault from the first row of block 2 to the end
@@ -265,8 +266,9 @@ def _defective(log: JointLog, name: str) -> JointLog:
     return log
 
 
-STREAMED = [*CASES, "nan rows", "implausible", "repeated", "gzip"]
-WHOLE = ["out of order", "repeated positions"]
+STREAMED = [*CASES, "nan rows", "implausible", "gzip"]
+# (read whole: sorting moves rows; whether a row repeats the one before needs the readings)
+WHOLE = ["out of order", "repeated", "repeated positions"]
 
 
 @pytest.mark.parametrize("name", STREAMED + WHOLE)

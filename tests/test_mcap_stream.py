@@ -45,7 +45,7 @@ def thresholds(model, tmp_path_factory) -> Path:
     """Thresholds from ``tdofdi calibrate`` on a healthy MCAP log."""
     d = tmp_path_factory.mktemp("th")
     healthy = d / "healthy.mcap"
-    write_log(kinematic_log(model, np.arange(20000), seed=11), healthy)
+    write_log(kinematic_log(model, np.arange(20000), seed=11, full=True), healthy)
     th = d / "th.json"
     r = CliRunner().invoke(cli, ["-q", "calibrate", str(healthy), "-o", str(th)])
     assert r.exit_code == 0, r.output
@@ -87,7 +87,7 @@ def _both(monkeypatch, tmp: Path, th: Path, path: Path, *opts: str, settings=Non
 
 
 def _written(model, tmp: Path, name: str) -> Path:
-    log, _, _ = _case(model, name if name != "fault to the end" else "onsets at edges")
+    log, _, _ = _case(model, name if name != "fault to the end" else "onsets at edges", full=True)
     if name == "jitter":  # stamps within ±0.2 periods of their grid points
         rng = np.random.default_rng(5)
         log = replace(log, time=log.time + rng.uniform(-0.2, 0.2, log.samples) * 1e-3)
@@ -126,7 +126,7 @@ WHOLE = ["out of order", "repeated positions"]  # read whole: their values decid
 def test_defects_stream_or_are_read_whole_with_the_same_report(
     model, thresholds, tmp_path, monkeypatch, name
 ):
-    log, _, _ = _case(model, "onsets at edges")
+    log, _, _ = _case(model, "onsets at edges", full=True)
     path = tmp_path / "defective.mcap"
     write_log(_defective(log, name), path)
     streamed, whole, did = _both(monkeypatch, tmp_path, thresholds, path)
@@ -191,7 +191,7 @@ def _commands_as_joint_states(path: Path, log: JointLog, missing: list[int]) -> 
 def test_a_stamped_command_topic_paired_on_header_stamps(model, thresholds, tmp_path, monkeypatch):
     """Commands on a JointState topic whose name says so, paired on header stamps; samples
     whose command is missing are gaps (one at a block edge)."""
-    log, _, _ = _case(model, "onsets at edges")
+    log, _, _ = _case(model, "onsets at edges", full=True)
     path = tmp_path / "commands.mcap"
     _commands_as_joint_states(path, log, missing=[EDGE - 1, EDGE + 700, 3 * EDGE])
     streamed, whole, did = _both(monkeypatch, tmp_path, thresholds, path)
@@ -235,7 +235,7 @@ def test_an_empty_remainder_is_the_same_error_streamed(model, thresholds, tmp_pa
 
 @pytest.mark.parametrize("fmt", ["bag", "rosbag2-sqlite3"])
 def test_bags_stream_too(model, thresholds, tmp_path, monkeypatch, fmt):
-    log, _, _ = _case(model, "gaps at edges")
+    log, _, _ = _case(model, "gaps at edges", full=True)
     path = tmp_path / ("log.bag" if fmt == "bag" else "log-bag2")
     write_log(log, path, format=fmt)
     streamed, whole, did = _both(monkeypatch, tmp_path, thresholds, path)
@@ -265,7 +265,7 @@ def test_a_streamed_mcap_logs_values_are_the_whole_logs(model, tmp_path, monkeyp
     the file decoded again."""
     from tdofdi_cli.logs.spill import Spill
 
-    log, _, _ = _case(model, "gaps at edges")
+    log, _, _ = _case(model, "gaps at edges", full=True)
     log = _defective(log, "nan rows")
     path = tmp_path / "log.mcap"
     write_log(log, path)
@@ -301,12 +301,12 @@ def test_logged_velocities_stream(model, tmp_path, monkeypatch):
     """``--velocity logged``: a sample whose velocity is missing or implausible is a gap, in
     both paths (the velocities' own screen and usable rows in the streamed one)."""
     healthy = tmp_path / "healthy.mcap"
-    write_log(_with_velocity(kinematic_log(model, np.arange(20000), seed=11)), healthy)
+    write_log(_with_velocity(kinematic_log(model, np.arange(20000), seed=11, full=True)), healthy)
     th = tmp_path / "th.json"
     args = ["-q", "calibrate", "--velocity", "logged", str(healthy), "-o", str(th)]
     r = CliRunner().invoke(cli, args, catch_exceptions=False)
     assert r.exit_code == 0, r.output
-    log, _, _ = _case(model, "onsets at edges")
+    log, _, _ = _case(model, "onsets at edges", full=True)
     log = _with_velocity(log)
     log.velocity[[EDGE - 2, 2 * EDGE + 5], 3] = np.nan
     log.velocity[3 * EDGE + 11, 0] = 1e300

@@ -143,7 +143,7 @@ def test_own_discrete_model_gives_zero_and_the_exact_step(model: NominalModel) -
     res = compute_residuals(make_log(q, u, T), model, cfg)
     r = res.torque
     k = np.arange(N)
-    expected = np.where(k >= kf, delta * (1 - (1 - K * T) ** np.maximum(k - kf, 0)), 0.0)
+    expected = np.where(k >= kf, delta * (1 - np.exp(-K * T * np.maximum(k - kf, 0))), 0.0)
     ok = np.isfinite(r[:, j])
     assert np.max(np.abs(r[ok, j] - expected[ok])) < 1e-9 * delta
     others = np.delete(r[ok], j, axis=1)
@@ -174,9 +174,9 @@ def test_ideal_simulation_step_converges_at_rate_k_o(model: NominalModel, T: flo
     floor = np.nanmax(np.abs(compute_residuals(healthy, model, cfg).torque))
     t = res.time
     after = t >= onset
-    # The discrete filter's response, in continuous time: δ (1 − (1 − K_O T)^((t − t_f)/T)),
-    # e^{−K_O t} to first order in K_O T; the backward difference delays it by half a period.
-    expected = delta * (1 - (1 - K * T) ** ((t[after] - onset) / T - 0.5).clip(0))
+    # The discrete filter's response is the continuous one, δ (1 − e^{−K_O (t − t_f)}); the
+    # backward difference delays it by half a period.
+    expected = delta * (1 - np.exp(-K * (t[after] - onset - 0.5 * T).clip(0)))
     err = np.abs(res.torque[after, j] - expected)
     assert err.max() < 0.1 * delta * K * T + 1.5 * floor  # 0.1: within the first samples' ramp
     settled = t[after] - onset > 5 / K
@@ -189,8 +189,6 @@ def test_ideal_simulation_step_converges_at_rate_k_o(model: NominalModel, T: flo
 def test_gain_checks() -> None:
     with pytest.raises(BadOptions, match="positive"):
         MomentumConfig(gain=(0.0,))
-    with pytest.raises(BadOptions, match="at most 1"):
-        MomentumConfig(gain=(300.0,)).gains(6, 5e-3)
     with pytest.raises(BadOptions, match="one per joint"):
         MomentumConfig(gain=(1.0, 2.0)).gains(6)
-    assert MomentumConfig(gain=(200.0,)).gains(6, 5e-3).tolist() == [200.0] * 6
+    assert MomentumConfig(gain=(200.0,)).gains(6).tolist() == [200.0] * 6
