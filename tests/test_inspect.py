@@ -18,6 +18,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from test_logs_formats import JOINTS, T0_NS, N, make, write_mcap  # noqa: E402
 
 KEYS = {
+    "steps",
     "log",
     "format",
     "size_bytes",

@@ -119,10 +119,14 @@ def test_jitter_and_skips_hidden_from_timestamps_found_by_velocities():
     assert d["placement"] == "velocities" and not d["jitter"]["clean_clock"]
     assert d["skipped_samples"] + d["gap_samples"] == 60
     np.testing.assert_array_equal(log.grid, grid - grid[0])
-    # Without velocities, the same rows cannot be placed: the skips go unseen.
+    # Without velocities, the readings themselves tell the steps (instants.motion): half of
+    # them within 5 % of a period of the true ones and 99 % within half a period, the skips
+    # two periods long, where the stamps' own steps are off by their jitter (0.25 T each).
     log2 = log_of(pc_t, q[keep], None, u[keep])
-    assert log2.defects["placement"] == "timestamps"
-    assert any("cannot be found" in w for w in log2.warnings)
+    assert log2.defects["placement"] == "motion"
+    err = np.abs(np.diff(log2.time) - np.diff(grid) * T)
+    assert np.median(err) < 0.05 * T and np.percentile(err, 99) < 0.5 * T
+    assert np.median(np.abs(np.diff(pc_t) - np.diff(grid) * T)) > 0.15 * T
 
 
 def test_all_defects_combined():
@@ -213,5 +217,5 @@ def test_velocities_in_other_units_are_not_used_for_placement():
     rng = np.random.default_rng(2)
     pc_t = np.cumsum(rng.uniform(0.6e-3, 1.4e-3, N))
     log = log_of(pc_t, q, np.degrees(v), u)  # deg/s logged as if rad/s
-    assert log.defects["placement"] == "timestamps"
+    assert log.defects["placement"] != "velocities"
     assert any("do not match the position increments" in w for w in log.warnings)

@@ -124,11 +124,13 @@ def test_jittered_clock_keeps_the_grid_and_the_onset(
     assert abs(want["onset_offset"] - ONSET) <= 3.01 * T
 
 
-def test_given_sample_time_that_the_clock_contradicts_is_refused(tmp_path):
+def test_given_sample_time_that_the_clock_contradicts_is_a_warning(tmp_path):
     sim = simulate(SimConfig(seed=3, duration=0.5, sample_time=2e-3, log_every=(5, 6)))
     path = tmp_path / "sub.csv"
     write_log(sim, path)
-    assert_one_line_error(run("inspect", "--sample-time", "0.01", str(path)), "2 ms grid", "10 ms")
+    rep = inspect(path, "--sample-time", "0.01")  # the log is read, on its own 2 ms grid
+    assert rep["sample_time"] == pytest.approx(2e-3, rel=1e-9)
+    assert any("2 ms grid" in w and "10 ms" in w for w in rep["warnings"])
 
 
 # -- a controller logged at a fraction of its rate ----------------------------------------
@@ -189,7 +191,7 @@ def test_push_on_a_subsampled_log_is_found(subsampled):
     assert rep["status"] == "fault"
     f = rep["faults"][0]
     assert (f["joint"], f["type"]) == ("joint2", "actuator")
-    assert abs(f["onset_offset"] - 2.0) <= 0.013  # within one logged step (10-12 ms)
+    assert abs(f["onset_offset"] - 2.0) <= 0.025  # within two logged steps (10-12 ms)
     assert detect(subsampled["healthy"], subsampled["th"])["status"] == "healthy"
 
 

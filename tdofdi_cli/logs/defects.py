@@ -52,7 +52,15 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.errors import BadLog
-from tdofdi_cli.logs import instants
+from tdofdi_cli.logs.instants import (
+    SMOOTH_HALF,
+    anchored,
+    gap_step,
+    motion,
+    roughness,
+    segments,
+    smoothed,
+)
 from tdofdi_cli.logs.pieces import (
     Values,
     breaks,
@@ -83,6 +91,9 @@ _MIN_SAMPLES = 4
 # Joints agree on a step when their Δq/(T v̄) are this close (periods, or relative).
 _VOTE_TOLERANCE = 0.3
 _VOTE_RELATIVE = 0.05
+# Of the readings of a log's time base, the most literal one whose motion is at most this
+# much rougher than the smoothest is taken (_place).
+ROUGHER = 0.25
 # A sub-sampled logger's pattern: the steps that make up at least this share of the log.
 _PATTERN_SHARE = 0.05
 
@@ -316,18 +327,20 @@ class _Placement:
     roughness: dict[str, float] = field(default_factory=dict)
 
 
-def _grid_fit(t: np.ndarray, sample_time: float | None) -> tuple[float, np.ndarray, GridFit] | None:
+def _grid_fit(
+    t: np.ndarray, sample_time: float | None, warnings: list[str]
+) -> tuple[float, np.ndarray, GridFit] | None:
     """(T, grid, fit) of a controller grid the stamps fit (:mod:`.timebase`): the largest
     period on which they fit, or on which every stamp lies within half a period; with a
-    given ``sample_time``, its grid or one of its multiples'; None without one."""
+    given ``sample_time``, its grid (the stamps fit it as :attr:`GridFit.fits` asks) or one of
+    its multiples', else (warned) the log's own; None without one."""
+    own = grid_period(t) or grid_period(t, loose=True)
     if sample_time is None:
-        fit = grid_period(t) or grid_period(t, loose=True)
-        return None if fit is None else (fit.sample_time, fit.grid, fit)
+        return None if own is None else (own.sample_time, own.grid, own)
     T = float(sample_time)
     fit = fit_phase_grid(t, T, fixed=True)
-    if fit is not None and fit.within_half:
+    if fit is not None and fit.fits:
         return T, fit.grid, fit
-    own = grid_period(t) or grid_period(t, loose=True)
     if own is not None:
         m = own.sample_time / T
         if m > 0.99 and abs(m - round(m)) < 0.01 * m:  # the log's grid is on T's grid
@@ -335,7 +348,12 @@ def _grid_fit(t: np.ndarray, sample_time: float | None) -> tuple[float, np.ndarr
             for s in spans(len(grid)):
                 np.multiply(own.grid[s], int(round(m)), out=grid[s])
             return T, grid, own  # (its residuals: the stamps')
-    return None
+    where = f"a {own.sample_time * 1e3:.6g} ms grid" if own is not None else "no grid"
+    warnings.append(
+        f"the timestamps sit on {where}, not on the given sample time's "
+        f"{T * 1e3:.6g} ms nor a multiple of it: read by their own time base"
+    )
+    return None if own is None else (own.sample_time, own.grid, own)
 
 
 def _grid_runs(g: np.ndarray) -> list[tuple[int, int]]:
@@ -362,10 +380,10 @@ def _place(
     reading that applies (that grid, however the stamps fit it; the logged velocities'
     placement; the stamps; the smoothed stamps) is tried, and the one on which the motion
     is smoothest is taken (:func:`.instants.roughness`: the healthy residual's noise)."""
-    grid_fit = _grid_fit(t, sample_time)
+    grid_fit = _grid_fit(t, sample_time, warnings)
     if grid_fit is not None:
         T, g, fit = grid_fit
-        if fit.fits and logging_pattern(step_counts(g))[1] == 1:
+        if fit.fits and (logging_pattern(step_counts(g))[1] == 1 or clean_clock(t, T)):
             return _Placement(T, g, "timestamps", fit)
     if stand_in:  # the readings are compared on the log's values: they are not here
         raise NeedsValues
@@ -391,18 +409,21 @@ def _place(
                 "the logged velocities do not match the position increments (typical "
                 f"Δq/(T v) = {typical:.3g}, not 1): not used to place samples"
             )
-    regular, late = instants.anchored(t, step)
-    runs = instants.segments(regular, step, np.union1d(cuts, late))
+    regular, late = anchored(t, step)
+    runs = segments(regular, step, np.union1d(cuts, late))
     options.append(_Placement(step, _counts(len(t), runs), "stamps", instants=regular, runs=runs))
-    smooth = instants.smoothed(regular, step, runs)
+    smooth = smoothed(regular, step, runs)
     options.append(_Placement(step, _counts(len(t), runs), "smoothed", instants=smooth, runs=runs))
-    told = instants.motion(smooth, q, runs, moving_step)
+    told = motion(smooth, q, runs, moving_step)
     options.append(_Placement(step, _counts(len(t), runs), "motion", instants=told, runs=runs))
     scores: dict[str, float] = {}
     for o in options:
         at = o.instants if o.instants is not None else o.grid * o.T
-        scores[o.how] = instants.roughness(at, q, o.runs or _grid_runs(o.grid))
-    best = min(options, key=lambda o: scores[o.how])
+        scores[o.how] = roughness(at, q, o.runs or _grid_runs(o.grid))
+    # the most literal reading (in the order above) within ROUGHER of the smoothest: a
+    # reading that smooths the motion further only by a little fits the readings' noise
+    smoothest = min(scores.values())
+    best = next(o for o in options if scores[o.how] <= (1 + ROUGHER) * smoothest)
     best.roughness = scores
     best.v_unusable = v is not None and not any(o.how == "velocities" for o in options)
     if best.instants is not None:  # the median step of the instants taken
@@ -524,10 +545,12 @@ def condition(
     # positions too; one that moved on is a sample of its own that shares the stamp (a coarse
     # or queued host clock), and the placement gives it its own instant.
     same = repeats(t)
+    if stand_in and len(same):  # whether a row moved on needs its readings
+        raise NeedsValues
     moved_on = np.zeros(len(same), dtype=bool)
-    for s in spans(len(same)):
-        rows = same[s]
-        moved_on[s] = np.any(q[rows] != q[rows - 1], axis=1)
+    for piece in spans(len(same)):
+        at = same[piece]
+        moved_on[piece] = np.any(q[at] != q[at - 1], axis=1)
     dup_stamp = same[~moved_on]
     defects["shared_stamps"] = int(moved_on.sum())
     resolution = _position_resolution(q)
@@ -732,7 +755,7 @@ def _stamped(
         "instants from the steps the readings tell (a logger that polls the controller at "
         "another rate)"
         if placed.how == "motion"
-        else f"instants smoothed over {2 * instants.SMOOTH_HALF + 1} samples (a steady logger's "
+        else f"instants smoothed over {2 * SMOOTH_HALF + 1} samples (a steady logger's "
         "receive jitter taken out)"
         if placed.how == "smoothed"
         else "late deliveries spread back over the time their samples were taken"
@@ -745,11 +768,17 @@ def _stamped(
         f"{p25 * 1e3:.4g}-{p75 * 1e3:.4g} ms); {what}; the observers step by each sample's "
         "own interval"
     )
-    if gaps:
+    long = sum(1 for x in lost if x > gap_step(step))
+    if long:
         warnings.append(
-            f"{plural(gaps, 'gap')} over {instants.gap_step(step) * 1e3:.4g} ms "
+            f"{plural(long, 'gap')} over {gap_step(step) * 1e3:.4g} ms "
             f"({plural(defects['gap_samples'], 'missing sample')}); the observers restart "
             "after each"
+        )
+    if gaps - long:
+        warnings.append(
+            f"{plural(gaps - long, 'run')} of samples delivered late and too bunched to tell "
+            "their instants, or after a lost sample: the observers restart after each"
         )
     time = at - at[0]
     return JointLog(
