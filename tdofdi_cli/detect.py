@@ -198,9 +198,15 @@ def isolate(
         )
     # Actuator: decouple the persistent torque step through the full inertia.
     dtau = P if config.inertia == "full" else Mfull @ (P / Mdiag)
-    # The step's scale: the filtered channel's bound when there is one (it sees steps).
+    # The step's scale: the filtered channel's bound when there is one (it sees steps); for
+    # the momentum observer, whose e is decoupled through the full M̂ already, the
+    # residual's (the unmodelled torque a joint carries: a light wrist's tiny window bound
+    # would make the shoulder's fault its own through the smallest leak).
     fs = group_slice(res.observer, "f_tau", n)
-    scale = th.upper[fs] if fs is not None and len(th.upper) >= fs.stop else th.upper[n : 2 * n]
+    if res.observer == "momentum" or fs is None or len(th.upper) < fs.stop:
+        scale = th.upper[n : 2 * n]
+    else:
+        scale = th.upper[fs]
     if reach is None:
         ja = int(np.argmax(np.where(allowed, np.abs(dtau) / scale, -1.0)))
     else:
@@ -215,6 +221,24 @@ def isolate(
     )
 
 
+def rise_start(r: np.ndarray, k: int, fraction: float = 0.1) -> int:
+    """The sample where the rise of r (1-D) that crosses at k began: back from k while r
+    stays on its side of r(k)'s sign and its change from there is over ``fraction`` of
+    r(k)'s (a first-order lag rising to a step: its first samples, which any window of the
+    onset must reach back to for a small fault that crosses late)."""
+    x = np.nan_to_num(r[: k + 1], nan=0.0)
+    top = x[k]
+    if top == 0:
+        return k
+    sign = np.sign(top)
+    i = k
+    while i > 0 and np.sign(x[i - 1]) == sign and abs(x[i - 1]) > fraction * abs(top):
+        i -= 1
+    return i
+
+
+# Either side of the onset r's rise places, the samples of e its change is looked for in.
+ONSET_SAMPLES = 6
 # Either side of a position-channel crossing, the readings a step of the reading is looked
 # for in: at least this many samples, and this long.
 MOVED_SAMPLES = 6
@@ -229,7 +253,8 @@ def reading_moved(log: JointLog, j: int, k: int) -> bool:
     or a stale read does not (one sample off, the rest on course): the readings either
     side (:data:`MOVED_SAMPLES`, :data:`MOVED_SECONDS`, within k's segment), fitted by a
     cubic in time with and without a step and a kink at t_k, the F statistic of the step
-    and kink over :data:`MOVED_F`. True where there are too few readings to tell."""
+    and kink over :data:`MOVED_F`. False where there are too few readings to tell (no
+    evidence of a sensor fault: the log's first samples, a short segment)."""
     t = log.time
     g = log.grid
     lo = segment_start(g, k)
@@ -237,7 +262,7 @@ def reading_moved(log: JointLog, j: int, k: int) -> bool:
     b = min(log.samples, max(k + MOVED_SAMPLES, int(np.searchsorted(t, t[k] + MOVED_SECONDS))))
     rows = np.arange(a, b)
     if k - a < 4 or b - k < 4:
-        return True
+        return False
     x = (t[rows] - t[k]) / max(float(t[b - 1] - t[a]), 1e-12)
     y = np.asarray(log.position[rows, j], dtype=float)
     y = y - y.mean()
@@ -379,6 +404,7 @@ def report_events(
     m_onset = config.onset_window(res.step) if isinstance(config, MomentumConfig) else m
     a_slow, b_slow = slow_lengths(res.step)
     last_fault: tuple[float, str] | None = None  # end of the last event and its fault's joint
+    last_sign = 0.0  # the sign of that fault's size
     previous_end = -1
     ignored = 0  # position-channel crossings that left the reading where it was
     quiet = quiet_seconds(res.step)
@@ -419,12 +445,31 @@ def report_events(
         channel = channel_names[group]
         crossed = np.asarray(over[rows].reshape(-1, groups, n).any(axis=(0, 1)))
         if momentum and channel == "r_tau":
-            # First seen on the lagging r: the onset where r's rise began (a level, then a
-            # step and a ramp: a first-order lag's response to a step or a ramp of torque).
+            # First seen on the lagging r: where r's rise began (a level, then a step and a
+            # ramp: a first-order lag's response to a step or a ramp of torque), looked for
+            # back to where r was a tenth of its crossing value (a small fault crosses late).
             j = fired % n
-            onset = change_start(windowed(res, slow=True)[:, j], k_fire, 4 * m_onset)
+            r_j = windowed(res, slow=True)[:, j]
+            # (no further back than twice r's lag: its level may never fall to a tenth)
+            back = max(rise_start(r_j, k_fire), k_fire - int(2 * res.lag / res.step))
+            onset = change_start(r_j, k_fire, max(4 * m_onset, 2 * (k_fire - back)))
+            if res.on_grid and e is not None:  # e changes where the torque did: to the sample
+                # (a level, then a step and a ramp, as r: a null or scale fault's error
+                # follows the command, which the controller raises as the arm falls behind)
+                around = max(m, ONSET_SAMPLES)
+                onset = change_start(e[:, j], min(k_fire, onset + around), 2 * around)
             while onset > 0 and not np.isfinite(res.values[onset - 1]).all():
                 onset += 1  # never before the run's first residual
+            if (
+                last_fault is not None
+                and last_fault[1] == res.joints[j]
+                and res.time[onset] <= last_fault[0] + res.lag
+                and np.sign(r_j[k_fire]) == last_sign
+            ):
+                # the lagging r of the fault the event before found (a window channel saw
+                # its step first): that fault, not a new one
+                previous_end = last
+                continue
             reach = min(last, first + 2 * m_onset)
             sig = isolate(log, res, th, model, config, onset, stats, crossed, reach)
             sig = _external(sig, stats, th, rows, n)
@@ -436,11 +481,18 @@ def report_events(
             ratio = np.where(over[rows, slow].any(axis=0), nu_rows.max(axis=0), 0.0)
             j = int(np.argmax(ratio))
             k_peak = first + int(np.argmax(nu_rows[:, j]))
-            onset = change_start(windowed(res, slow=True)[:, j], first, a_slow + 2 * b_slow)
+            changes = e if res.on_grid and e is not None else windowed(res, slow=True)
+            onset = change_start(changes[:, j], first, a_slow + 2 * b_slow)
             while onset > 0 and not np.isfinite(res.values[onset - 1]).all() and onset < first:
                 onset += 1  # never before the run's first residual
             fresh = onset > previous_end + 1
-            onset = max(onset, previous_end + 1)  # nor before the previous event ended
+            undoing = (
+                last_fault is not None
+                and last_fault[1] == res.joints[j]
+                and np.sign(stats[k_peak, slow][j]) == -last_sign
+            )
+            if not undoing:  # nor before the previous event ended (an end may: it is a step
+                onset = max(onset, previous_end + 1)  # back that the event before held)
             sig = slow_signature(log, res, model, config, stats, ratio, k_peak, onset)
         else:
             onset = k_fire
@@ -491,6 +543,7 @@ def report_events(
             faults.append(primary)
         if not echo:
             last_fault = (float(res.time[last]), str(primary.get("caused_by", primary["joint"])))
+            last_sign = float(np.sign(sig.size))
         previous_end = last
         for i in range(n):
             if i == sig.joint:

@@ -11,6 +11,10 @@ joint. :func:`annotate` then, on the report:
   growing, or coming back after its end) is a fault of its own; where the mode finds the
   end inside the fault's own event (a short pulse), an event of that joint starting there
   (within the quiet time) is the end's step back, not a fault;
+- makes an actuator event of a joint whose sensor fault has not ended by then an alarm
+  caused by that sensor fault: the observer evaluates the model at the wrong reading for as
+  long as the fault lasts (a drifting reading takes the arm's gravity torque with it, a
+  ramp in the torque residual), and no torque residual of that joint can be trusted then;
 - gives every fault its ``mode`` and the figures the mode needs (:mod:`tdofdi_cli.modes`),
   read up to the fault's end;
 - marks every alarm as a consequence: ``type`` is ``"consequence"`` (a script that selects
@@ -104,6 +108,7 @@ def annotate(
         for key in FIGURES:
             if isinstance(f.get(key), float):
                 f[key] = significant(f[key])
+        _unestimated(f)
         if between is not None:
             between()
     faults = kept
@@ -112,6 +117,7 @@ def annotate(
         a["type"] = "consequence"
         a.pop("rate", None)
         a["size"] = significant(a["size"])
+        _unestimated(a)
     for ev in faults + alarms:
         if "end_offset" in ev:
             ev["end_time"] = round(float(res.start_time) + ev["end_offset"], 9)
@@ -131,6 +137,19 @@ def annotate(
         if "peak_over_threshold" in j:
             j["peak_over_threshold"] = significant(j["peak_over_threshold"])
     return report
+
+
+def _unestimated(ev: dict[str, Any]) -> None:
+    """A figure the readings could not give (NaN: no readings before an onset at the log's
+    start to measure a bias from) is null, and ``unestimated`` names it with the reason."""
+    missing = [k for k in FIGURES if isinstance(ev.get(k), float) and not math.isfinite(ev[k])]
+    for k in missing:
+        ev[k] = None
+    if missing:
+        ev["unestimated"] = {
+            "figures": missing,
+            "reason": "too few readings around the onset (the log's start, or a gap)",
+        }
 
 
 def _sample(res: Residuals, offset: float) -> int:
@@ -162,4 +181,23 @@ def _ends(
         else:  # growing, or back after its end: a fault of its own
             out.append(a)
             out.sort(key=lambda f: f["onset_offset"])
-    return out, rest
+    kept: list[dict[str, Any]] = []
+    for f in out:
+        cause = _open_sensor_fault(kept, f)
+        if cause is None:
+            kept.append(f)
+        else:
+            rest.append({**f, "type": "sensor", "caused_by": cause["joint"]})
+    return kept, rest
+
+
+def _open_sensor_fault(before: list[dict[str, Any]], f: dict[str, Any]) -> dict[str, Any] | None:
+    """The sensor fault of ``f``'s joint among ``before`` that has not ended by ``f``'s onset,
+    when ``f`` is an actuator event."""
+    if f["type"] != "actuator":
+        return None
+    for s in before:
+        if s["type"] == "sensor" and s["joint"] == f["joint"]:
+            if s.get("end_offset", math.inf) > f["onset_offset"]:
+                return s
+    return None

@@ -54,12 +54,27 @@ CSV_FIELDS = [
 _LOG_FIELDS = ("start_time", "sample_time", "samples", "duration")
 
 
+def serialisable(report: dict[str, Any]) -> dict[str, Any]:
+    """The report, or (when a value in it is not JSON: a non-finite number a figure's
+    estimate left) that log's error report, which says so: one log's report never costs
+    the others theirs."""
+    try:
+        json.dumps(report, allow_nan=False)
+    except (TypeError, ValueError) as err:
+        from tdofdi_cli.detect import error_report
+
+        return error_report(
+            str(report.get("log")), f"internal error: its report is not JSON ({err})"
+        )
+    return report
+
+
 def render_jsonl(reports: list[dict[str, Any]]) -> str:
-    return "".join(json.dumps(r, allow_nan=False) + "\n" for r in reports)
+    return "".join(json.dumps(serialisable(r), allow_nan=False) + "\n" for r in reports)
 
 
 def render_json(reports: list[dict[str, Any]]) -> str:
-    return json.dumps(reports, indent=2, allow_nan=False) + "\n"
+    return json.dumps([serialisable(r) for r in reports], indent=2, allow_nan=False) + "\n"
 
 
 def _cell(value: Any) -> Any:

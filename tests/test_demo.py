@@ -27,7 +27,8 @@ def test_demo_runs_and_finds_the_injected_faults(tmp_path):
     reports = [json.loads(line) for line in result.stdout.splitlines()]
     assert [r["log"] for r in reports] == [r.log for r in TESTS]
     assert [r["status"] for r in reports] == ["healthy", "fault", "fault"]
-    assert [(f["joint"], f["type"]) for r in reports for f in r["faults"][:1]] == [
+    # one fault each: the drifting reading's torque effects are its consequences
+    assert [(f["joint"], f["type"]) for r in reports for f in r["faults"]] == [
         ("joint5", "sensor"),
         ("joint5", "actuator"),
     ]

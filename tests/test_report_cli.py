@@ -90,7 +90,10 @@ def test_detect_and_plot_adopt_the_observer_settings_of_the_thresholds(
 ) -> None:
     th = str(tmp_path / "full.json")
     healthy = [logs[f"healthy{i}"] for i in range(3)]
-    r = run("-q", "calibrate", *healthy, "-o", th, "--inertia", "full", "--dynamics", "full")
+    r = run(
+        "-q", "calibrate", *healthy, "-o", th, "--observer", "td", "--inertia", "full",
+        "--dynamics", "full",
+    )  # fmt: skip
     assert r.exit_code == 0, r.stderr
     # no option repeated: the thresholds' observer settings are taken, as their model is
     r = run("detect", "-v", "--thresholds", th, "--format", "json", logs["validation"])

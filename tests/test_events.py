@@ -1,0 +1,40 @@
+"""The report's events after detection (``tdofdi_cli.events``): which later events are a
+fault's end, a fault of their own, or its consequences."""
+
+from __future__ import annotations
+
+from tdofdi_cli.events import _ends
+
+
+def _event(joint: str, type_: str, onset: float, **extra) -> dict:
+    return {"joint": joint, "type": type_, "onset_offset": onset, "size": 1.0, **extra}
+
+
+def test_an_actuator_event_during_a_sensor_fault_of_its_joint_is_its_consequence():
+    drift = _event("joint5", "sensor", 2.0)
+    ramp = _event("joint5", "actuator", 3.8)
+    faults, alarms = _ends([drift, ramp], [])
+    assert faults == [drift]
+    assert [(a["joint"], a["type"], a["caused_by"]) for a in alarms] == [
+        ("joint5", "sensor", "joint5")
+    ]
+
+
+def test_an_actuator_event_after_the_sensor_fault_ended_or_on_another_joint_is_a_fault():
+    bias = _event("joint5", "sensor", 2.0, end_offset=3.0)
+    later = _event("joint5", "actuator", 3.5)
+    other = _event("joint2", "actuator", 2.5)
+    faults, alarms = _ends([bias, later, other], [])
+    assert [f["joint"] + ":" + f["type"] for f in faults] == [
+        "joint5:sensor",
+        "joint2:actuator",
+        "joint5:actuator",
+    ]
+    assert alarms == []
+
+
+def test_a_sensor_event_after_an_actuator_fault_stays_a_fault():
+    null = _event("joint3", "actuator", 1.0)
+    bias = _event("joint3", "sensor", 1.5)
+    faults, _ = _ends([null, bias], [])
+    assert [f["type"] for f in faults] == ["actuator", "sensor"]
