@@ -56,7 +56,10 @@ class LogResult:
             return self.residuals
         b = self.blocks
         whole = b.log.materialize() if isinstance(b.log, StreamedLog) else b.log
-        res = compute_residuals(whole, b.model, b.config, prediction=True)
+        if isinstance(b.config, MomentumConfig):
+            res = momentum.compute_residuals(whole, b.model, b.config)
+        else:
+            res = compute_residuals(whole, b.model, b.config, prediction=True)
         self.residuals = res
         return res
 
@@ -189,7 +192,7 @@ class Analysis:
         self._mismatch: str | None = None
         if thresholds is not None:
             try:
-                check_match(thresholds, self.model, self.config, None)
+                check_match(thresholds, self.model, self.config)
             except TdofdiError as err:
                 self._mismatch = str(err)
 
@@ -231,8 +234,8 @@ class Analysis:
                 jlog,
                 self.model,
                 self.config,
-                method=method,
-                spare_columns=spare,  # type: ignore[arg-type]
+                method=method,  # type: ignore[arg-type]
+                spare_columns=spare,
             )
         if not detection:
             return compute_residuals(jlog, self.model, self.config, method=method)  # type: ignore[arg-type]
@@ -246,9 +249,8 @@ class Analysis:
         )
 
     def streams(self) -> bool:
-        """Whether the block-wise path applies to this method (the time-delayed observer's
-        batch path)."""
-        return isinstance(self.config, ObserverConfig) and self.settings.implementation == "batch"
+        """Whether the block-wise path applies: either method's batch path."""
+        return self.settings.implementation == "batch"
 
     def whole(self, jlog: JointLog) -> JointLog:
         """``jlog`` with all its values in memory (a streamed log read whole)."""
@@ -261,7 +263,7 @@ class Analysis:
         monitored (2: the residuals alone)."""
         if not self.streams() or jlog.samples <= self.settings.block_size:
             return None
-        return BlockPath(jlog, self.model, self.config, self.settings.block_size, groups)  # type: ignore[arg-type]
+        return BlockPath(jlog, self.model, self.config, self.settings.block_size, groups)
 
     def residual_pieces(self, jlog: JointLog) -> Iterable[Residuals]:
         """The residuals (31) of a log in pieces, in order: block after block for a long log
@@ -351,7 +353,7 @@ class Analysis:
             if self._mismatch is not None:
                 raise ThresholdsMismatch(self._mismatch)
             jlog = self.read(source, stream=not whole) if isinstance(source, str) else source
-            check_match(th, self.model, self.config, jlog.sample_time, jlog.log_step)
+            check_match(th, self.model, self.config)
             groups = len(th.components) // self.model.n
             blocks = None if whole else self.block_path(jlog, groups)
             res: Residuals | None = None

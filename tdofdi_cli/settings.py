@@ -407,7 +407,7 @@ class Settings:
         "quantile: the --quantile quantiles pushed out by the margin. Bounds are symmetric.",
     )
     margin: float = setting(
-        1.0,
+        2.0,
         scope=CALIBRATE,
         coerce=nonnegative_finite,
         metavar="FRACTION",

@@ -86,8 +86,6 @@ FORMAT_VERSION = 1
 DEFAULT_QUANTILE = 0.999
 # A leave-one-out peak |ν| beyond this marks a calibration log as an outlier (likely faulty).
 OUTLIER = 3.0
-# Logs whose sample times differ by more than this fraction are not the same setup.
-SAMPLE_TIME_TOLERANCE = 0.01
 
 
 @dataclass
@@ -130,17 +128,25 @@ class Thresholds:
 
     def for_log(self, stats: np.ndarray) -> tuple[Thresholds, str | None]:
         """These bounds for a log whose statistics are ``stats`` (its first rows: at most a
-        block, the same in the whole-log and the block-wise path): each component's bounds
-        times max(1, its spread in the log over the calibration's, :func:`spread`), so that
-        a log whose step, timing or resolution make it noisier than every calibration log
-        (the healthy spread of each statistic grows with them: the module docstring) is held
-        to its own noise, not the calibration's; and what was widened, in words."""
+        block, the same in the whole-log and the block-wise path): each position-channel
+        bound times max(1, its spread in the log over the calibration's, :func:`spread`), so
+        that a log whose step, timing or resolution make its readings noisier than every
+        calibration log's is held to its own noise, not the calibration's (no sensor fault
+        smaller than what the log's timing and resolution produce); and what was widened,
+        in words."""
         if self.spread is None or len(self.spread) != stats.shape[1]:
             return self, None
         mine = spread(stats)
+        # a calibrated spread under the quantisation floor's says nothing of the noise (a
+        # quantised statistic that was mostly zero): the floor's share stands for it
+        ref = np.maximum(self.spread, 0.25 * self.floor) if self.floor is not None else self.spread
         with np.errstate(divide="ignore", invalid="ignore"):
-            factor = np.where(self.spread > 0, mine / self.spread, 1.0)
+            factor = np.where(ref > 0, mine / ref, 1.0)
         factor = np.where(np.isfinite(factor), np.maximum(factor, 1.0), 1.0)
+        # the position channel only: its healthy spread is the instants' and the readings'
+        # noise, which a step or a recorder sets; the torque channels' is the model's error
+        # over the motion, and a fault that lasts moves their spread (it is no noise)
+        factor = np.where([c.startswith("r_pos.") for c in self.components], factor, 1.0)
         if not np.any(factor > 1.0):
             return self, None
         th = replace(self, lower=self.lower * factor, upper=self.upper * factor)
@@ -262,15 +268,11 @@ def _logging(runs: list[CalibrationRun]) -> dict[str, Any]:
 
 
 def check_match(
-    th: Thresholds,
-    model: NominalModel,
-    config: ObserverConfig | MomentumConfig,
-    sample_time: float | None,
-    log_step: float | None = None,
+    th: Thresholds, model: NominalModel, config: ObserverConfig | MomentumConfig
 ) -> None:
-    """Refuse options or a log that differ from the calibration's configuration.
-    ``sample_time``: the log's controller period; ``log_step``: its typical interval between
-    samples (default: the sample time), which sets the filter window."""
+    """Refuse a model, joint set or observer settings that differ from the calibration's.
+    A log's step is no such setting: bounds are scaled to each log's own spread
+    (:meth:`Thresholds.for_log`), and a step outside the calibrated ones is a warning."""
     want = th.config
     diffs: list[str] = []
     mine = model.describe()
@@ -465,16 +467,16 @@ def _floored(
 UNMONITORED = float(np.finfo(float).max)
 # A component's bounds widened this many times or more are named in the log's warning.
 WIDENED = 1.5
-# Rows of a log's statistics its spread is taken on (a block: the whole-log and the
-# block-wise paths see the same rows).
-SPREAD_ROWS = 65536
+# Rows of a log's statistics its spread is taken on: the first anchor chunk (the whole-log
+# and the block-wise paths see the same rows; a block is at least that long).
+SPREAD_ROWS = 8192
 
 
 def spread(stats: np.ndarray, rows: int = SPREAD_ROWS) -> np.ndarray:
-    """Per column, the robust spread of a log's statistics over its first ``rows`` rows:
-    1.4826 times the median absolute deviation from the median (the standard deviation of
-    Gaussian noise; a fault that lasts a minority of the rows moves it little), NaN skipped;
-    0 for a column without values."""
+    """Per column, the noise of a log's statistics over its first ``rows`` rows: 1.4826 times
+    the median absolute deviation from the median (the standard deviation of Gaussian
+    noise; a sensor fault's few rows move it little), NaN skipped; 0 for a column without
+    values."""
     x = stats[:rows]
     out = np.zeros(x.shape[1])
     for c in range(x.shape[1]):

@@ -29,7 +29,7 @@ def test_command_line_and_library_calibrate_write_the_same_bounds(logs, tmp_path
     assert result.exit_code == 0, result.stderr
     data = json.loads(out.read_text())
     th = Analysis(Settings()).calibrate(healthy)
-    assert data["margin"] == th.margin == table.default("margin") == 0.5
+    assert data["margin"] == th.margin == table.default("margin") == 2.0
     assert data["method"] == th.method
     np.testing.assert_array_equal(data["lower"], th.lower)
     np.testing.assert_array_equal(data["upper"], th.upper)

@@ -113,11 +113,11 @@ def test_exit_2_on_an_unreadable_log_and_the_others_still_reported(thresholds, l
 
 
 def test_mismatched_thresholds_say_what_differs(thresholds, logs):
-    result = run("detect", "--thresholds", thresholds, "--k1", "0.5", logs["validation"])
+    result = run("detect", "--thresholds", thresholds, "--momentum-gain", "30", logs["validation"])
     assert result.exit_code == 2
     (report,) = jsonl(result.stdout)
     assert report["status"] == "error"
-    assert "k1" in report["error"] and "0.5" in report["error"]
+    assert "momentum_gain" in report["error"] and "30" in report["error"]
     assert "thresholds do not match" in result.stderr
     # another model: its joints differ
     result = run("detect", "--thresholds", thresholds, "--joints", "joint1,joint2", logs["sensor"])

@@ -140,7 +140,7 @@ def test_settings_page_lists_every_key_and_command_table():
     for name, spec in table.specs().items():
         assert f".TP\n\\fB{escape(name)} = " in page, name
         assert escape(spec.help.split(".")[0]) in page, name
-    assert "Default: 0.5." in page  # margin's default, from the table
+    assert "Default: 2." in page  # margin's default, from the table
     for name, command in commands():
         options = section_options(command)
         if options and "config" in {p.name for p in command.params}:

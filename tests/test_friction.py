@@ -71,7 +71,7 @@ def test_friction_setting_is_checked_and_recorded(model: NominalModel) -> None:
     paper = ObserverConfig(friction="none")
     th = Thresholds(["x"], np.array([-1.0]), np.array([1.0]), configuration(model, paper, 1e-3, 10))
     with pytest.raises(ThresholdsMismatch, match="friction none .thresholds. vs urdf"):
-        check_match(th, model, cfg, None)
+        check_match(th, model, cfg)
 
 
 def _log(T: float, seed: int, model: NominalModel, **traj: object):

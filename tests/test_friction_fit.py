@@ -91,11 +91,11 @@ def test_calibrate_identifies_records_and_detection_adopts_it(model: NominalMode
     # detection's model carries the identified friction; the shared model is not changed
     det = Analysis(Settings(), thresholds=th, model=model)
     assert det.model.friction_fit == fit and model.friction_fit is None
-    check_match(th, det.model, det.config, None)
+    check_match(th, det.model, det.config)
     # other coefficients than the thresholds' are refused
     other = FrictionFit(**{**fit.to_dict(), "coulomb": [0.0] * 6})  # type: ignore[arg-type]
     with pytest.raises(ThresholdsMismatch, match="friction fit coulomb"):
-        check_match(th, model.with_friction(other), det.config, None)
+        check_match(th, model.with_friction(other), det.config)
 
 
 def test_before_calibration_fit_is_the_papers_none(model: NominalModel) -> None:

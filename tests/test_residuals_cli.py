@@ -11,7 +11,8 @@ from click.testing import CliRunner
 
 from tdofdi_cli.cli.main import cli
 from tdofdi_cli.model import NominalModel
-from tdofdi_cli.observer import ObserverConfig, compute_residuals
+from tdofdi_cli.momentum import MomentumConfig
+from tdofdi_cli.momentum import compute_residuals as momentum_residuals
 
 from .conftest import PUMA_JOINTS, assert_one_line_error, write_csv
 
@@ -35,7 +36,7 @@ def test_residual_csv_layout_and_values(log_csv, mismatch_log, tmp_path):
     assert len(frame) == mismatch_log.samples
     # warm-up rows have empty fields
     assert frame.iloc[:3, 1:].isna().all().all() and frame.iloc[3:, 1:].notna().all().all()
-    expect = compute_residuals(mismatch_log, NominalModel.load(), ObserverConfig())
+    expect = momentum_residuals(mismatch_log, NominalModel.load(), MomentumConfig())
     np.testing.assert_allclose(
         frame[names].to_numpy()[3:], expect.values[3:], rtol=1e-8, atol=1e-15
     )
@@ -50,13 +51,14 @@ def test_stdin_and_stdout(log_csv):
 
 
 def test_options_change_the_result(log_csv):
-    base = pd.read_csv(io.StringIO(run("residuals", str(log_csv)).stdout))
+    td = ("--observer", "td")
+    base = pd.read_csv(io.StringIO(run("residuals", str(log_csv), *td).stdout))
     nodelay = pd.read_csv(
-        io.StringIO(run("residuals", str(log_csv), "--no-delay-compensation").stdout)
+        io.StringIO(run("residuals", str(log_csv), *td, "--no-delay-compensation").stdout)
     )
     full = pd.read_csv(
         io.StringIO(
-            run("residuals", str(log_csv), "--dynamics", "full", "--inertia", "full").stdout
+            run("residuals", str(log_csv), *td, "--dynamics", "full", "--inertia", "full").stdout
         )
     )
     assert not np.allclose(base.iloc[4:, 7:], nodelay.iloc[4:, 7:])
@@ -74,9 +76,10 @@ def test_options_change_the_result(log_csv):
 
 def test_reference_implementation_and_gains(log_csv):
     ref = run(
-        "residuals", str(log_csv), "--implementation", "reference", "--k1", "0.5", "--k2", "1.5"
-    )
-    batch = run("residuals", str(log_csv))
+        "residuals", str(log_csv), "--observer", "td", "--implementation", "reference",
+        "--k1", "0.5", "--k2", "1.5",
+    )  # fmt: skip
+    batch = run("residuals", str(log_csv), "--observer", "td")
     a = pd.read_csv(io.StringIO(ref.stdout)).to_numpy()[3:, 1:]
     b = pd.read_csv(io.StringIO(batch.stdout)).to_numpy()[3:, 1:]
     np.testing.assert_allclose(a, b, atol=1e-2)

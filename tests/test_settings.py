@@ -180,7 +180,7 @@ def test_every_setting_of_the_table_is_settable_in_the_file(tmp_path):
         ("sample_time = true\n", ["'sample_time'"]),
         ("joints = [1, 2]\n", ["'joints'"]),
         ("dynamics = 'fancy'\n", ["'dynamics'", "gravity, full, none"]),
-        ("observer = 'kalman'\n", ["'observer'", "td, momentum"]),
+        ("observer = 'kalman'\n", ["'observer'", "momentum, td"]),
         ("momentum_gain = 0\n", ["'momentum_gain'", "> 0"]),
         ("torque_pairing = 'nearest'\n", ["'torque_pairing'"]),
         ("calibration_logs = 3\n", ["'calibration_logs'"]),
@@ -238,14 +238,14 @@ def test_bare_calibrate_then_detect_use_the_file(workdir):
 
 def test_options_in_the_file_reach_the_observer(workdir):
     assert run("calibrate").exit_code == 0
-    # k1 in the file now differs from the thresholds' k1: detect must refuse
+    # the gain in the file now differs from the thresholds' gain: detect must refuse
     with open("tdofdi.toml", "a") as fh:
-        fh.write("k1 = 0.5\n")
+        fh.write("momentum_gain = 30\n")
     result = run("detect", "validation.csv")
     assert result.exit_code == 2
-    assert "k1" in jsonl(result.stdout)[0]["error"]
+    assert "momentum_gain" in jsonl(result.stdout)[0]["error"]
     # ...and the command line overrides the file back to the calibration's value
-    result = run("detect", "--k1", "1.0", "validation.csv")
+    result = run("detect", "--momentum-gain", "15", "validation.csv")
     assert result.exit_code == 0, result.stdout
 
 

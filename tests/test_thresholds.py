@@ -45,11 +45,19 @@ def runs(analysis):
     return out
 
 
-def test_extremes_bounds_with_margin():
+def test_extremes_bounds_with_margin_are_symmetric():
     data = np.array([[-1.0, -2.0], [3.0, 1.0]])
     lo, hi, _ = bounds([data], "extremes", 0.5, None, np.zeros(2), 1e-3)
-    np.testing.assert_allclose(lo, [-1 - 0.5 * 4, -2 - 0.5 * 3])
-    np.testing.assert_allclose(hi, [3 + 0.5 * 4, 1 + 0.5 * 3])
+    # each side pushed out by half the range, then the wider side on both
+    np.testing.assert_allclose(hi, [3 + 0.5 * 4, 2 + 0.5 * 3])
+    np.testing.assert_allclose(lo, -hi)
+
+
+def test_peak_bounds_are_the_largest_magnitude_times_one_plus_the_margin():
+    data = np.array([[-1.0, -2.0], [3.0, 1.0]])
+    lo, hi, _ = bounds([data], "peak", 1.0, None, np.zeros(2), 1e-3)
+    np.testing.assert_allclose(hi, [6.0, 4.0])
+    np.testing.assert_allclose(lo, -hi)
 
 
 def test_quantile_bounds_and_floor():
@@ -95,25 +103,24 @@ def test_thresholds_file_records_configuration_and_round_trips(runs, model, tmp_
 
 def test_mismatch_says_what_differs(runs, model):
     th = calibrate(runs, model, ObserverConfig())
-    check_match(th, model, ObserverConfig(), 1e-3)  # the same: no error
+    check_match(th, model, ObserverConfig())  # the same: no error
     with pytest.raises(ThresholdsMismatch, match="dynamics gravity .thresholds. vs full"):
-        check_match(th, model, ObserverConfig(dynamics="full"), 1e-3)
+        check_match(th, model, ObserverConfig(dynamics="full"))
     with pytest.raises(ThresholdsMismatch, match="delay_compensation on .thresholds. vs off"):
-        check_match(th, model, ObserverConfig(delay_compensation=False), 1e-3)
+        check_match(th, model, ObserverConfig(delay_compensation=False))
     with pytest.raises(ThresholdsMismatch, match="k1 1 .thresholds. vs 0.5"):
-        check_match(th, model, ObserverConfig(k1=(0.5,)), 1e-3)
-    with pytest.raises(ThresholdsMismatch, match="sample time 1 ms .thresholds. vs 5 ms"):
-        check_match(th, model, ObserverConfig(), 5e-3)
+        check_match(th, model, ObserverConfig(k1=(0.5,)))
     with pytest.raises(ThresholdsMismatch, match="joints"):
-        check_match(th, NominalModel.load(joints=["joint1", "joint2"]), ObserverConfig(), 1e-3)
+        check_match(th, NominalModel.load(joints=["joint1", "joint2"]), ObserverConfig())
 
 
-def test_calibration_refuses_logs_that_disagree(runs, model, analysis):
+def test_logs_at_other_steps_calibrate_together(runs, model, analysis):
     config = ObserverConfig()
     slow = closed_loop_log(T=2e-3, duration=1.0, seed=5)
     other = analysis.calibration_run(slow)
-    with pytest.raises(BadOptions, match="sample time"):
-        calibrate([runs[0], other], model, config)
+    th = calibrate([runs[0], other], model, config)
+    steps = sorted(x["log_step"] for x in th.statistics["logs"])
+    assert steps == pytest.approx([1e-3, 2e-3])
     with pytest.raises(BadOptions, match="margin"):
         calibrate(runs, model, config, margin=-1)
 

@@ -53,7 +53,7 @@ def command(log: str, output: str | None, thresholds_path: str | None, **kwargs:
     th = load_thresholds(thresholds_path) if thresholds_path is not None else None
     analysis = Analysis(settings, thresholds=th)
     if th is not None:  # options that differ from the thresholds' are refused, as by detect
-        check_match(th, analysis.model, analysis.config, None)
+        check_match(th, analysis.model, analysis.config)
     jlog = analysis.read(log, stream=True)  # a long CSV: its values block by block
     for w in jlog.warnings:
         warn(f"{log}: {w}")

@@ -238,8 +238,8 @@ def record(
     extra = np.where(late, (rng.pareto(LATE_SHAPE, n) + 1.0) * rec.late_periods * period, 0.0)
     arrival = polls + rec.latency + jitter + extra
     queued = np.maximum.accumulate(np.where(late, arrival, -np.inf))
-    for i in np.flatnonzero(arrival < queued):  # the queue empties 20 µs a sample
-        arrival[i] = max(queued[i], arrival[i - 1] + QUEUE_SPACING)
+    for k in np.flatnonzero(arrival < queued):  # the queue empties 20 µs a sample
+        arrival[k] = max(queued[k], arrival[k - 1] + QUEUE_SPACING)
     # Repeated reads: a row written twice, the copy stamped on its own receive.
     again = np.flatnonzero(rng.random(n) < rec.repeats)
     order = np.sort(np.concatenate([np.arange(n), again]), kind="stable")
