@@ -201,19 +201,18 @@ def one_draw(args: tuple[int, str | None, list[str], list[str], str | None]) -> 
         folder = Path(keep) / f"draw-{seed}-{source or 'any'}" if keep else Path(tmp)
         t0 = time.time()
         draw = hc.draw(seed, folder, source)
-        made = time.time() - t0
         mine, err = run_tdofdi(draw, folder, options, cal_options)
         base = baseline(draw)
         for b, m in zip(base, mine):
             m.setdefault("duration", b["duration"])
-        return {
-            "draw": draw.name,
-            "source": draw.source,
-            "calibrate_error": err,
-            "cases": [
+        cases = []
+        for c, m, b in zip(draw.cases, mine, base):
+            t = _read(c.path, draw.joints)[0]
+            cases.append(
                 {
                     "name": c.path.name,
                     "truth": vars(c.truth),
+                    "rate": float(1.0 / np.median(np.diff(t))),
                     "tdofdi": score(c, m),
                     "baseline": score(c, b),
                     "reported": [
@@ -222,18 +221,18 @@ def one_draw(args: tuple[int, str | None, list[str], list[str], str | None]) -> 
                     ],
                     "error": m.get("error"),
                 }
-                for c, m, b in zip(draw.cases, mine, base)
-            ],
+            )
+        return {
+            "draw": draw.name,
+            "source": draw.source,
+            "error": err,
+            "cases": cases,
             "seconds": time.time() - t0,
-            "made": made,
         }
 
 
-def rate_of(log: str) -> str:
-    return ""
-
-
 def summarise(results: list[dict[str, Any]], who: str) -> dict[str, Any]:
+    """Counts over every case of ``results`` for ``who`` (tdofdi or baseline)."""
     s: dict[str, Any] = defaultdict(int)
     hours = 0.0
     errors: list[float] = []
@@ -255,11 +254,58 @@ def summarise(results: list[dict[str, Any]], who: str) -> dict[str, Any]:
             else:
                 s["healthy with a fault"] += int(x["false"] > 0)
     s["healthy hours"] = hours
+    s["false per hour"] = s["false"] / hours if hours else 0.0
     if errors:
         s["onset error median ms"] = 1e3 * float(np.median(errors))
         s["onset error p90 ms"] = 1e3 * float(np.percentile(errors, 90))
-    s["false per hour"] = s["false"] / hours if hours else 0.0
     return dict(s)
+
+
+BANDS = ((0, 100), (100, 200), (200, 600), (600, 1e9))
+
+
+def _band(rate: float) -> str:
+    for lo, hi in BANDS:
+        if lo <= rate < hi:
+            return f"{lo:g}-{hi:g} Hz" if hi < 1e9 else f">= {lo:g} Hz"
+    return "?"
+
+
+def table(runs: dict[str, list[dict[str, Any]]]) -> str:
+    """Markdown: per method (the labelled runs, and the simple baseline of the first) and
+    per band of the logs' rates, the healthy logs with a false fault and false faults per
+    hour of healthy log, and per fault kind how many were found (actuator, onset within
+    0.1 s; a payload: any fault) and found as one fault."""
+    first = next(iter(runs.values()))
+    methods = {
+        **{k: (v, "tdofdi") for k, v in runs.items()},
+        "simple baseline": (first, "baseline"),
+    }
+    lines = [
+        "| method | rates | healthy logs with a false fault | false faults per hour | "
+        "collisions found (one fault) | pushes found (one fault) | payloads found |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, (results, who) in methods.items():
+        bands = sorted({_band(c["rate"]) for r in results for c in r["cases"]})
+        for band in [*bands, "all"]:
+            sel = [
+                {**r, "cases": [c for c in r["cases"] if band == "all" or _band(c["rate"]) == band]}
+                for r in results
+            ]
+            s = summarise(sel, who)
+
+            def frac(key: str, of: str, s: dict[str, Any] = s) -> str:
+                return f"{s.get(key, 0)}/{s.get(of, 0)}"
+
+            lines.append(
+                f"| {name} | {band} | {frac('healthy with a fault', 'healthy logs')} | "
+                f"{s.get('false per hour', 0.0):.0f} | "
+                f"{frac('collision found', 'collision logs')} ({s.get('collision one', 0)}) | "
+                f"{frac('push found', 'push logs')} ({s.get('push one', 0)}) | "
+                f"{frac('payload found', 'payload logs')} |"
+            )
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -272,10 +318,20 @@ def main() -> None:
     ap.add_argument("--source", default=None)
     ap.add_argument("--options", default="", help="options of calibrate and detect")
     ap.add_argument("--cal-options", default="", help="options of calibrate only")
-    ap.add_argument("--keep", default=None)
+    ap.add_argument("--keep", default=None, help="keep (and reuse) the draws' logs here")
     ap.add_argument("--show", action="store_true", help="print every case")
     ap.add_argument("--json", default=None, help="write the results here")
+    ap.add_argument(
+        "--table", nargs="+", metavar="LABEL=RESULTS.json", help="print the table of earlier runs"
+    )
     a = ap.parse_args()
+    if a.table:
+        runs = {}
+        for item in a.table:
+            label, _, path = item.partition("=")
+            runs[label] = json.loads(Path(path).read_text())
+        print(table(runs))
+        return
     seeds = range(a.seed, a.seed + a.draws)
     jobs = [
         (s, a.source, shlex.split(a.options), shlex.split(a.cal_options), a.keep) for s in seeds
@@ -286,34 +342,27 @@ def main() -> None:
     if a.json:
         Path(a.json).write_text(json.dumps(results, indent=1))
     for r in results:
-        if a.show or any(
-            not c["tdofdi"].get("found", True) or c["tdofdi"]["false"] for c in r["cases"]
-        ):
+        bad = any(not c["tdofdi"].get("found", True) or c["tdofdi"]["false"] for c in r["cases"])
+        if not (a.show or bad):
+            continue
+        print(f"{r['draw']}  ({r['seconds']:.0f} s) {r['error']}")
+        for c in r["cases"]:
+            t, b, tr = c["tdofdi"], c["baseline"], c["truth"]
+            what = tr["kind"]
+            if tr["joint"]:
+                what += f" {tr['joint']} {tr['size']:.0f} N m @{tr['onset']:.2f}"
             print(
-                f"{r['draw']}  ({r['seconds']:.0f} s){'  calibrate: ' + r['calibrate_error'] if r['calibrate_error'] else ''}"
+                f"   {c['name']:16s} {c['rate']:5.0f} Hz {what:38s} "
+                f"tdofdi {t.get('found', '-')!s:5s} false {t['false']}  "
+                f"baseline {b.get('found', '-')!s:5s} false {b['false']}  {c['reported'][:4]}"
             )
-            for c in r["cases"]:
-                t, b = c["tdofdi"], c["baseline"]
-                tr = c["truth"]
-                what = f"{tr['kind']}" + (
-                    f" {tr['joint']} {tr['size']:.0f}Nm @{tr['onset']:.2f}" if tr["joint"] else ""
-                )
-                print(
-                    f"   {c['name']:16s} {what:38s} tdofdi {t.get('found', '-')!s:5s} false {t['false']}  "
-                    f"baseline {b.get('found', '-')!s:5s} false {b['false']}  {c['reported'][:4]}"
-                    + (f"  {c['error']}" if c["error"] else "")
-                )
-    print(
-        f"\n{len(results)} draws in {time.time() - t0:.0f} s; options {a.options!r} {a.cal_options!r}"
-    )
+    print(f"\n{len(results)} draws in {time.time() - t0:.0f} s; {a.options!r} {a.cal_options!r}")
     for who in ("tdofdi", "baseline"):
         s = summarise(results, who)
-        print(
-            f"{who:9s} "
-            + ", ".join(
-                f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in sorted(s.items())
-            )
+        text = ", ".join(
+            f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in sorted(s.items())
         )
+        print(f"{who:9s} {text}")
 
 
 if __name__ == "__main__":

@@ -76,13 +76,19 @@ def thresholds(T: float, delay_compensation: bool = True) -> Thresholds:
     selection (extremes), or without delay compensation."""
     # the paper's selection: the extremes of the runs (the baseline test compares observers)
     # and the paper's nominal model: no friction in n̂ (the default identifies it)
-    settings = Settings(delay_compensation=delay_compensation, method="extremes", friction="none")
+    settings = Settings(
+        observer="td",
+        delay_compensation=delay_compensation,
+        method="extremes",
+        margin=0.5,
+        friction="none",
+    )
     analysis = Analysis(settings, model=model())
     return analysis.calibrate(list(calibration_logs(T)))
 
 
 def report(log, th: Thresholds, delay_compensation: bool = True) -> dict:
-    settings = Settings(delay_compensation=delay_compensation)
+    settings = Settings(observer="td", delay_compensation=delay_compensation)
     return Analysis(settings, thresholds=th, model=model()).detect(log).report
 
 

@@ -80,6 +80,24 @@ class Truth:
 # A reported onset this much before the injected one still counts as that fault: the reader
 # places a recorded log's samples on the controller's grid, not on the logger's timestamps.
 EARLY = 0.005
+# ... and this much for a fault that rises from zero (a ramp, a push): its first tenths are
+# below any bound, and its start is placed within tens of ms either way.
+EARLY_RISING = 0.05
+
+
+def _early(truth: Truth) -> float:
+    rising = any(m in truth.label for m in ("ramp", "push"))
+    return EARLY_RISING if rising else EARLY
+
+
+def envelope_joints(report: dict[str, Any]) -> set[str]:
+    """Joints the report warns left the calibrated envelope (an alarm there "may be the
+    motion rather than a fault": the report says the thresholds may not hold)."""
+    return {
+        w.split(" leaves the calibrated envelope")[0]
+        for w in report.get("warnings", [])
+        if " leaves the calibrated envelope" in w
+    }
 
 
 @dataclass
@@ -100,7 +118,20 @@ class Outcome:
         if self.truth.joint is None:
             return bool(faults)
         assert self.truth.onset is not None
-        return any(f["onset_offset"] < self.truth.onset - EARLY for f in faults)
+        return any(f["onset_offset"] < self.truth.onset - _early(self.truth) for f in faults)
+
+    @property
+    def unwarned_false_alarm(self) -> bool:
+        """:attr:`false_alarm` on a joint the report does not warn left the calibrated
+        envelope."""
+        faults = self.report.get("faults") or []
+        warned = envelope_joints(self.report)
+        if self.truth.joint is not None:
+            assert self.truth.onset is not None
+            faults = [
+                f for f in faults if f["onset_offset"] < self.truth.onset - _early(self.truth)
+            ]
+        return any(f["joint"] not in warned for f in faults)
 
     @property
     def correct(self) -> bool:
@@ -111,7 +142,7 @@ class Outcome:
         after = [
             f
             for f in self.report.get("faults") or []
-            if f["onset_offset"] >= self.truth.onset - EARLY  # type: ignore[operator]
+            if f["onset_offset"] >= self.truth.onset - _early(self.truth)  # type: ignore[operator]
         ]
         return bool(after) and (after[0]["joint"], after[0]["type"]) == (
             self.truth.joint,
@@ -126,7 +157,7 @@ class Outcome:
         after = [
             f
             for f in self.report.get("faults") or []
-            if f["onset_offset"] >= self.truth.onset - EARLY  # type: ignore[operator]
+            if f["onset_offset"] >= self.truth.onset - _early(self.truth)  # type: ignore[operator]
         ]
         return after[0]["onset_offset"] - self.truth.onset if after else None  # type: ignore[operator]
 

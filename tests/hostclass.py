@@ -15,9 +15,10 @@ in log time. Sources:
   shows what the joint delivered: a torque the model does not see), a payload as the torque
   its mass needs along the recorded motion (Pinocchio's inverse dynamics with and without it).
 
-A simulated robot calibrates on ``cal_logs`` runs (5), the Panda on three pieces of its log, the
-Kinova on four of its seven recordings. Collisions last 0.3-0.8 s, 5-100 N m, rising and falling over 50-200 ms, on one of the big
-joints while the arm moves; pushes 5-60 N m on an arm at rest; payloads 0.5-5 kg. Each log's
+A simulated robot calibrates on ``cal_logs`` runs (5), the Panda on three pieces of its log,
+the Kinova on four of its seven recordings. Collisions last 0.3-0.8 s, 5-100 N m, rising and
+falling over 50-200 ms, on one of the big joints while the arm moves; pushes 5-60 N m on an
+arm at rest; payloads 0.5-5 kg. Each log's
 recorder is the draw's own with probability 0.5, else one drawn afresh (so calibration logs
 differ in rate and step pattern).
 """

@@ -44,11 +44,13 @@ def test_without_delay_compensation_the_residual_drifts_into_false_alarms(T):
     """
     _, log = run(T, seed=1)
     model = NominalModel.load()
-    baseline = Analysis(Settings(delay_compensation=False), model=model)
+    baseline = Analysis(Settings(observer="td", delay_compensation=False), model=model)
     base = baseline.residuals(log, detection=True)
     th = thresholds(T)
     # the compensated observer as detection runs it: with the friction calibration identified
-    comp = Analysis(Settings(), thresholds=th, model=model).residuals(log, detection=True)
+    comp = Analysis(Settings(observer="td"), thresholds=th, model=model).residuals(
+        log, detection=True
+    )
     n = 6
     drift = np.nanmean(np.abs(base.torque[:, :3]), axis=0)
     level = np.abs(np.nanmean(comp.torque[:, :3], axis=0))

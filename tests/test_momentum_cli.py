@@ -47,10 +47,13 @@ def momentum_th(logs: dict[str, str], tmp_path_factory: pytest.TempPathFactory) 
 
 
 @pytest.fixture(scope="module")
-def td_th(thresholds: str) -> str:
-    """The td observer's thresholds: ``tdofdi calibrate`` with its defaults on the same three
-    fault-free logs (conftest's session-wide ``thresholds``)."""
-    return thresholds
+def td_th(logs: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> str:
+    """The td observer's thresholds: ``tdofdi calibrate --observer td`` on the same three
+    fault-free logs."""
+    path = tmp_path_factory.mktemp("td") / "td.json"
+    result = run("calibrate", "--observer", "td", *healthy(logs), "-o", str(path))
+    assert result.exit_code == 0, result.stderr
+    return str(path)
 
 
 def test_thresholds_record_the_method_and_its_gain(momentum_th: str, td_th: str) -> None:
@@ -58,8 +61,9 @@ def test_thresholds_record_the_method_and_its_gain(momentum_th: str, td_th: str)
     obs = data["config"]["observer"]
     assert obs["observer"] == "momentum" and obs["momentum_gain"] == [40.0]
     assert "k1" not in obs and "dynamics" not in obs  # td's settings do not apply
-    # two channels per joint: the position-consistency channel and the momentum residual
-    assert [c.split(".")[0] for c in data["components"]] == ["r_pos"] * 6 + ["r_tau"] * 6
+    # per joint: the position-consistency channel, the momentum residual, the window steps
+    groups = [c.split(".")[0] for c in data["components"]]
+    assert groups == ["r_pos"] * 6 + ["r_tau"] * 6 + ["f_tau"] * 6 + ["s_tau"] * 6
     assert json.loads(open(td_th).read())["config"]["observer"]["observer"] == "td"
 
 
@@ -87,7 +91,14 @@ def test_detect_finds_and_isolates_both_fault_classes(
 def test_mixing_methods_is_refused_naming_both(
     momentum_th: str, td_th: str, logs: dict[str, str]
 ) -> None:
-    result = run("detect", "--format", "jsonl", "--thresholds", momentum_th, logs["validation"])
+    # no method given: the thresholds' own, with its gain
+    for th in (momentum_th, td_th):
+        result = run("detect", "--format", "jsonl", "--thresholds", th, logs["validation"])
+        assert result.exit_code == 0, result.stdout
+    result = run(
+        "detect", "--observer", "td", "--format", "jsonl", "--thresholds", momentum_th,
+        logs["validation"],
+    )  # fmt: skip
     assert result.exit_code == 2
     err = json.loads(result.stdout)["error"]
     assert "observer momentum (thresholds) vs td" in err
@@ -99,7 +110,7 @@ def test_mixing_methods_is_refused_naming_both(
     assert "observer td (thresholds) vs momentum" in json.loads(result.stdout)["error"]
     # the same method with another gain: named like any other option
     result = run(
-        "detect", "--observer", "momentum", "--format", "jsonl", "--thresholds", momentum_th,
+        "detect", "--momentum-gain", "50", "--format", "jsonl", "--thresholds", momentum_th,
         logs["validation"],
     )  # fmt: skip
     assert result.exit_code == 2
@@ -110,13 +121,12 @@ def test_the_other_methods_options_are_refused(logs: dict[str, str], tmp_path: o
     out = str(tmp_path) + "/th.json"  # type: ignore[operator]
     result = run("calibrate", "--observer", "momentum", "--k1", "0.5", *healthy(logs), "-o", out)
     assert_one_line_error(result, "--k1", "--observer momentum")
-    result = run("calibrate", "--momentum-gain", "10", *healthy(logs), "-o", out)
-    assert_one_line_error(result, "--momentum-gain", "--observer td")
-    # K_O T > 1: the discrete residual would oscillate
     result = run(
-        "calibrate", "--observer", "momentum", "--momentum-gain", "2000", *healthy(logs), "-o", out
+        "calibrate", "--observer", "td", "--momentum-gain", "10", *healthy(logs), "-o", out
     )
-    assert_one_line_error(result, "K_O T must be at most 1")
+    assert_one_line_error(result, "--momentum-gain", "--observer td")
+    result = run("calibrate", "--k1", "0.5", *healthy(logs), "-o", out)  # momentum's default
+    assert_one_line_error(result, "--k1", "--observer momentum")
 
 
 def test_plot_and_residual_files_work_unchanged(

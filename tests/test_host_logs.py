@@ -1,0 +1,167 @@
+"""Logs as host recorders write them (tdofdi_cli/simulate/recorder.py), the user's way: every
+log a file written by ``tdofdi simulate --recorder``, ``tdofdi calibrate`` and ``tdofdi
+detect`` with their defaults on separate files. The figures over random draws of the whole
+class are ``benchmarks/host_logs.py``'s (benchmarks/README.md, "Logs as host recorders
+write them"); here, one robot and its recorders, fixed, so that a change shows.
+
+- calibration on three fault-free runs recorded at 80, 160 and 300 Hz (logs at different
+  rates calibrate together);
+- an unseen fault-free run at 120 Hz is healthy;
+- a 40 N m collision on the shoulder (0.5 s, rising over 0.1 s) and a 40 N m push on the arm
+  at rest are each one actuator fault on that joint, onset within 0.1 s of the start;
+- a 3 kg payload the model lacks is a fault;
+- the same rows written in shuffled chunks give the same report as in order.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from tdofdi_cli.cli.main import cli
+from tdofdi_cli.logs import instants
+from tdofdi_cli.simulate.recorder import Recorder, record
+
+from .workers import in_workers, tdofdi
+
+# The recorder of every log but its rate: receive jitter, a few late deliveries, repeated
+# reads, 4-decimal positions, µs stamps.
+HOST = "jitter=0.1,late=0.003,late_periods=3,repeats=0.01,decimals=4,torque_decimals=3"
+MOVES = [  # (dq, duration, hold): quintic moves with a rest at the end
+    ("0.6,0.5,-0.5,0.3,-0.8,0.9", "3", "1.5"),
+    ("-0.5,0.6,0.4,-0.3,0.9,-0.7", "3.5", "1.5"),
+    ("0.4,-0.5,0.6,0.2,0.7,0.8", "2.5", "1.5"),
+    ("-0.6,-0.4,-0.5,0.4,-0.6,-0.9", "3", "2"),
+]
+
+
+def run(*args: str) -> Any:
+    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+
+
+def _simulate(out: Path, seed: int, move: int, rate: int, *extra: str) -> tuple[str, ...]:
+    dq, duration, hold = MOVES[move]
+    return (
+        "-q", "simulate", "-o", str(out), "--seed", str(seed), "--dq", dq, "--duration",
+        duration, "--hold", hold, "--recorder", f"rate={rate},{HOST}", "--truth",
+        str(out.with_suffix(".json")), *extra,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("host")
+    jobs = [
+        _simulate(d / "cal-80.csv", 1, 0, 80),
+        _simulate(d / "cal-160.csv", 2, 1, 160),
+        _simulate(d / "cal-300.csv", 3, 2, 300),
+        _simulate(d / "healthy.csv", 4, 3, 120),
+        _simulate(d / "collision.csv", 5, 3, 120, "--fault", "actuator:2:push=40/0.1@1.2-1.7"),
+        _simulate(d / "push.csv", 6, 3, 120, "--fault", "actuator:2:push=-40/0.2@3.5-4.3"),
+        _simulate(d / "payload.csv", 7, 3, 120, "--payload-mass", "4"),
+    ]
+    for code, stderr in in_workers(tdofdi, jobs):
+        assert code == 0, stderr
+    r = run("-q", "calibrate", *(str(d / f"cal-{h}.csv") for h in (80, 160, 300)), "-o",
+            str(d / "th.json"))  # fmt: skip
+    assert r.exit_code == 0, r.stderr
+    return d
+
+
+def detect(folder: Path, *names: str) -> list[dict[str, Any]]:
+    paths = [str(folder / n) for n in names]
+    r = run("-q", "detect", "--thresholds", str(folder / "th.json"), "--format", "jsonl", *paths)
+    assert r.exit_code in (0, 1), r.stderr
+    return [json.loads(line) for line in r.stdout.splitlines()]
+
+
+def test_logs_at_different_rates_calibrate_together(folder: Path) -> None:
+    th = json.loads((folder / "th.json").read_text())
+    steps = sorted(x["log_step"] for x in th["statistics"]["logs"])
+    assert steps == pytest.approx([1 / 300, 1 / 160, 1 / 80], rel=0.1)
+    assert th["config"]["observer"]["observer"] == "momentum"
+
+
+def test_an_unseen_healthy_run_is_healthy(folder: Path) -> None:
+    (rep,) = detect(folder, "healthy.csv")
+    assert rep["status"] == "healthy", rep["faults"]
+    assert rep["step_median"] == pytest.approx(1 / 120, rel=0.1)
+
+
+@pytest.mark.parametrize("name", ["collision.csv", "push.csv"])
+def test_an_external_torque_is_one_actuator_fault_at_its_start(folder: Path, name: str) -> None:
+    (rep,) = detect(folder, name)
+    truth = json.loads((folder / name).with_suffix(".json").read_text())["faults"][0]
+    start, end = truth["onset_offset"], truth["end_offset"]
+    near = [f for f in rep["faults"] if start - 0.1 <= f["onset_offset"] <= end + 0.5]
+    assert len(near) == 1 and len(rep["faults"]) == 1, rep["faults"]
+    f = near[0]
+    assert (f["joint"], f["type"]) == ("joint2", "actuator")
+    assert abs(f["onset_offset"] - start) <= 0.1
+
+
+def test_a_payload_the_model_lacks_is_a_fault(folder: Path) -> None:
+    (rep,) = detect(folder, "payload.csv")
+    assert rep["status"] == "fault"
+    assert all(f["type"] == "actuator" for f in rep["faults"])
+
+
+def test_shuffled_rows_give_the_report_of_the_sorted_ones(folder: Path) -> None:
+    import pandas as pd
+
+    frame = pd.read_csv(folder / "collision.csv")
+    ordered = frame.sort_values("time", kind="stable")
+    ordered.to_csv(folder / "sorted.csv", index=False, float_format="%.17g")
+    rng = np.random.default_rng(0)
+    chunks = [ordered.iloc[a : a + 37] for a in range(0, len(ordered), 37)]
+    rng.shuffle(chunks)
+    pd.concat(chunks).to_csv(folder / "shuffled.csv", index=False, float_format="%.17g")
+    a, b = detect(folder, "sorted.csv", "shuffled.csv")
+    assert a["faults"] == b["faults"] and a["alarms"] == b["alarms"] and a["joints"] == b["joints"]
+    assert any("sorted by time" in w for w in b["warnings"])
+
+
+# -- the instants ---------------------------------------------------------------------------------
+def _poller(rec: Recorder, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(stamps sorted, true instants, readings) of a 20 s sum-of-sines motion of 3 joints
+    sampled at 1 kHz and recorded by ``rec``, repeated rows dropped."""
+    t = np.arange(0.0, 20.0, 1e-3)
+    q = np.stack([0.5 * np.sin(2 * np.pi * f * t) for f in (0.2, 0.31, 0.43)], axis=1)
+    rng = np.random.default_rng(seed)
+    out = record(t, q, np.zeros_like(q), None, rec, rng)
+    order = np.argsort(out.stamps, kind="stable")
+    s, true, pos = out.stamps[order] - out.stamps.min(), out.instant[order], out.position[order]
+    keep = np.r_[True, (np.diff(s) > 0) & np.any(np.diff(pos, axis=0) != 0, axis=1)]
+    return s[keep], true[keep], pos[keep]
+
+
+def _step_error(at: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """|error| of each step over its true length."""
+    h = np.diff(true)
+    return np.abs(np.diff(at) - h)[h > 0] / h[h > 0]
+
+
+def test_a_late_delivery_and_its_queue_are_spread_back() -> None:
+    s, true, _ = _poller(Recorder(rate=100.0, jitter=0.02, late=0.01, late_periods=3.0))
+    raw = _step_error(s, true)
+    step = float(np.median(np.diff(s)))
+    at, _ = instants.anchored(s, step)
+    spread = _step_error(at, true)
+    assert raw.max() > 2.0  # a queue: steps of microseconds for ten milliseconds
+    assert np.percentile(spread, 99.5) < 0.5 and np.median(spread) < 0.2
+
+
+def test_the_readings_tell_the_steps_of_a_poller_at_another_rate() -> None:
+    # 233 Hz from 1 kHz: steps of 4 or 5 controller periods, stamps 4.3 ms apart
+    s, true, q = _poller(Recorder(rate=233.0, jitter=0.05, decimals=6))
+    step = float(np.median(np.diff(s)))
+    at, cuts = instants.anchored(s, step)
+    runs = instants.segments(at, step, cuts)
+    told = instants.motion(instants.smoothed(at, step, runs), q, runs, 2e-5)
+    assert np.median(_step_error(told, true)) < 0.25 * np.median(_step_error(at, true))
+    assert instants.roughness(told, q, runs) < instants.roughness(at, q, runs)
