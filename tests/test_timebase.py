@@ -69,3 +69,19 @@ def test_the_stamps_print_resolution_is_not_taken_for_a_controller_grid() -> Non
     ts = np.array([float(f"{x:.3f}") for x in ts])
     fit = grid_period(ts)
     assert fit is not None and fit.sample_time == pytest.approx(2e-3)
+
+
+@pytest.mark.parametrize("sigma", [0.2, 0.25])
+def test_a_grid_is_found_under_host_jitter_of_nearly_half_a_period(sigma):
+    """Gaussian receive jitter of σ 0.2-0.25 T clipped at 0.45 T: every stamp is within half
+    a period of its grid point, and the grid is found (over 40 draws), with the period."""
+    T = 1e-3
+    for seed in range(40):
+        t = np.arange(3000) * T
+        t += np.clip(
+            np.random.default_rng(seed).normal(0.0, sigma * T, t.size), -0.45 * T, 0.45 * T
+        )
+        fit = grid_period(t - t[0], loose=True)
+        assert fit is not None and fit.within_half, seed
+        assert fit.sample_time == pytest.approx(T, rel=1e-4)
+        assert np.array_equal(np.diff(fit.grid), np.ones(t.size - 1, dtype=np.int64))

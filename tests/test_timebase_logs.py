@@ -3,7 +3,8 @@ with their defaults (CliRunner).
 
 - timestamp jitter (uniform ±0.1 T and ±0.25 T, Gaussian σ 0.05 T and 0.1 T, and σ 0.125 T
   clipped at ±0.25 T): no invented skips, T and the duration right, fault onsets within one
-  period;
+  period; host receive jitter (Gaussian σ 0.2 T and 0.25 T clipped at 0.45 T): the clean
+  log's verdict, and its onsets within 5 ms, on healthy, sensor and actuator runs;
 - a 500 Hz controller logged every 5 or 6 periods (closed-loop, ``simulate --log-every``,
   positions quantised to 1e-4 rad): calibrate accepts logs of different mean rates, the
   thresholds record the controller period and the pattern, a 60 N m push is found;
@@ -279,3 +280,40 @@ def test_unstamped_commands_are_paired_on_the_header_clock(faulty_runs, clean_th
         return [{k: v for k, v in f.items() if k not in clock} for f in faults]
 
     assert same(got["faults"]) == same(want["faults"])  # the bag's epoch start, CSV's 0
+
+
+# Host-stamped 1 kHz logs: Gaussian receive jitter of σ up to 0.25 T, clipped at 0.45 T (the
+# stamps stay in order). What must hold: the clean log's verdict and, within 5 ms, its onset.
+WIDE_JITTER = {
+    "gauss 0.2T": lambda rng, n: np.clip(rng.normal(0.0, 0.2 * T, n), -0.45 * T, 0.45 * T),
+    "gauss 0.25T": lambda rng, n: np.clip(rng.normal(0.0, 0.25 * T, n), -0.45 * T, 0.45 * T),
+}
+
+
+@pytest.fixture(scope="module")
+def healthy_run():
+    return simulate(SimConfig(seed=21, **move(8)))
+
+
+@pytest.mark.parametrize("jitter", list(WIDE_JITTER))
+@pytest.mark.parametrize("kind", ["sensor", "actuator", "healthy"])
+def test_host_jitter_keeps_the_clean_logs_verdict_and_onset(
+    jitter, kind, faulty_runs, healthy_run, clean_thresholds, tmp_path
+):
+    sim = healthy_run if kind == "healthy" else faulty_runs[kind]
+    clean = tmp_path / "clean.csv"
+    write_log(sim, clean)
+    truth = detect(clean, clean_thresholds)
+    for seed in (3, 4):
+        log = sim.to_joint_log("x")
+        log.time = log.time + WIDE_JITTER[jitter](np.random.default_rng(seed), log.samples)
+        path = tmp_path / f"jittered-{seed}.csv"
+        write_log(log, path)
+        report = detect(path, clean_thresholds)
+        assert report["status"] == truth["status"], (seed, report["faults"])
+        got = [(f["joint"], f["type"]) for f in report["faults"]]
+        assert got == [(f["joint"], f["type"]) for f in truth["faults"]], (seed, got)
+        for f, want in zip(report["faults"], truth["faults"]):
+            assert abs(f["onset_offset"] - want["onset_offset"]) <= 5e-3 + 1e-9, seed
+    if kind != "healthy":
+        assert truth["faults"][0]["joint"] == "joint5" and truth["faults"][0]["type"] == kind

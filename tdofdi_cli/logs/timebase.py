@@ -47,6 +47,8 @@ MAX_DIVISOR = 16
 _MIN_PERIOD = 20e-6  # s: no robot controller runs faster than 50 kHz
 _FIRST_SPAN = 256
 _SEARCH = 0.02  # relative range of the first period search around the guess
+_REFITS = 4  # rounds of rounding to the grid and fitting it, per span
+_CHECKED_FROM = 4096  # samples: a span this long that fits no grid rejects the period
 
 
 @dataclass(frozen=True)
@@ -166,18 +168,26 @@ def fit_phase_grid(t_rel: np.ndarray, T0: float, fixed: bool = False) -> GridFit
         T = float(trial[int(np.argmax(power))])
     phase = _circular_phase(t_rel[:span], T)
     while True:
-        k = _indexes(t_rel, phase, T, span)
-        if fixed:
-            phase = sum(float((t_rel[s] - k[s] * T).sum()) for s in spans(span)) / span
-        else:
-            fit = _least_squares(t_rel, k, span)
-            if fit is None:
-                return None
-            T, phase = fit
+        # Round to the grid, fit the line, round again on the fitted one: stamps jittered
+        # by nearly half a period that the extrapolated grid put on a neighbour's point
+        # come back to their own (until the line moves by less than a thousandth of T).
+        for _ in range(_REFITS):
+            k = _indexes(t_rel, phase, T, span)
+            before = (T, phase)
+            if fixed:
+                phase = sum(float((t_rel[s] - k[s] * T).sum()) for s in spans(span)) / span
+            else:
+                fit = _least_squares(t_rel, k, span)
+                if fit is None:
+                    return None
+                T, phase = fit
+            moved = abs(T - before[0]) * float(k[span - 1] - k[0]) + abs(phase - before[1])
+            if moved < 1e-3 * T:
+                break
         if span == n:
             break
-        if not _plausible(k, t_rel, phase, T, span):
-            return None
+        if span >= _CHECKED_FROM and not _plausible(k, t_rel, phase, T, span):
+            return None  # (a shorter span's line may still be off by a sample's jitter)
         # T from s samples is good to about σ √12 / s^1.5: doubling the span keeps the
         # extrapolated grid within a few hundredths of a period; past 4096 samples faster.
         span = min(n, span * (2 if span < 4096 else 16))
