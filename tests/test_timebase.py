@@ -85,3 +85,21 @@ def test_a_grid_is_found_under_host_jitter_of_nearly_half_a_period(sigma):
         assert fit is not None and fit.within_half, seed
         assert fit.sample_time == pytest.approx(T, rel=1e-4)
         assert np.array_equal(np.diff(fit.grid), np.ones(t.size - 1, dtype=np.int64))
+
+
+def test_exact_subsampled_stamps_are_not_moved_to_a_coarser_grid():
+    """A controller of period P logged every a or a + 1 periods, stamps exact: the steps
+    also fit grids of a multiple of P with every other stamp a fraction of that period off
+    its point (10 and 12 ms on 4 ms: every stamp 1 ms off). The grid found is P's, and no
+    stamp moves (drawn over periods, divisors, lengths and seeds; P coarser than the
+    stamps' print resolution, which is no grid: a period equal to it is none to find)."""
+    rng = np.random.default_rng(12)
+    for _ in range(60):
+        P = float(rng.choice([1.25e-3, 2e-3, 2.5e-3, 4e-3]))
+        a = int(rng.integers(2, 9))
+        n = int(rng.integers(150, 3000))
+        k = np.concatenate([[0], np.cumsum(rng.choice([a, a + 1], n))])
+        t = np.round(k * P, 6)
+        fit = grid_period(t - t[0]) or grid_period(t - t[0], loose=True)
+        assert fit is not None and fit.sample_time == pytest.approx(P, rel=1e-6), (P, a, n)
+        np.testing.assert_array_equal(fit.grid, k)

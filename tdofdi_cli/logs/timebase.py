@@ -21,7 +21,8 @@ velocities place the samples (:mod:`tdofdi_cli.logs.defects`).
 :func:`grid_period` finds the controller period of a log that is not logged every period (a
 500 Hz controller logged every 5 or 6 periods: steps of 10 and 12 ms): the largest period
 on whose grid every stamp fits, tried from the step distribution down (median, quartiles,
-over 1 .. ``MAX_DIVISOR``). The resolution the stamps are written with is no controller
+over 1 .. ``MAX_DIVISOR``), unless a finer one among them fits with the stamps at least
+twice as close to their points. The resolution the stamps are written with is no controller
 grid: a time column printed to 6 significant digits steps by 0.1 ms after 10 s, and every
 stamp then "fits" a 0.1 ms grid. So a period below 1.5 times that resolution
 (:func:`stamp_resolution`, the coarsest power of ten of which every stamp is a multiple)
@@ -240,6 +241,8 @@ def grid_period(t_rel: np.ndarray, loose: bool = False) -> GridFit | None:
     # clean log whose stamps are printed at its period fits at the median step (d = 1).
     floor = max(_MIN_PERIOD, 1.5 * stamp_resolution(t_rel))
     tried: list[float] = []
+    best: GridFit | None = None
+    best_rms = 0.0
     for i, T0 in enumerate(cands):
         if T0 < _MIN_PERIOD or (i > 0 and T0 < floor):
             break
@@ -247,6 +250,22 @@ def grid_period(t_rel: np.ndarray, loose: bool = False) -> GridFit | None:
             continue
         tried.append(T0)
         fit = fit_phase_grid(t_rel, T0)
-        if fit is not None and (fit.within_half if loose else fit.fits):
-            return fit
-    return None
+        if fit is None:
+            continue
+        if best is None:
+            if fit.within_half if loose else fit.fits:
+                best, best_rms = fit, _rms(fit)
+        elif fit.fits and (rms := _rms(fit)) < 0.5 * best_rms:
+            # Steps of 10 and 12 ms fit a 4 ms grid with every stamp a quarter period off
+            # its point, and a 2 ms grid exactly: the finer grid where the stamps lie at
+            # least twice as close (jitter about the coarse grid is as far from a finer one).
+            best, best_rms = fit, rms
+        if best is not None and best_rms <= 1e-9 * best.sample_time:
+            break
+    return best
+
+
+def _rms(fit: GridFit) -> float:
+    """Root mean square of the stamps' distances to their grid points, s."""
+    total = sum(float(r @ r) for r in fit.residuals()())
+    return float(np.sqrt(total / max(fit.grid.size, 1)))
