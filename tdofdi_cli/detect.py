@@ -453,11 +453,19 @@ def report_events(
             # (no further back than twice r's lag: its level may never fall to a tenth)
             back = max(rise_start(r_j, k_fire), k_fire - int(2 * res.lag / res.step))
             onset = change_start(r_j, k_fire, max(4 * m_onset, 2 * (k_fire - back)))
+            held = 0  # samples between a torque's change and e's (below)
             if res.on_grid and e is not None:  # e changes where the torque did: to the sample
                 # (a level, then a step and a ramp, as r: a null or scale fault's error
-                # follows the command, which the controller raises as the arm falls behind)
+                # follows the command, which the controller raises as the arm falls behind),
+                # looked for on both sides of r's onset (past the crossing where that is
+                # near: a step needs a few samples after it to be told from noise)
                 around = max(m, ONSET_SAMPLES)
-                onset = change_start(e[:, j], min(k_fire, onset + around), 2 * around)
+                end = min(len(e) - 1, onset + 2 * around)
+                onset = change_start(e[:, j], end, 4 * around)
+                # e(k) holds the reading q(k) and the command u(k-1) (tdofdi_cli.momentum):
+                # a reading that changed at row k changes e at row k, a torque from row
+                # k + 1, so an actuator fault's onset is a row before e's change
+                held = 1
             while onset > 0 and not np.isfinite(res.values[onset - 1]).all():
                 onset += 1  # never before the run's first residual
             if (
@@ -473,6 +481,9 @@ def report_events(
             reach = min(last, first + 2 * m_onset)
             sig = isolate(log, res, th, model, config, onset, stats, crossed, reach)
             sig = _external(sig, stats, th, rows, n)
+            if sig.type == "actuator" and onset - held > 0:
+                if np.isfinite(res.values[onset - held]).all():
+                    onset -= held
         elif e is not None and channel == "s_tau":
             # First seen on the slow channel: the start of the change of e.
             slow = group_slice(res.observer, "s_tau", n)

@@ -175,8 +175,9 @@ def test_the_papers_experiments(sim: Any) -> None:
     for j in ("joint5", "joint2"):
         null = by[f"paper null {j}"].first
         assert null is not None and (null["joint"], null["type"]) == (j, "actuator")
-        # within 10 ms (4 periods at 5 ms: the momentum residual's lag at that step)
-        assert 2.0 < null["onset_offset"] <= 2.0 + max(0.010, 4 * T) + 1e-9
+        # from the row the torque failed on (the fault's own instant, 2 s) to 10 ms after
+        # (4 periods at 5 ms: the momentum residual's lag at that step)
+        assert 2.0 - 1e-9 <= null["onset_offset"] <= 2.0 + max(0.010, 4 * T) + 1e-9
 
 
 # -- the real Panda log in two files -----------------------------------------------------------
