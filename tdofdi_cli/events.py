@@ -88,8 +88,8 @@ def annotate(
     from tdofdi_cli.modes import classify
 
     joints = list(res.joints)
-    faults, alarms = _ends(report["faults"], report["alarms"])
     quiet = quiet_seconds(res.step)
+    faults, alarms = _ends(report["faults"], report["alarms"], quiet)
     found: list[tuple[str, float]] = []  # (joint, end) of the faults whose mode saw them end
     kept = []
     for f in faults:
@@ -158,9 +158,12 @@ def _sample(res: Residuals, offset: float) -> int:
 
 
 def _ends(
-    faults: list[dict[str, Any]], alarms: list[dict[str, Any]]
+    faults: list[dict[str, Any]], alarms: list[dict[str, Any]], quiet: float = 0.0
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Faults with their ends; the alarms that are not a fault's own later events."""
+    """Faults with their ends; the alarms that are not a fault's own later events. An
+    actuator event that starts within ``quiet`` seconds (the time that separates events) of
+    another joint's sensor fault is that fault's consequence: the model is evaluated at the
+    wrong reading, which moves every joint's torque residual through M̂(q), C and g."""
     from tdofdi_cli.modes import undoes
 
     # the slow channel's echo of a fault (detect.py) stays a consequence, even of its own joint
@@ -181,9 +184,10 @@ def _ends(
         else:  # growing, or back after its end: a fault of its own
             out.append(a)
             out.sort(key=lambda f: f["onset_offset"])
+    sensors = [f for f in out if f["type"] == "sensor"]
     kept: list[dict[str, Any]] = []
     for f in out:
-        cause = _open_sensor_fault(kept, f)
+        cause = _open_sensor_fault(kept, f) or _coinciding_sensor_fault(sensors, f, quiet)
         if cause is None:
             kept.append(f)
         else:
@@ -200,4 +204,18 @@ def _open_sensor_fault(before: list[dict[str, Any]], f: dict[str, Any]) -> dict[
         if s["type"] == "sensor" and s["joint"] == f["joint"]:
             if s.get("end_offset", math.inf) > f["onset_offset"]:
                 return s
+    return None
+
+
+def _coinciding_sensor_fault(
+    sensors: list[dict[str, Any]], f: dict[str, Any], quiet: float
+) -> dict[str, Any] | None:
+    """The sensor fault of another joint whose onset is within ``quiet`` seconds of
+    actuator event ``f``'s (before or after it: an actuator's onset is placed a row before
+    the change of e it makes, a reading's on it)."""
+    if f["type"] != "actuator":
+        return None
+    for s in sensors:
+        if s["joint"] != f["joint"] and abs(s["onset_offset"] - f["onset_offset"]) <= quiet:
+            return s
     return None

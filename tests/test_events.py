@@ -38,3 +38,23 @@ def test_a_sensor_event_after_an_actuator_fault_stays_a_fault():
     bias = _event("joint3", "sensor", 1.5)
     faults, _ = _ends([null, bias], [])
     assert [f["type"] for f in faults] == ["actuator", "sensor"]
+
+
+def test_an_actuator_event_of_another_joint_at_a_sensor_faults_onset_is_its_consequence():
+    """A drifting reading on joint 2 moves joint 1's torque residual through M̂(q) from the
+    same row (its onset then placed a row earlier, as an actuator's); an actuator event of
+    another joint a quiet time later, or a sensor event, is a fault of its own."""
+    drift = _event("joint2", "sensor", 0.963)
+    coupled = _event("joint1", "actuator", 0.962)
+    later = _event("joint3", "actuator", 1.2)
+    faults, alarms = _ends([coupled, drift, later], [], quiet=0.05)
+    assert [(f["joint"], f["type"]) for f in faults] == [
+        ("joint2", "sensor"),
+        ("joint3", "actuator"),
+    ]
+    assert [(a["joint"], a["type"], a["caused_by"]) for a in alarms] == [
+        ("joint1", "sensor", "joint2")
+    ]
+    bias = _event("joint4", "sensor", 0.97)
+    faults, _ = _ends([drift, bias], [], quiet=0.05)
+    assert [f["joint"] for f in faults] == ["joint2", "joint4"]
