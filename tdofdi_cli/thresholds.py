@@ -4,7 +4,12 @@ The paper (section IV) sets "upper and lower threshold bounds" per residual comp
 inspecting the residuals of fault-free runs under various operating conditions. tdofdi does
 the same, mechanically:
 
-- ``tail`` (default): each bound is where the statistic is expected to cross once in 100 hours
+- ``peak`` (the settings table's default ``method``): the largest magnitude each statistic
+  reached in the calibration logs, times 1 + ``margin``, the same on both sides. Host
+  recorders' logs at other rates and on other motions than the calibration logs' hold the
+  statistics to what was seen, not to a tail extrapolated from a few runs at one rate
+  (``benchmarks/host_logs.py``).
+- ``tail``: each bound is where the statistic is expected to cross once in 100 hours
   of logs at the calibration logs' rate (:mod:`tdofdi_cli.tails`: a peaks-over-threshold
   model of each statistic's tail, extrapolated with how extremes grow with duration, and
   never under the largest value seen), times 1 + ``margin``. Bounds set at the largest value
@@ -14,13 +19,13 @@ the same, mechanically:
   false alarms per hour the model expects at the final bounds are recorded in the file
   (``statistics.expected_false_alarms_per_hour``) and reported by ``calibrate``.
 - ``extremes`` (the paper's inspection): each bound is the observed extreme pushed out by
-  ``margin`` times the observed range of that component. The default margin (the settings
-  table's ``margin``: half the range, about twice the extreme of a zero-mean residual) is
-  there because the extreme of a few calibration runs underestimates the extreme of the next
-  run: on simulated unseen trajectories the healthy peaks of the torque residual exceed the
-  calibration peaks by up to 30 % (``benchmarks/detection.py``), and the
-  leave-one-out count in the file shows the user what is left of that risk.
+  ``margin`` times the observed range of that component.
 - ``quantile``: the ``quantile`` and ``1 - quantile`` quantiles, pushed out by the margin.
+
+Every method has a margin because the extreme of a few calibration runs underestimates the
+extreme of the next run: on simulated unseen trajectories the healthy peaks of the torque
+residual exceed the calibration peaks by up to 30 % (``benchmarks/detection.py``), and the
+leave-one-out count in the file shows the user what is left of that risk.
 
 No bound is tighter than the floor that encoder quantisation makes unavoidable: with
 backward-difference velocities the position residual is the third difference of the
