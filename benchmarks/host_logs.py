@@ -207,12 +207,13 @@ def one_draw(args: tuple[int, str | None, list[str], list[str], str | None]) -> 
             m.setdefault("duration", b["duration"])
         cases = []
         for c, m, b in zip(draw.cases, mine, base):
-            t = _read(c.path, draw.joints)[0]
+            steps = np.diff(_read(c.path, draw.joints)[0])
             cases.append(
                 {
                     "name": c.path.name,
                     "truth": vars(c.truth),
-                    "rate": float(1.0 / np.median(np.diff(t))),
+                    "rate": float(1.0 / np.median(steps)),
+                    "regular": float(np.mean(np.abs(steps / np.median(steps) - 1.0) < 0.25)),
                     "tdofdi": score(c, m),
                     "baseline": score(c, b),
                     "reported": [
@@ -262,35 +263,45 @@ def summarise(results: list[dict[str, Any]], who: str) -> dict[str, Any]:
 
 
 BANDS = ((0, 100), (100, 200), (200, 600), (600, 1e9))
+# A log whose steps are this often within 25 % of their median has "regular" stamps (small
+# jitter, few late deliveries); the others "irregular".
+REGULAR = 0.95
 
 
-def _band(rate: float) -> str:
+def _band(case: dict[str, Any]) -> str:
     for lo, hi in BANDS:
-        if lo <= rate < hi:
+        if lo <= case["rate"] < hi:
             return f"{lo:g}-{hi:g} Hz" if hi < 1e9 else f">= {lo:g} Hz"
     return "?"
 
 
-def table(runs: dict[str, list[dict[str, Any]]]) -> str:
+def _timing(case: dict[str, Any]) -> str:
+    return "regular stamps" if case.get("regular", 0.0) >= REGULAR else "irregular stamps"
+
+
+def table(runs: dict[str, list[dict[str, Any]]], by: str = "rate") -> str:
     """Markdown: per method (the labelled runs, and the simple baseline of the first) and
-    per band of the logs' rates, the healthy logs with a false fault and false faults per
-    hour of healthy log, and per fault kind how many were found (actuator, onset within
-    0.1 s; a payload: any fault) and found as one fault."""
+    per band of the logs' rates (``by`` "rate") or of their stamps' regularity ("timing"),
+    the healthy logs with a false fault and false faults per hour of healthy log, and per
+    fault kind how many were found (actuator, onset within 0.1 s; a payload: any fault) and
+    found as one fault."""
+    group = _band if by == "rate" else _timing
     first = next(iter(runs.values()))
     methods = {
         **{k: (v, "tdofdi") for k, v in runs.items()},
         "simple baseline": (first, "baseline"),
     }
     lines = [
-        "| method | rates | healthy logs with a false fault | false faults per hour | "
-        "collisions found (one fault) | pushes found (one fault) | payloads found |",
+        f"| method | {'rates' if by == 'rate' else 'stamps'} | healthy logs with a false "
+        "fault | false faults per hour | collisions found (one fault) | pushes found (one "
+        "fault) | payloads found |",
         "|---|---|---|---|---|---|---|",
     ]
     for name, (results, who) in methods.items():
-        bands = sorted({_band(c["rate"]) for r in results for c in r["cases"]})
+        bands = sorted({group(c) for r in results for c in r["cases"]})
         for band in [*bands, "all"]:
             sel = [
-                {**r, "cases": [c for c in r["cases"] if band == "all" or _band(c["rate"]) == band]}
+                {**r, "cases": [c for c in r["cases"] if band == "all" or group(c) == band]}
                 for r in results
             ]
             s = summarise(sel, who)
@@ -330,7 +341,9 @@ def main() -> None:
         for item in a.table:
             label, _, path = item.partition("=")
             runs[label] = json.loads(Path(path).read_text())
-        print(table(runs))
+        print(table(runs, "rate"))
+        print()
+        print(table(runs, "timing"))
         return
     seeds = range(a.seed, a.seed + a.draws)
     jobs = [
