@@ -288,9 +288,12 @@ def _external(sig: Signature, stats: np.ndarray, th: Thresholds, rows: slice, n:
         return sig
     tau = slice(n, 2 * n)
     nu = abs_normalised(stats[rows, tau], th.lower[tau], th.upper[tau])
-    j = int(np.argmax(nu.max(axis=0)))
-    seg = stats[rows, n + j]
-    size = float(seg[int(np.nanargmax(np.abs(seg)))])
+    has = np.isfinite(stats[rows, tau])
+    if not has.any():  # no momentum residual in the event's rows
+        return sig
+    j = int(np.argmax(np.where(has, nu, -np.inf).max(axis=0)))
+    seg = np.where(has[:, j], stats[rows, n + j], 0.0)
+    size = float(seg[int(np.argmax(np.abs(seg)))])
     return Signature(j, "actuator", size, "N m", None, sig.persistence)
 
 

@@ -58,3 +58,24 @@ def test_an_actuator_event_of_another_joint_at_a_sensor_faults_onset_is_its_cons
     bias = _event("joint4", "sensor", 0.97)
     faults, _ = _ends([drift, bias], [], quiet=0.05)
     assert [f["joint"] for f in faults] == ["joint2", "joint4"]
+
+
+def test_an_external_torque_without_residuals_in_its_rows_keeps_its_signature():
+    """An event whose momentum residuals are all NaN in its rows (right after a gap, on a
+    short log) is sized from what it has, never an error."""
+    import numpy as np
+
+    from tdofdi_cli.detect import Signature, _external
+    from tdofdi_cli.thresholds import Thresholds
+
+    n = 2
+    stats = np.full((10, 2 * n), np.nan)
+    stats[:, 0] = 1e-3
+    th = Thresholds.__new__(Thresholds)
+    object.__setattr__(th, "lower", -np.ones(2 * n))
+    object.__setattr__(th, "upper", np.ones(2 * n))
+    sig = Signature(0, "sensor", 1e-3, "rad", None, 0.0)
+    assert _external(sig, stats, th, slice(0, 10), n) == sig
+    stats[4, n + 1] = -3.0
+    out = _external(sig, stats, th, slice(0, 10), n)
+    assert (out.joint, out.type, out.size) == (1, "actuator", -3.0)

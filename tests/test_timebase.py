@@ -103,3 +103,17 @@ def test_exact_subsampled_stamps_are_not_moved_to_a_coarser_grid():
         fit = grid_period(t - t[0]) or grid_period(t - t[0], loose=True)
         assert fit is not None and fit.sample_time == pytest.approx(P, rel=1e-6), (P, a, n)
         np.testing.assert_array_equal(fit.grid, k)
+
+
+def test_epoch_stamps_printed_to_the_millisecond_have_that_resolution():
+    """Epoch stamps (1.7e9 s) printed with 3 decimals: relative to the first they are off
+    whole milliseconds by the float64 error of the parse (up to 2.4e-7 s), and their
+    resolution is still 1 ms, which is no controller grid."""
+    from tdofdi_cli.logs.timebase import stamp_resolution
+
+    rng = np.random.default_rng(4)
+    steps = rng.integers(5, 10, 400) * 1e-3
+    t = np.array([float(f"{x:.3f}") for x in 1.7e9 + np.concatenate([[0.0], np.cumsum(steps)])])
+    assert stamp_resolution(t - t[0]) == pytest.approx(1e-3)
+    fit = grid_period(t - t[0])
+    assert fit is None or fit.sample_time > 1.4e-3

@@ -50,6 +50,7 @@ _FIRST_SPAN = 256
 _SEARCH = 0.02  # relative range of the first period search around the guess
 _REFITS = 4  # rounds of rounding to the grid and fitting it, per span
 _CHECKED_FROM = 4096  # samples: a span this long that fits no grid rejects the period
+_EPOCH_ERROR = 5e-7  # s: what a stamp relative to the first may be off a printed multiple
 
 
 @dataclass(frozen=True)
@@ -214,8 +215,10 @@ def stamp_resolution(t_rel: np.ndarray, probe: int = 20000) -> float:
     Read off the first ``probe`` stamps and checked on all, piece by piece."""
 
     def whole(x: np.ndarray, r: float) -> bool:
+        # within the float64 error of epoch stamps (1.7e9 s parsed from text: 1.2e-7 s each,
+        # 2.4e-7 s on a difference) or a 20th of r where that is finer
         x = x / r
-        return bool(np.all(np.abs(x - np.rint(x)) < 1e-6))
+        return bool(np.all(np.abs(x - np.rint(x)) < min(_EPOCH_ERROR / r, 0.05)))
 
     head = t_rel[:probe]
     for d in range(0, 10):
