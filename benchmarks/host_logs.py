@@ -292,10 +292,10 @@ def table(runs: dict[str, list[dict[str, Any]]], by: str = "rate") -> str:
         "simple baseline": (first, "baseline"),
     }
     lines = [
-        f"| method | {'rates' if by == 'rate' else 'stamps'} | healthy logs with a false "
-        "fault | false faults per hour | collisions found (one fault) | pushes found (one "
-        "fault) | payloads found |",
-        "|---|---|---|---|---|---|---|",
+        f"| method | {'rates' if by == 'rate' else 'stamps'} | logs refused or in error | "
+        "healthy logs with a false fault | false faults per hour | collisions found (one "
+        "fault) | pushes found (one fault) | payloads found |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, (results, who) in methods.items():
         bands = sorted({group(c) for r in results for c in r["cases"]})
@@ -309,8 +309,10 @@ def table(runs: dict[str, list[dict[str, Any]]], by: str = "rate") -> str:
             def frac(key: str, of: str, s: dict[str, Any] = s) -> str:
                 return f"{s.get(key, 0)}/{s.get(of, 0)}"
 
+            logs = sum(s.get(f"{k} logs", 0) for k in ("healthy", "collision", "push", "payload"))
             lines.append(
-                f"| {name} | {band} | {frac('healthy with a fault', 'healthy logs')} | "
+                f"| {name} | {band} | {s.get('errors', 0)}/{logs} | "
+                f"{frac('healthy with a fault', 'healthy logs')} | "
                 f"{s.get('false per hour', 0.0):.0f} | "
                 f"{frac('collision found', 'collision logs')} ({s.get('collision one', 0)}) | "
                 f"{frac('push found', 'push logs')} ({s.get('push one', 0)}) | "
