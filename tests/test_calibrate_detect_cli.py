@@ -98,6 +98,32 @@ def test_exit_1_on_a_fault_with_its_joint_type_and_onset(thresholds, logs):
     assert joints["joint3"] == "fault"
 
 
+@pytest.mark.parametrize("first", ["fault", "healthy"])
+def test_a_reader_that_stops_early_leaves_every_logs_verdict_in_the_exit_status(
+    thresholds, logs, first
+):
+    """``tdofdi detect ... | head -c 10``: the pipe closes after the first bytes; the logs
+    after that are still detected, and the status is 1 for a fault in any of them."""
+    import subprocess
+    import sys
+
+    order = [logs["sensor"], logs["healthy1"]]
+    if first == "healthy":
+        order.reverse()
+    cmd = [sys.executable, "-m", "tdofdi_cli", "-q", "detect", "--format", "jsonl"]
+    proc = subprocess.Popen(
+        [*cmd, "--thresholds", str(thresholds), *map(str, order)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    assert proc.stdout.read(10)
+    proc.stdout.close()  # as head does
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=300) == 1, err
+    assert "Traceback" not in err
+
+
 def test_exit_2_on_an_unreadable_log_and_the_others_still_reported(thresholds, logs, tmp_path):
     bad = tmp_path / "broken.csv"
     bad.write_text("time,pos.joint1\n0,zero\n")

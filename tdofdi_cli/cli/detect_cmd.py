@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from collections.abc import Iterable, Iterator
 from typing import TYPE_CHECKING, Any
@@ -171,9 +172,18 @@ def emit_reports(reports: Iterable[dict[str, Any]], fmt: str, done: list[dict[st
                 warn(f"{r['log']}: {w}")
             yield r
 
-    for piece in render_stream(collect(), fmt):
-        click.echo(piece, nl=False)
-        sys.stdout.flush()
+    pieces = render_stream(collect(), fmt)
+    for piece in pieces:
+        try:
+            click.echo(piece, nl=False)
+            sys.stdout.flush()
+        except BrokenPipeError:
+            # The reader closed stdout (``| head``): the logs left are still detected, with
+            # nothing more written, so that the exit status is every log's verdict.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            for _ in pieces:
+                pass
+            return
 
 
 def write_outputs(
