@@ -124,6 +124,39 @@ def test_a_reader_that_stops_early_leaves_every_logs_verdict_in_the_exit_status(
     assert "Traceback" not in err
 
 
+@pytest.mark.parametrize("command", ["detect", "calibrate"])
+def test_a_closed_stderr_changes_neither_the_output_nor_the_status(
+    thresholds, logs, tmp_path, command
+):
+    """``2>&-``: the warnings and progress have nowhere to go; the report, the thresholds
+    file and the exit status are those of an open stderr."""
+    import os
+    import subprocess
+    import sys
+
+    base = [sys.executable, "-m", "tdofdi_cli"]
+    if command == "detect":
+        args = ["detect", "--format", "jsonl", "--thresholds", str(thresholds)]
+        args += [str(logs["healthy1"]), str(logs["sensor"])]
+    else:
+        args = ["calibrate", str(logs["healthy1"]), str(logs["validation"])]
+        args += ["-o", str(tmp_path / "th.json")]
+    closed = subprocess.run(
+        [*base, *args], stdout=subprocess.PIPE, preexec_fn=lambda: os.close(2), timeout=300
+    )
+    if command == "calibrate":
+        os.replace(tmp_path / "th.json", tmp_path / "closed.json")
+    open_ = subprocess.run([*base, *args], capture_output=True, timeout=300)
+    assert closed.returncode == open_.returncode == (1 if command == "detect" else 0)
+    if command == "detect":
+        assert closed.stdout == open_.stdout
+        assert [r["status"] for r in jsonl(closed.stdout.decode())] == ["healthy", "fault"]
+    else:
+        a = json.loads((tmp_path / "closed.json").read_text())
+        b = json.loads((tmp_path / "th.json").read_text())
+        assert a["upper"] == b["upper"]
+
+
 def test_exit_2_on_an_unreadable_log_and_the_others_still_reported(thresholds, logs, tmp_path):
     bad = tmp_path / "broken.csv"
     bad.write_text("time,pos.joint1\n0,zero\n")

@@ -7,6 +7,7 @@ shows the Python traceback instead.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 import warnings
 from typing import Any, NoReturn
@@ -55,7 +56,11 @@ class TdofdiGroup(click.Group):
         standalone_mode: bool = True,
         **extra: Any,
     ) -> Any:
-        """Run the group; usage errors become one line on stderr, like every other error."""
+        """Run the group; usage errors become one line on stderr, like every other error.
+        A closed stderr (``2>&-``) takes what would go there to the null device: the
+        report on stdout and the exit status are the same."""
+        if sys.stderr is None:
+            sys.stderr = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.UsageError as err:
