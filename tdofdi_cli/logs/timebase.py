@@ -252,6 +252,8 @@ def grid_period(t_rel: np.ndarray, loose: bool = False) -> GridFit | None:
         if any(abs(T0 - x) < 1e-3 * x for x in tried):
             continue
         tried.append(T0)
+        if best is not None and not _closer_on_prefix(t_rel, T0, best):
+            continue
         fit = fit_phase_grid(t_rel, T0)
         if fit is None:
             continue
@@ -268,7 +270,18 @@ def grid_period(t_rel: np.ndarray, loose: bool = False) -> GridFit | None:
     return best
 
 
-def _rms(fit: GridFit) -> float:
-    """Root mean square of the stamps' distances to their grid points, s."""
-    total = sum(float(r @ r) for r in fit.residuals()())
-    return float(np.sqrt(total / max(fit.grid.size, 1)))
+def _rms(fit: GridFit, rows: int | None = None) -> float:
+    """Root mean square of the stamps' distances to their grid points (of the first
+    ``rows``), s."""
+    n = fit.grid.size if rows is None else min(rows, fit.grid.size)
+    total = sum(float(r @ r) for r in (fit.residual(s) for s in spans(n)))
+    return float(np.sqrt(total / max(n, 1)))
+
+
+def _closer_on_prefix(t_rel: np.ndarray, T0: float, best: GridFit) -> bool:
+    """Whether a grid near ``T0`` holds the first :data:`_CHECKED_FROM` stamps at least
+    twice as close as ``best`` does: only then is it fitted on the whole log (a finer grid
+    fits jittered stamps too, as far from its points as the coarse one's)."""
+    head = min(t_rel.size, _CHECKED_FROM)
+    fit = fit_phase_grid(t_rel[:head], T0)
+    return fit is not None and fit.fits and _rms(fit) < 0.5 * _rms(best, head)
