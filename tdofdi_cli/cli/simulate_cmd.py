@@ -62,6 +62,15 @@ def _faults(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) 
         raise click.BadParameter(str(err)) from None
 
 
+def _wears(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> tuple[Any, ...]:
+    from tdofdi_cli.simulate.wear import WearSpecError, parse_wear
+
+    try:
+        return tuple(parse_wear(spec) for spec in value)
+    except WearSpecError as err:
+        raise click.BadParameter(str(err)) from None
+
+
 def _checked(rule: Callable[[Any], float]) -> Callable[..., float | None]:
     """An option callback applying one of the settings table's number rules."""
 
@@ -153,6 +162,13 @@ _positive = _checked(positive_finite)
     callback=_nonneg,
     default=None,
     help="Time at rest at the goal after the motion, s. Default: 0.",
+)
+@click.option(
+    "--back",
+    is_flag=True,
+    default=None,
+    help="Then back to --q0 along the same motion, and --hold s at rest again (a cycle of a "
+    "production program: every joint moves both ways).",
 )
 @setting_option("sample_time")
 @click.option(
@@ -258,6 +274,34 @@ _positive = _checked(positive_finite)
     "(options given explicitly still apply).",
 )
 @click.option(
+    "--day",
+    type=float,
+    callback=_nonneg,
+    default=None,
+    metavar="D",
+    help="The log is day D of a daily sequence (condition monitoring): it starts D days "
+    "after --start-time (1.7e9 by default, for CSV too), and --wear is that day's.",
+)
+@click.option(
+    "--wear",
+    "wears",
+    multiple=True,
+    callback=_wears,
+    metavar="SPEC",
+    help="Slow wear of the true robot, JOINT:FIGURE=RATE@DAY (repeatable): its friction "
+    "coefficient FIGURE (coulomb or viscous) grows by RATE of its value a day from day DAY, "
+    "e.g. joint2:coulomb=0.01@20 (1 %% a day from day 20); --truth records it.",
+)
+@click.option(
+    "--friction-scale",
+    type=float,
+    callback=_positive,
+    default=None,
+    metavar="F",
+    help="The true robot's joint friction times F, every joint (a run-to-run variation: "
+    "temperature, lubrication). Default: 1.",
+)
+@click.option(
     "--start-time",
     type=float,
     callback=_nonneg,
@@ -276,6 +320,9 @@ def command(
     ideal: bool,
     start_time: float | None,
     recorder: str | None,
+    day: float | None,
+    wears: tuple[Any, ...],
+    friction_scale: float | None,
     **kwargs: Any,
 ) -> None:
     """Simulate a robot arm under computed-torque control and write the log to OUT.
@@ -302,8 +349,30 @@ def command(
     given = {k: v for k, v in kwargs.items() if v is not None}
     if settings.sample_time is not None:
         given["sample_time"] = settings.sample_time
-    if start_time is None:
-        start_time = 0.0 if fmt == "csv" else DEFAULT_BAG_START
+    if start_time is None:  # a daily sequence has dates, whatever the format
+        start_time = 0.0 if fmt == "csv" and day is None else DEFAULT_BAG_START
+    import numpy as np
+
+    from tdofdi_cli.model import NominalModel
+    from tdofdi_cli.simulate.wear import DAY_SECONDS, worn_friction
+
+    model = NominalModel.load(robot=settings.robot, urdf=settings.urdf, joints=settings.joints)
+    start_time += (day or 0.0) * DAY_SECONDS
+    wear_truth: list[dict[str, Any]] = []
+    if wears or friction_scale is not None:
+        from tdofdi_cli.errors import BadOptions
+
+        if given.get("friction", not ideal) is False:
+            raise BadOptions(
+                "--wear and --friction-scale change the true robot's friction: "
+                "not with --ideal or --no-friction"
+            )
+        viscous, coulomb = model.friction_coefficients
+        viscous = np.asarray(given.get("viscous_friction", viscous), float)
+        viscous, coulomb, wear_truth = worn_friction(
+            wears, day or 0.0, model.joints, viscous, coulomb, friction_scale or 1.0
+        )
+        given.update(viscous_friction=tuple(viscous), coulomb_friction=tuple(coulomb))
     base = SimConfig.ideal if ideal else SimConfig
     config = base(
         robot=settings.robot,
@@ -314,9 +383,6 @@ def command(
         start_time=start_time,
         **given,
     )
-    from tdofdi_cli.model import NominalModel
-
-    model = NominalModel.load(robot=settings.robot, urdf=settings.urdf, joints=settings.joints)
     with ExitStack() as stack:
         result = simulate(config, model=model, progress=_progress(stack))
     for w in result.warnings:
@@ -330,6 +396,12 @@ def command(
 
         source, truth_text = recorded_run(result, recorder, seed)
         rows = source.samples
+    if day is not None or wears or friction_scale is not None:
+        import json
+
+        record = json.loads(truth_text)
+        record.update(day=day or 0.0, friction_scale=friction_scale or 1.0, wear=wear_truth)
+        truth_text = json.dumps(record, indent=2) + "\n"
     write_log(source, output, fmt, overwrite=force)
     if truth is not None:
         with output_file(truth, force=force) as fh:

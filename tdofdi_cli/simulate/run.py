@@ -53,7 +53,8 @@ class SimConfig:
 
     Trajectory (:class:`~.trajectory.QuinticTrajectory`): from ``q0`` by ``dq`` (one value per
     joint, log order) in ``duration`` s, then ``hold`` s at rest at the goal; the log has
-    round((duration + hold) / sample_time) samples, the first at t = 0. Defaults: the paper's q0
+    round((duration + hold) / sample_time) samples, the first at t = 0 (with ``back``, the
+    motion back to q0 and its hold follow: twice as many). Defaults: the paper's q0
     and Δq for a 6-joint robot; otherwise the middle of each joint's range and a move of
     min(π/4, range/4), alternating in sign.
 
@@ -97,6 +98,7 @@ class SimConfig:
     dq: tuple[float, ...] | None = None
     duration: float = 5.0
     hold: float = 0.0
+    back: bool = False
     sample_time: float = 1e-3
     natural_frequency: float | tuple[float, ...] = DEFAULT_NATURAL_FREQUENCY
     damping_ratio: float | tuple[float, ...] = DEFAULT_DAMPING_RATIO
@@ -149,6 +151,8 @@ class SimConfig:
         d["faults"] = [f.spec for f in self.fault_list()]
         if tuple(d["log_every"]) == (1,):  # every period: as before the option existed
             del d["log_every"]
+        if not d["back"]:  # one way: as before the option existed
+            del d["back"]
         return d
 
 
@@ -351,14 +355,16 @@ def simulate(
         raise BadOptions(f"sample time must be a positive number of seconds, not {T!r}")
     if not (config.duration > 0) or config.hold < 0 or config.settle < 0:
         raise BadOptions("duration must be positive, hold and settle non-negative")
-    N = int(round((config.duration + config.hold) / T))
+    span = (config.duration + config.hold) * (2 if config.back else 1)
+    N = int(round(span / T))
     if N < 2:
-        raise BadOptions(f"{config.duration + config.hold:g} s at T = {T:g} s is under 2 samples")
+        raise BadOptions(f"{span:g} s at T = {T:g} s is under 2 samples")
 
     q0_def, dq_def = default_trajectory(model)
     q0 = _vector(q0_def if config.q0 is None else config.q0, n, "q0")
     dq = _vector(dq_def if config.dq is None else config.dq, n, "dq")
-    traj = QuinticTrajectory(q0, dq, config.duration)
+    back_after = config.duration + config.hold if config.back else None
+    traj = QuinticTrajectory(q0, dq, config.duration, back_after)
     time = np.arange(N) * T
     qd_log, vd_log, ad_log = traj.evaluate(time)
 

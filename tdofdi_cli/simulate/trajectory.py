@@ -20,11 +20,14 @@ PAPER_DURATION = 5.0
 
 @dataclass(frozen=True)
 class QuinticTrajectory:
-    """From ``q0`` by ``dq`` (rad, or m for prismatic joints, one per joint) in ``duration`` s."""
+    """From ``q0`` by ``dq`` (rad, or m for prismatic joints, one per joint) in ``duration`` s;
+    with ``back_after`` (s), back to ``q0`` along the same quintic from that time on (a cycle
+    of a production program: every joint moves both ways)."""
 
     q0: np.ndarray
     dq: np.ndarray
     duration: float
+    back_after: float | None = None
 
     def __post_init__(self) -> None:
         if not self.duration > 0:
@@ -34,6 +37,14 @@ class QuinticTrajectory:
 
     def evaluate(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q_d, q̇_d, q̈_d at times ``t`` (s): arrays (N, n) for a vector of N times, else (n,)."""
+        q, v, a = self._quintic(t)
+        if self.back_after is None:
+            return q, v, a
+        qb, vb, ab = self._quintic(np.asarray(t, dtype=float) - self.back_after)
+        q0 = np.asarray(self.q0, dtype=float)
+        return q - (qb - q0), v - vb, a - ab
+
+    def _quintic(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         tf = self.duration
         t_arr = np.asarray(t, dtype=float)
         s = np.clip(t_arr / tf, 0.0, 1.0)[..., None]
