@@ -99,13 +99,11 @@ class FrictionFit:
         )
 
 
-def _nonnegative_lstsq(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
-    """min ||X c - y||² over c >= 0 for two columns: the unconstrained solution if it is
-    non-negative, else the best of the one-column fits clipped at zero. (c, squared error)."""
+def _nonnegative_lstsq(G: np.ndarray, b: np.ndarray, yy: float) -> tuple[np.ndarray, float]:
+    """min ||X c - y||² over c >= 0 for two columns, from G = XᵀX, b = Xᵀy and yy = yᵀy:
+    the unconstrained solution if it is non-negative, else the best of the one-column fits
+    clipped at zero. (c, squared error)."""
     best: tuple[np.ndarray, float] | None = None
-    G = X.T @ X
-    b = X.T @ y
-    yy = float(y @ y)
 
     def sse(c: np.ndarray) -> float:
         return yy - 2.0 * float(c @ b) + float(c @ G @ c)
@@ -137,15 +135,14 @@ def _best_fit(
         return x - x.mean() if constant else x
 
     y = np.concatenate([centred(x) for x in ys])
+    v = np.concatenate([centred(x) for x in vs])
+    vv, vy, yy = float(v @ v), float(v @ y), float(y @ y)
     best: tuple[float, np.ndarray, float] | None = None
     for ve in FIT_VELOCITIES:
-        X = np.concatenate(
-            [
-                np.column_stack([centred(v), centred(s)])
-                for v, s in ((v, smooth_sign(v, ve)) for v in vs)
-            ]
-        )
-        c, err = _nonnegative_lstsq(X, y)
+        s = np.concatenate([centred(smooth_sign(x, ve)) for x in vs])
+        vs_ = float(v @ s)
+        G = np.array([[vv, vs_], [vs_, float(s @ s)]])
+        c, err = _nonnegative_lstsq(G, np.array([vy, float(s @ y)]), yy)
         if best is None or err < best[2]:
             best = (ve, c, err)
     assert best is not None

@@ -27,7 +27,7 @@ from tdofdi_cli.friction import FRICTION_VELOCITY, FrictionFit, identify_frictio
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.momentum import MomentumConfig
-from tdofdi_cli.observer import ObserverConfig, compute_residuals
+from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
 
 
 def _fixed(n: int, viscous: float, coulomb: float) -> FrictionFit:
@@ -39,29 +39,54 @@ def _fixed(n: int, viscous: float, coulomb: float) -> FrictionFit:
     )
 
 
+def without_friction(config: ObserverConfig | MomentumConfig) -> bool:
+    """Whether residuals computed with ``config`` on a model with no friction identified
+    have the e :func:`fit_friction` starts from (its first pass): ``--friction fit`` and,
+    for the time-delayed observer, delay compensation (e is its η̂_d)."""
+    if config.friction != "fit":
+        return False
+    return isinstance(config, MomentumConfig) or config.delay_compensation
+
+
 def fit_friction(
-    logs: list[JointLog], model: NominalModel, config: ObserverConfig | MomentumConfig
+    logs: list[JointLog],
+    model: NominalModel,
+    config: ObserverConfig | MomentumConfig,
+    without: list[Residuals] | None = None,
 ) -> FrictionFit:
     """B, F_c and v_ε per joint from fault-free ``logs`` (see the module docstring); joints
     whose motion does not show the friction get none (zero). ``config``: the observer the
     thresholds are for. The momentum observer's unmodelled torque is its momentum balance e
     (the same physics, n̂_p at v(k−1)), whose level nothing removes: its fit has no constant
-    per log, and one direction of motion with the arm at rest shows the Coulomb term."""
+    per log, and one direction of motion with the arm at rest shows the Coulomb term.
+    ``without``: each log's residuals without friction when they were computed already
+    (:func:`without_friction`): they are the first pass, and for the momentum observer the
+    velocity n̂_p reads is known without the second (``momentum.friction_velocity``)."""
     n = model.n
     zero = model.with_friction(None)
     unit = model.with_friction(_fixed(n, 1.0, 0.0))
     momentum = isinstance(config, MomentumConfig)
     velocities, errors = [], []
-    for log in logs:
+    for i, log in enumerate(logs):
+        given = None if without is None else without[i]
         if isinstance(config, MomentumConfig):
             from tdofdi_cli.momentum import compute_residuals as momentum_residuals
+            from tdofdi_cli.momentum import friction_velocity
 
             cfg = replace(config, friction="fit")
+            if given is not None:
+                errors.append(prediction_error(given))
+                velocities.append(friction_velocity(log, given, cfg))
+                continue
             e0 = prediction_error(momentum_residuals(log, zero, cfg))
             e1 = prediction_error(momentum_residuals(log, unit, cfg))
         else:
             td = replace(config, friction="fit", delay_compensation=True)
-            e0 = prediction_error(compute_residuals(log, zero, td, prediction=True))
+            e0 = (
+                prediction_error(given)
+                if given is not None
+                else prediction_error(compute_residuals(log, zero, td, prediction=True))
+            )
             e1 = prediction_error(compute_residuals(log, unit, td, prediction=True))
         velocities.append(e1 - e0)  # B v(k-1) with B = 1
         errors.append(e0)

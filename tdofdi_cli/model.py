@@ -111,10 +111,12 @@ class NominalModel:
             armature = spec.armature
             name, urdf_path = robot, None
         else:
+            from tdofdi_cli.files import read_small
+
             try:
-                text = Path(urdf).read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError) as err:
-                raise BadModel(f"cannot read URDF {urdf}: {err}") from err
+                text = read_small(urdf, "URDF", BadModel).decode("utf-8")
+            except UnicodeDecodeError as err:
+                raise BadModel(f"cannot read URDF {urdf}: not UTF-8 text ({err.reason})") from err
             # Absolute, so that a thresholds file names a model that detect can find again.
             name, urdf_path = Path(urdf).stem, str(Path(urdf).resolve())
         try:

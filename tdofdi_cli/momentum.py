@@ -32,15 +32,19 @@ Two implementations, as for the time-delayed observer:
 
 - :func:`reference_segment`: the recursion above literally, sample by sample, with
   ``pin.crba``, ``pin.computeCoriolisMatrix`` and ``pin.computeGeneralizedGravity``;
-- :func:`batch_segment`: the whole log at once: p by one ``rneaInParallel`` pass on the
-  gravity-free model (rnea(q, 0, v) = M̂ v), g by one pass, Cᵀv from 2n passes by
-  polarisation (below), and the recursion as a blocked geometric cumulative sum
-  (:func:`first_order`), with no per-sample Python loop.
+- :func:`batch_segment`: the whole log at once: two ``rneaInParallel`` passes (below) give
+  p and n̂_p, and the recursion is a blocked geometric cumulative sum (:func:`first_order`),
+  with no per-sample Python loop.
 
-Cᵀ v by polarisation: Q(x) = rnea_free(q, x, 0) = C(q, x) x is a quadratic form in x whose
-symmetric bilinear form B(x, y) = [Q(x + y) − Q(x − y)] / 4 has B(e_i, v)_j = C_ji (the
-Christoffel symbols of the first kind are symmetric in their last two indices), so
-(Cᵀ v)_i = vᵀ B(e_i, v), exact up to round-off (it equals ∂T/∂q_i, T the kinetic energy).
+The passes: the identity itself gives Cᵀ v = Ṁ v − C v, so n̂_p = g + C v − Ṁ v + τ̂_f. With
+rnea(q, x, a) = M(q) a + C(q, x) x + g(q) and M(q ± ε v) = M ± ε Ṁ + O(ε²) (Ṁ along q̇ = v),
+
+    rnea(q + ε v, v, −v/ε) + rnea(q − ε v, v, v/ε) = 2 (g + C v − Ṁ v) + O(ε²),
+    rnea(q − ε v, v, v/ε) − rnea(q + ε v, v, −v/ε) = (2/ε) M v + O(ε),
+
+so their mean is n̂_p (without τ̂_f) and their difference times ε/2 is p = M̂ v, with
+ε |v| ≤ :data:`STEP`: within 1e-9 of p's and n̂_p's magnitudes of Pinocchio's ``crba`` and
+Coriolis matrix, sample by sample, on every built-in robot (``tests/test_momentum.py``).
 
 What detection watches (:class:`~tdofdi_cli.observer.Residuals` with the same layout):
 
@@ -82,8 +86,12 @@ if TYPE_CHECKING:
 # that r passes through at any gain, and by the velocity's noise (quantisation, up to
 # 2 K_O M̂ Δ / h, and on host stamps the instants' error), which grows with K_O, while the
 # lag 1/K_O (the detection delay) grows as K_O falls.
-# Samples per batch of the rnea passes (2n + 2 of them): bounds memory, amortises overhead.
+# Samples per batch of the rnea passes (two of them): bounds memory, amortises overhead.
 _CHUNK = 16384
+# The largest step ε |v| (rad) of the central differences that give p and n̂_p: their
+# truncation grows as (ε |v|)², their round-off as 1e-16 / (ε |v|); at this step both are
+# near 1e-10 of p and n̂_p on the built-in robots.
+STEP = 5e-6
 # Largest a^-j a block of the geometric cumulative sum may hold (a^-B times the inputs must
 # stay finite): 1e250 leaves 1e58 for the inputs and their sum.
 _GEOMETRIC_RANGE = 250.0 * np.log(10.0)
@@ -185,33 +193,24 @@ def momentum_terms(
     model: NominalModel, q: np.ndarray, v: np.ndarray, friction: str = "none"
 ) -> tuple[np.ndarray, np.ndarray]:
     """p = M̂(q) v and n̂_p = g(q) − C(q, v)ᵀ v + τ̂_f(v) at every sample, (N, n) each, log
-    order; 2n + 2 ``rneaInParallel`` passes (module docstring: Cᵀ v by polarisation)."""
+    order; two ``rneaInParallel`` passes (module docstring: Cᵀ v = Ṁ v − C v)."""
     q = np.asarray(q, dtype=float)
     v = np.asarray(v, dtype=float)
     N, n = q.shape
     p = np.empty((N, n))
     n_p = np.empty((N, n))
-    free = model.free_pool
     for s in range(0, N, _CHUNK):
         e = min(N, s + _CHUNK)
-        B = e - s
-        qc = np.asfortranarray(model.configuration(q[s:e]))
         vc = model.columns(v[s:e])  # (n, B), model order
-        zero = np.zeros((n, B), order="F")
-        g = model.rnea(qc, zero, zero)
-        mv = model.rnea(qc, zero, vc, free)
-        ctv = np.empty((n, B))
-        # scale of the probe direction: |v| keeps Q(v ± s e_i) well balanced
-        scale = 1.0 + np.abs(vc).max(axis=0)
-        for i in range(n):
-            plus = vc.copy(order="F")
-            plus[i] += scale
-            minus = vc.copy(order="F")
-            minus[i] -= scale
-            b = model.rnea(qc, plus, zero, free) - model.rnea(qc, minus, zero, free)
-            ctv[i] = np.einsum("jb,jb->b", vc, b) / (4.0 * scale)
-        p[s:e] = model.to_log(mv.T)
-        n_p[s:e] = model.to_log((g - ctv).T)
+        # rnea(q ± ε v, v, ∓ v / ε), ε |v| at most STEP rad (module docstring): their mean
+        # is n̂_p, their difference times ε / 2 is p.
+        eps = STEP / np.sqrt(1.0 + (v[s:e] ** 2).sum(axis=1))  # smooth in v: so is the error
+        step = eps[:, None] * v[s:e]
+        a = np.asfortranarray(vc / eps)
+        plus = model.rnea(np.asfortranarray(model.configuration(q[s:e] + step)), vc, -a)
+        minus = model.rnea(np.asfortranarray(model.configuration(q[s:e] - step)), vc, a)
+        p[s:e] = model.to_log(((minus - plus) * (eps / 2.0)).T)
+        n_p[s:e] = model.to_log(((plus + minus) / 2.0).T)
     tf = friction_torque(model, v, friction)
     if tf is not None:
         n_p += tf
@@ -222,7 +221,7 @@ def momentum_terms_reference(
     model: NominalModel, q: np.ndarray, v: np.ndarray, friction: str = "none"
 ) -> tuple[np.ndarray, np.ndarray]:
     """p and n̂_p of one sample (n,) by ``crba``, ``computeCoriolisMatrix`` and
-    ``computeGeneralizedGravity``: independent of the polarisation of :func:`momentum_terms`."""
+    ``computeGeneralizedGravity``: independent of the differences of :func:`momentum_terms`."""
     import pinocchio as pin
 
     qc = model.configuration(q)
@@ -312,12 +311,13 @@ def batch_segment(
     model: NominalModel,
     config: MomentumConfig,
     terms: tuple[np.ndarray, np.ndarray] | None = None,
+    filtered: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """[r_pos, r] (L, 2n) and the momentum balance e (L, n) of one segment, NaN in warm-up
     (e is defined from z0 + 1, one sample after the first state). ``h``: the sample time, or
     the (L,) steps (``h[k]`` = t_k − t_(k−1)). ``terms``: p and n̂_p of the segment's rows
     (:func:`momentum_terms`; rows before the first state are not read), computed here when
-    not given."""
+    not given. Without ``filtered`` r is left NaN (the caller low-passes e itself)."""
     L, n = q.shape
     out = np.full((L, 2 * n), np.nan)
     e = np.full((L, n), np.nan)
@@ -337,12 +337,12 @@ def batch_segment(
     e[z0 + 1 :] = ek
     if L <= config.warmup:  # e only: the residuals need more history
         return out, e
-    a = np.exp(-K * hk)
-    r = first_order((1.0 - a) * ek, a)
     first = config.warmup
     logged = config.velocity == "logged"
     out[first:, :n] = _position_channel(q, v, hs, z0, logged)[first:]
-    out[first:, n:] = r[first - z0 - 1 :]
+    if filtered:
+        a = np.exp(-K * hk)
+        out[first:, n:] = first_order((1.0 - a) * ek, a)[first - z0 - 1 :]
     return out, e
 
 
@@ -433,6 +433,64 @@ def anchored_low_pass(
     return out
 
 
+def observer_velocity(log: JointLog, config: MomentumConfig) -> np.ndarray:
+    """The velocity the observer reads at every row (N, n): the backward difference of the
+    positions within each segment (NaN at a segment's first row), or the logged one."""
+    if config.velocity == "logged":
+        if log.velocity is None:
+            raise BadLog(f"{log.path}: --velocity logged, but the log has no velocities")
+        return log.velocity
+    steps = log.steps if log.variable_step else None
+    v = np.empty_like(log.position)
+    for a, b in log.segments():
+        v[a:b] = measured_velocity(
+            log.position[a:b], log.sample_time if steps is None else steps[a:b]
+        )
+    return v
+
+
+def _low_passed(pred: np.ndarray, log: JointLog, config: MomentumConfig, row0: int) -> np.ndarray:
+    """r from the momentum balance e of every row (:func:`anchored_low_pass` over the log's
+    segments), NaN in each segment's warm-up."""
+    z0 = 1 if config.velocity == "difference" else 0
+    h = log.steps if log.variable_step else np.full(log.samples, log.sample_time)
+    segments = log.segments()
+    runs = [(a + z0 + 1, b) for a, b in segments]
+    memory = memory_rows(config, log.log_step)
+    r = anchored_low_pass(pred, h, config.gains(pred.shape[1]), runs, row0, memory)
+    for a, b in segments:  # the warm-up rows have no residual
+        r[a : min(b, a + config.warmup)] = np.nan
+    return r
+
+
+def friction_velocity(log: JointLog, res: Residuals, config: MomentumConfig) -> np.ndarray:
+    """The velocity τ̂_f is evaluated at in each row's momentum balance e(k): v(k−1), the
+    observer's (:func:`observer_velocity`), where e is defined (NaN elsewhere). e is
+    linear in τ̂_f: with friction B v + F_c tanh(v / v_ε) it is e without plus that law at
+    this velocity, row by row."""
+    v = np.nan_to_num(observer_velocity(log, config), nan=0.0)
+    out = np.full(v.shape, np.nan)
+    out[1:] = v[:-1]
+    assert res.prediction is not None
+    out[np.isnan(res.prediction)] = np.nan
+    return out
+
+
+def add_friction(
+    res: Residuals, log: JointLog, model: NominalModel, config: MomentumConfig
+) -> None:
+    """Residuals computed without friction in n̂_p made, in place, those of ``model``'s
+    friction (``config.friction``): its τ̂_f added to e (:func:`friction_velocity`) and r
+    low-passed again; the position channel does not read the model. The same numbers as a
+    pass with the friction, to rounding."""
+    tf = friction_torque(model, np.nan_to_num(friction_velocity(log, res, config)), config.friction)
+    if tf is None or res.prediction is None:
+        return
+    n = model.n
+    res.prediction += tf  # NaN rows stay NaN
+    res.values[:, n:] = _low_passed(res.prediction, log, config, res.row0)
+
+
 def compute_residuals(
     log: JointLog,
     model: NominalModel,
@@ -453,8 +511,6 @@ def compute_residuals(
             f"{', '.join(model.joints)}"
         )
     config.gains(model.n)  # bad gains before any work
-    if config.velocity == "logged" and log.velocity is None:
-        raise BadLog(f"{log.path}: --velocity logged, but the log has no velocities")
     n = model.n
     values = np.full((log.samples, 2 * n + spare_columns), np.nan)[:, : 2 * n]
     pred = np.full((log.samples, n), np.nan)
@@ -465,12 +521,7 @@ def compute_residuals(
     def step(a: int, b: int) -> float | np.ndarray:
         return T if steps is None else steps[a:b]
 
-    if config.velocity == "difference":
-        v_all = np.empty_like(log.position)
-        for a, b in segments:
-            v_all[a:b] = measured_velocity(log.position[a:b], step(a, b))
-    else:
-        v_all = log.velocity  # type: ignore[assignment]
+    v_all = observer_velocity(log, config)
     if method == "batch":
         # The terms are per sample: one pass over the whole log, however many segments
         # (a real log with skipped samples has thousands).
@@ -479,19 +530,13 @@ def compute_residuals(
         q, u, v = log.position[a:b], log.torque[a:b], v_all[a:b]
         if method == "batch":
             seg = (terms[0][a:b], terms[1][a:b])
-            values[a:b], pred[a:b] = batch_segment(q, v, u, step(a, b), model, config, seg)
+            values[a:b], pred[a:b] = batch_segment(
+                q, v, u, step(a, b), model, config, seg, filtered=False
+            )
         else:
             values[a:b], pred[a:b] = reference_segment(q, v, u, step(a, b), model, config)
     if method == "batch" and log.samples:
-        z0 = 1 if config.velocity == "difference" else 0
-        h = np.full(log.samples, T) if steps is None else steps
-        runs = [(a + z0 + 1, b) for a, b in segments]
-        r = anchored_low_pass(
-            pred, h, config.gains(n), runs, row0, memory_rows(config, log.log_step)
-        )
-        for a, b in segments:  # the warm-up rows have no residual
-            r[a : min(b, a + config.warmup)] = np.nan
-        values[:, n:] = r
+        values[:, n:] = _low_passed(pred, log, config, row0)
     return Residuals(
         joints=model.joints,
         time=log.time,

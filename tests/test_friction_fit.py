@@ -10,6 +10,7 @@ Figures (PUMA 560 simulator, the plant's friction the URDF's: B 5.80 / 9.50 / 3.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -126,7 +127,7 @@ def test_the_commands_say_and_adopt_the_identified_friction(tmp_path: Any) -> No
     th = str(tmp_path / "th.json")
     run = CliRunner().invoke(cli, ["calibrate", *paths, "-o", th], catch_exceptions=False)
     assert run.exit_code == 0, run.stderr
-    fit = json.loads(open(th).read())["config"]["observer"]["friction_fit"]
+    fit = json.loads(Path(th).read_text())["config"]["observer"]["friction_fit"]
     assert any(fit["identified"])
     said = next(x for x in run.stderr.splitlines() if "joint friction identified: " in x)
     for j, ok in enumerate(fit["identified"]):

@@ -1,6 +1,7 @@
 """The momentum observer against its definition, Pinocchio's Coriolis matrix and itself.
 
-- its model terms: Cᵀv by polarisation of rnea against ``pin.computeCoriolisMatrix``, and
+- its model terms: Cᵀv = Ṁ v − C v from rnea against ``pin.computeCoriolisMatrix`` on every
+  built-in robot, and
   Ṁ = C + Cᵀ (a finite difference of ``pin.crba`` along v: a check on the Coriolis matrix
   the reference path uses);
 - the batch recursion against a literal loop, and the batch path against the per-sample
@@ -39,17 +40,26 @@ def model() -> NominalModel:
     return NominalModel.load()
 
 
-def test_terms_match_pinocchio_coriolis_matrix(model: NominalModel) -> None:
+@pytest.mark.parametrize("robot", ["puma560", "ur5e", "ur10e", "panda"])
+def test_terms_match_pinocchio_coriolis_matrix(robot: str) -> None:
+    robot_model = NominalModel.load(robot=robot)
+    rng = np.random.default_rng(3)
+    n = robot_model.n
+    q = rng.uniform(-np.pi, np.pi, (60, n))
+    v = rng.uniform(-3, 3, (60, n)) * np.repeat([1.0, 1e-3, 1e-6], 20)[:, None]
+    p, n_p = momentum_terms(robot_model, q, v)
+    for k in range(len(q)):
+        pr, nr = momentum_terms_reference(robot_model, q[k], v[k])
+        assert np.allclose(p[k], pr, rtol=0, atol=1e-9 * (1 + np.abs(pr).max()))
+        assert np.allclose(n_p[k], nr, rtol=0, atol=1e-9 * (1 + np.abs(nr).max()))
+
+
+def test_the_coriolis_matrix_the_reference_uses(model: NominalModel) -> None:
     import pinocchio as pin
 
     rng = np.random.default_rng(3)
     q = rng.uniform(-np.pi, np.pi, (40, 6))
     v = rng.uniform(-3, 3, (40, 6))
-    p, n_p = momentum_terms(model, q, v)
-    for k in range(len(q)):
-        pr, nr = momentum_terms_reference(model, q[k], v[k])
-        assert np.allclose(p[k], pr, rtol=0, atol=1e-12 * (1 + np.abs(pr).max()))
-        assert np.allclose(n_p[k], nr, rtol=0, atol=1e-12 * (1 + np.abs(nr).max()))
     # Ṁ = C + Cᵀ for the Coriolis matrix the reference uses (central difference of crba).
     h = 1e-6
     for k in range(5):
@@ -94,7 +104,8 @@ def test_batch_matches_reference_on_a_faulty_log_with_a_gap(model: NominalModel)
         b = compute_residuals(log, model, cfg)
         r = compute_residuals(log, model, cfg, method="reference")
         assert np.array_equal(np.isnan(b.values), np.isnan(r.values))
-        assert np.nanmax(np.abs(b.values - r.values)) < 1e-9
+        # p and n̂_p by central differences (1e-9 of their size): r and e to 1e-8 N m
+        assert np.nanmax(np.abs(b.values - r.values)) < 1e-8
         assert np.nanmax(np.abs(b.prediction - r.prediction)) < 1e-8
         # restarted at the gap: warm-up samples without a residual after it
         assert np.isnan(b.values[300 : 300 + cfg.warmup]).all()

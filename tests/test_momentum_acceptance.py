@@ -20,7 +20,8 @@ from tdofdi_cli.thresholds import Thresholds
 from .acceptance import calibration_logs, model, run
 
 SETTINGS = Settings(observer="momentum", friction="urdf")
-PERIODS = [1e-3, 5e-3]
+# 5 ms in the quick suite; 1 ms, the same test on five times the samples, with ``-m slow``.
+PERIODS = [pytest.param(1e-3, marks=pytest.mark.slow), 5e-3]
 
 
 def ids(T: float) -> str:

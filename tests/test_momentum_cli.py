@@ -11,6 +11,7 @@ actuator offset on joint3, both from sample 600: conftest's session-wide ``logs`
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -57,14 +58,14 @@ def td_th(logs: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> str
 
 
 def test_thresholds_record_the_method_and_its_gain(momentum_th: str, td_th: str) -> None:
-    data = json.loads(open(momentum_th).read())
+    data = json.loads(Path(momentum_th).read_text())
     obs = data["config"]["observer"]
     assert obs["observer"] == "momentum" and obs["momentum_gain"] == [40.0]
     assert "k1" not in obs and "dynamics" not in obs  # td's settings do not apply
     # per joint: the position-consistency channel, the momentum residual, the window steps
     groups = [c.split(".")[0] for c in data["components"]]
     assert groups == ["r_pos"] * 6 + ["r_tau"] * 6 + ["f_tau"] * 6 + ["s_tau"] * 6
-    assert json.loads(open(td_th).read())["config"]["observer"]["observer"] == "td"
+    assert json.loads(Path(td_th).read_text())["config"]["observer"]["observer"] == "td"
 
 
 def test_detect_finds_and_isolates_both_fault_classes(
@@ -140,8 +141,8 @@ def test_plot_and_residual_files_work_unchanged(
         logs["actuator"],
     )  # fmt: skip
     assert result.exit_code == 1, result.stderr
-    assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
-    header = open(csv).readline().strip().split(",")
+    assert Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    header = Path(csv).read_text().split("\n", 1)[0].strip().split(",")
     assert "r_tau.joint3" in header and not any(h.startswith("f_tau") for h in header)
     result = run("plot", "--observer", "momentum", logs["actuator"], "-o", f"{tmp_path}/b.png")
     assert result.exit_code == 0, result.stderr

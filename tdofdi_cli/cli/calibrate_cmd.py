@@ -64,9 +64,9 @@ def command(logs: tuple[str, ...], output: str | None, force: bool, **kwargs: An
     if "-" in paths and len(paths) > 1:
         raise BadOptions("stdin (-) can only be the only log")
     target = output or settings.thresholds or "thresholds.json"
+    refuse_overwriting_inputs({"-o": target}, settings, paths)
     if Path(target).exists() and not force:
         raise BadOptions(f"{target} exists; use --force to overwrite it")
-    refuse_overwriting_inputs({"-o": target}, settings, paths)
     analysis = Analysis(settings)
 
     with progress(paths, "calibrating") as items:
