@@ -1,4 +1,4 @@
-"""The paper's time-delayed observer beside the generalized-momentum observer (issue 16).
+"""The paper's time-delayed observer beside the generalized-momentum observer.
 
 Every figure comes from one run of this script, on the same logs for every method:
 

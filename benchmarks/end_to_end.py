@@ -1,4 +1,4 @@
-"""End-to-end figures of issue 7, each beside its baseline from the same run.
+"""End-to-end figures, each beside its baseline from the same run.
 
 Sections (``--only a,b``; all by default):
 
@@ -21,13 +21,13 @@ Sections (``--only a,b``; all by default):
   each beside pandas.read_csv of the same file; the same for detect on the 4x and 16x logs
   with a recurring fault (a pulse every 5 s: about 240 and 960 events, whose windows are let
   go to the page cache as they are analysed). The files of 64 MB and more stream
-  (issue 15, item 2: ``tdofdi_cli.blocks``, ``logs/stream.py``).
+  (``tdofdi_cli.blocks``, ``logs/stream.py``).
 - ``mcap-rss``: peak RSS of ``tdofdi detect`` on 6-joint ROS 2 MCAP logs of 1x, 4x and 16x
   ``--rss-samples`` samples (tdofdi's writer: JointState + Float64MultiArray, zstd chunks),
   beside the same logs as CSV in the same run; with ``--baseline DIR`` (a source tree of
   another tdofdi, e.g. ``git archive main | tar -x -C DIR``) also that tdofdi's detect on
-  the MCAP logs. MCAP files of ``logs.topicstream.STREAMED_BYTES`` and more stream (issue 15,
-  item 2: ``logs/topicstream.py``).
+  the MCAP logs. MCAP files of ``logs.topicstream.STREAMED_BYTES`` and more stream
+  (``logs/topicstream.py``).
 - ``dask``: ``tdofdi detect --scheduler ADDRESS`` over the ``jobs`` section's logs on a local
   Dask cluster (``distributed.LocalCluster``, one thread per worker) of 1 and 2 workers,
   beside ``--jobs 1`` and ``--jobs 2`` (needs ``pip install tdofdi[dask]``).
@@ -94,8 +94,8 @@ print(len(messages), time.perf_counter() - t0)
 """
 
 # Detection alone, in memory (the log read and its residuals computed first, untimed): best
-# of 3 per log; prints seconds and events per log. Works with the package before issue 10
-# (pipeline functions) and after it (pipeline.Analysis).
+# of 3 per log; prints seconds and events per log. Works with packages that have
+# pipeline functions and with those that have pipeline.Analysis.
 DETECT_STAGE = """
 import sys, time
 from tdofdi_cli.detect import detect

@@ -1,4 +1,4 @@
-"""False alarms per hour of healthy logs, through the command line (issue 12, "Must show").
+"""False alarms per hour of healthy logs, through the command line.
 
     python benchmarks/false_alarms.py [--minutes 10] [--T 1e-3,5e-3] [--keep DIR] [--options ...]
 

@@ -1,4 +1,4 @@
-"""The issue-12 class of robot through the command line: a nominal URDF with no friction
+"""The class of robot through the command line: a nominal URDF with no friction
 (the built-in UR5e), a true robot with identified-size Coulomb friction on the big joints,
 a sub-sampled logger (controller period T, logged every 5 or 6 periods: ~94 Hz at T = 2 ms),
 4-decimal positions and noisy motor-current torques. Calibrate on fault-free runs, detect on

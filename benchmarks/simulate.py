@@ -2,7 +2,7 @@
 beside its floor in the same run: the same number of Pinocchio ABA calls on their own
 (4 per RK4 substep), which the plant cannot do without.
 
-The budget of the simulator's issue: the paper run under 10 s (measured about 1.5 s on an
+The simulator's budget: the paper run under 10 s (measured about 1.5 s on an
 idle core). This is a benchmark, not a test: absolute times drift with the machine's load.
 
     python benchmarks/simulate.py [--repeat 3]

@@ -1,6 +1,6 @@
-"""Accuracy figures of issue 11 (time base on real logs), for the closing note.
+"""Accuracy figures of the time base on real logs' defects.
 
-Not a test: it writes logs with the defects of issue 11 into a temporary folder, runs the
+Not a test: it writes logs with the defects real logs have into a temporary folder, runs the
 commands on them with their defaults (click's CliRunner) and prints, per case, what inspect
 and detect say. Run it on two checkouts to compare (``PYTHONPATH=<checkout> python
 benchmarks/timebase_cases.py``); figures depend only on the code and the seeds.

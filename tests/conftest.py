@@ -3,7 +3,15 @@
 from __future__ import annotations
 
 import functools
+import os
 from pathlib import Path
+
+# Pinocchio's batch dynamics run on an OpenMP thread per core, and the suite runs worker
+# processes (tests/workers.py) and shares its cores: an idle OpenMP thread that spins waiting
+# for work takes a core from the others. Waiting passively changes no result, only the time.
+# Set before the first import of Pinocchio (the OpenMP runtime reads it when it loads); the
+# workers and the commands run as subprocesses inherit it.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np
 import pytest

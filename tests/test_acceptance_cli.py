@@ -45,7 +45,16 @@ def joints_at(T: float) -> tuple[int, ...]:
     return tuple(range(6)) if T < 2e-3 else AT_5MS
 
 
-@pytest.fixture(scope="module", params=[1e-3, 5e-3], ids=["T=1ms", "T=5ms"])
+# The simulated matrix is the heaviest acceptance run (8 calibration runs, 40-70 simulated
+# logs per sample time): run with ``-m slow``, as CI does. The quick suite's calibrate and
+# detect through the command line on simulated closed-loop logs: test_calibrate_detect_cli.py.
+@pytest.fixture(
+    scope="module",
+    params=[
+        pytest.param(1e-3, id="T=1ms", marks=pytest.mark.slow),
+        pytest.param(5e-3, id="T=5ms", marks=pytest.mark.slow),
+    ],
+)
 def sim(request: Any, tmp_path_factory: Any) -> tuple[float, dict[str, Any], str, list[Any]]:
     T = float(request.param)
     folder = tmp_path_factory.mktemp(f"sim-{T * 1e3:g}ms")
@@ -254,6 +263,8 @@ def test_kinova_injected_faults(kinova: Any) -> None:
 
 
 # -- the issue-12 class: a URDF without friction, a robot with 10-20 N m of Coulomb friction ---
+# A class sweep of 14 simulated runs: ``-m slow``. The quick suite's friction identification
+# through the command line: test_friction_fit.py.
 @pytest.fixture(scope="module")
 def friction_class(tmp_path_factory: Any) -> tuple[dict[str, Any], dict[str, acc.Outcome]]:
     """UR5e model (its URDF has no friction), true joints with F_c 15 / 20 / 12 N m on the
@@ -269,6 +280,7 @@ def friction_class(tmp_path_factory: Any) -> tuple[dict[str, Any], dict[str, acc
     return data, _by_label(acc.outcomes(th, cases))
 
 
+@pytest.mark.slow
 def test_class_calibration_learns_the_joint_friction(friction_class: Any) -> None:
     data, _ = friction_class
     observer = data["config"]["observer"]
@@ -281,6 +293,7 @@ def test_class_calibration_learns_the_joint_friction(friction_class: Any) -> Non
         assert fit["rms_after"][j] < fit["rms_before"][j]
 
 
+@pytest.mark.slow
 def test_class_healthy_runs_stay_healthy_and_pushes_are_caught(friction_class: Any) -> None:
     _, outs = friction_class
     healthy = [o for o in outs.values() if o.truth.joint is None]

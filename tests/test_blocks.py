@@ -29,6 +29,7 @@ from tdofdi_cli.settings import Settings
 from tdofdi_cli.thresholds import Thresholds
 
 from .conftest import write_csv
+from .helpers import slow_unless
 from .synthetic import kinematic_log
 
 EDGE = ANCHOR  # the smallest block: edges at 8192, 16384, 24576 rows
@@ -128,7 +129,12 @@ def _both(settings: Settings, th, path: Path):
     return whole, blocks
 
 
-@pytest.mark.parametrize("name", CASES)
+# Every case of CASES runs in the quick suite in one of the tests below (onsets at edges in
+# the command-line test and in test_mcap_stream.py); the rest of each sweep with ``-m slow``.
+QUICK_BLOCKS = ("gaps at edges", "jitter", "sub-sampled")
+
+
+@pytest.mark.parametrize("name", slow_unless(QUICK_BLOCKS, CASES))
 def test_block_path_gives_the_whole_logs_report_and_numbers(model, shared, name):
     path, T, every = shared.written(name)
     th = shared.thresholds(T, every)
@@ -271,7 +277,11 @@ STREAMED = [*CASES, "nan rows", "implausible", "gzip"]
 WHOLE = ["out of order", "repeated", "repeated positions"]
 
 
-@pytest.mark.parametrize("name", STREAMED + WHOLE)
+# quick: a plain CSV, a gzip-compressed one and one read whole
+QUICK_STREAMED = ("events across edges", "gzip", "out of order")
+
+
+@pytest.mark.parametrize("name", slow_unless(QUICK_STREAMED, STREAMED + WHOLE))
 def test_a_streamed_log_gives_the_whole_logs_report(model, shared, tmp_path, streaming, name):
     from tdofdi_cli.logs.stream import StreamedLog
 

@@ -22,7 +22,8 @@ from .acceptance import (
     thresholds,
 )
 
-PERIODS = [1e-3, 5e-3]
+# 5 ms in the quick suite; 1 ms, the same test on five times the samples, with ``-m slow``.
+PERIODS = [pytest.param(1e-3, marks=pytest.mark.slow), 5e-3]
 
 
 def ids(T):

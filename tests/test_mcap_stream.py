@@ -31,6 +31,7 @@ from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
 from tdofdi_cli.writers import write_log
 
+from .helpers import slow_unless
 from .synthetic import kinematic_log
 from .test_blocks import EDGE, _case, _defective
 
@@ -99,7 +100,9 @@ def _written(model, tmp: Path, name: str) -> Path:
 CASES = ["gaps at edges", "onsets at edges", "events across edges", "jitter"]
 
 
-@pytest.mark.parametrize("name", CASES)
+# One case of each sweep in the quick suite (the block edges' cases each run quick on CSV in
+# test_blocks.py); the others with ``-m slow``.
+@pytest.mark.parametrize("name", slow_unless(("onsets at edges",), CASES))
 def test_a_streamed_mcap_log_gives_the_whole_logs_report(
     model, thresholds, tmp_path, monkeypatch, name
 ):
@@ -122,7 +125,7 @@ DEFECTS = ["nan rows", "implausible", "repeated"]  # stream
 WHOLE = ["out of order", "repeated positions"]  # read whole: their values decide
 
 
-@pytest.mark.parametrize("name", DEFECTS + WHOLE)
+@pytest.mark.parametrize("name", slow_unless(("repeated", "out of order"), DEFECTS + WHOLE))
 def test_defects_stream_or_are_read_whole_with_the_same_report(
     model, thresholds, tmp_path, monkeypatch, name
 ):
@@ -204,7 +207,7 @@ def test_a_stamped_command_topic_paired_on_header_stamps(model, thresholds, tmp_
     assert jlog.signals["pairing"] == "next command by header stamps"
 
 
-@pytest.mark.parametrize("damage", ["truncated", "damaged chunk"])
+@pytest.mark.parametrize("damage", slow_unless(("truncated",), ["truncated", "damaged chunk"]))
 def test_damaged_files_give_the_same_report_streamed(
     model, thresholds, tmp_path, monkeypatch, damage
 ):

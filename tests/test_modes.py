@@ -116,20 +116,39 @@ PULSES = {  # an actuator offset of 50 to 400 ms: (joint, size, end)
 }
 
 
-def test_a_torque_pulse_is_one_fault_with_its_size_and_its_end(folder: Path) -> None:
+# Two pulses in the quick suite (the shortest, and the largest on the heaviest joint), the
+# other four with ``-m slow``.
+QUICK_PULSES = ("actuator:5:offset=-1@1.5-1.55", "actuator:2:offset=-30@1.5-1.6")
+
+
+@pytest.mark.parametrize(
+    "specs",
+    [
+        pytest.param(QUICK_PULSES, id="quick"),
+        pytest.param(
+            tuple(p for p in PULSES if p not in QUICK_PULSES), id="others", marks=pytest.mark.slow
+        ),
+    ],
+)
+def test_a_torque_pulse_is_one_fault_with_its_size_and_its_end(
+    folder: Path, specs: tuple[str, ...]
+) -> None:
     """A short actuator offset: where it is large, the slow channel is still over its bound
     when it ends, so no later event ends it and the offset's fit must find the step back
     (before, such pulses were offsets 50 % too large, or scale faults, without an end; a
     50 ms one a ramp of the wrong sign). One fault each, its size the offset's and its end
     the injected one."""
-    logs = [str(folder / f"pulse{i}.mcap") for i in range(len(PULSES))]
+    logs = [str(folder / f"pulse{list(PULSES).index(spec)}.mcap") for spec in specs]
     simulations = [("-q", "simulate", "-o", out, "--seed", "9", "--fault", spec,
-                    "--duration", DURATION) for out, spec in zip(logs, PULSES)]  # fmt: skip
+                    "--duration", DURATION) for out, spec in zip(logs, specs)]  # fmt: skip
     for code, stderr in in_workers(tdofdi, simulations):  # one worker process per core
         assert code == 0, stderr
     r = run("-q", "detect", "--thresholds", str(folder / "th.json"), "--format", "json", *logs)
     assert r.exit_code == 1, r.stderr
-    for (spec, (joint, size, end)), report in zip(PULSES.items(), json.loads(r.stdout)):
+    reports = json.loads(r.stdout)
+    assert len(reports) == len(specs)
+    for spec, report in zip(specs, reports):
+        joint, size, end = PULSES[spec]
         f = only_fault(report)
         assert (f["joint"], f["type"], f["mode"]) == (joint, "actuator", "offset"), (spec, f)
         assert f["size"] == pytest.approx(size, rel=0.1), spec

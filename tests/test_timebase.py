@@ -18,12 +18,22 @@ def test_long_epoch_log_keeps_every_sample_on_its_grid_point():
     assert np.array_equal(tb.grid, np.arange(600_000))
 
 
-def test_jittered_stamps_fit_their_grid_without_invented_skips():
+def draws(quick: int, total: int) -> list:
+    """The seeds of a multi-draw test in two parameters: the first ``quick`` in the quick
+    suite, the rest up to ``total`` with ``-m slow``."""
+    return [
+        pytest.param(range(quick), id=f"draws 0-{quick - 1}"),
+        pytest.param(range(quick, total), id=f"draws {quick}-{total - 1}", marks=pytest.mark.slow),
+    ]
+
+
+@pytest.mark.parametrize("seeds", draws(3, 20))
+def test_jittered_stamps_fit_their_grid_without_invented_skips(seeds):
     """Stamps within a quarter period of their grid point (uniform, or Gaussian up to 0.1 T):
     every sample on its own grid point, where rounding the steps (each carrying the jitter
-    of two stamps) invents skips."""
+    of two stamps) invents skips (20 draws)."""
     T, n = 1e-3, 20_000
-    for seed in range(20):
+    for seed in seeds:
         rng = np.random.default_rng(seed)
         for jitter in (rng.uniform(-0.25 * T, 0.25 * T, n), rng.normal(0, 0.1 * T, n)):
             t = np.sort(np.arange(n) * T + jitter)
@@ -71,12 +81,13 @@ def test_the_stamps_print_resolution_is_not_taken_for_a_controller_grid() -> Non
     assert fit is not None and fit.sample_time == pytest.approx(2e-3)
 
 
+@pytest.mark.parametrize("seeds", draws(5, 40))
 @pytest.mark.parametrize("sigma", [0.2, 0.25])
-def test_a_grid_is_found_under_host_jitter_of_nearly_half_a_period(sigma):
+def test_a_grid_is_found_under_host_jitter_of_nearly_half_a_period(sigma, seeds):
     """Gaussian receive jitter of σ 0.2-0.25 T clipped at 0.45 T: every stamp is within half
     a period of its grid point, and the grid is found (over 40 draws), with the period."""
     T = 1e-3
-    for seed in range(40):
+    for seed in seeds:
         t = np.arange(3000) * T
         t += np.clip(
             np.random.default_rng(seed).normal(0.0, sigma * T, t.size), -0.45 * T, 0.45 * T

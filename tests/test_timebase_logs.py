@@ -30,6 +30,7 @@ from tdofdi_cli.simulate import SimConfig, simulate
 from tdofdi_cli.writers import write_log
 
 from .conftest import assert_one_line_error
+from .helpers import slow_unless
 from .workers import in_workers, tdofdi
 
 T = 1e-3
@@ -86,6 +87,22 @@ def faulty_runs():
     return dict(zip(specs, runs))
 
 
+@pytest.fixture(scope="module")
+def clean_report(clean_thresholds, tmp_path_factory):
+    """``clean_report(sim)``: the report of ``sim``'s log without jitter, detected once per
+    run (every jitter of a run is judged against it)."""
+    folder, done = tmp_path_factory.mktemp("clean"), {}
+
+    def report(sim):
+        if id(sim) not in done:
+            clean = folder / f"clean-{len(done)}.csv"
+            write_log(sim, clean)
+            done[id(sim)] = (sim, detect(clean, clean_thresholds))
+        return done[id(sim)][1]
+
+    return report
+
+
 JITTER = {
     "uniform 0.1T": lambda rng, n: rng.uniform(-0.1 * T, 0.1 * T, n),
     "uniform 0.25T": lambda rng, n: rng.uniform(-0.25 * T, 0.25 * T, n),
@@ -95,10 +112,14 @@ JITTER = {
 }
 
 
-@pytest.mark.parametrize("jitter", list(JITTER))
+# The widest of each law in the quick suite, the others with ``-m slow``.
+WIDEST = ("uniform 0.25T", "gauss up to 0.25T")
+
+
+@pytest.mark.parametrize("jitter", slow_unless(WIDEST, list(JITTER)))
 @pytest.mark.parametrize("kind", ["sensor", "actuator"])
 def test_jittered_clock_keeps_the_grid_and_the_onset(
-    jitter, kind, faulty_runs, clean_thresholds, tmp_path
+    jitter, kind, faulty_runs, clean_thresholds, clean_report, tmp_path
 ):
     sim = faulty_runs[kind]
     log = sim.to_joint_log("x")
@@ -114,9 +135,7 @@ def test_jittered_clock_keeps_the_grid_and_the_onset(
     assert rep["jitter"]["std_ms"] < 0.2  # the stamps' jitter, not misplaced samples
 
     report = detect(path, clean_thresholds)
-    clean = tmp_path / "clean.csv"
-    write_log(sim, clean)
-    truth = detect(clean, clean_thresholds)
+    truth = clean_report(sim)
     assert report["status"] == truth["status"] == "fault"
     first, want = report["faults"][0], truth["faults"][0]
     assert (first["joint"], first["type"]) == (want["joint"], want["type"]) == ("joint5", kind)
@@ -295,15 +314,13 @@ def healthy_run():
     return simulate(SimConfig(seed=21, **move(8)))
 
 
-@pytest.mark.parametrize("jitter", list(WIDE_JITTER))
+@pytest.mark.parametrize("jitter", slow_unless(("gauss 0.25T",), list(WIDE_JITTER)))
 @pytest.mark.parametrize("kind", ["sensor", "actuator", "healthy"])
 def test_host_jitter_keeps_the_clean_logs_verdict_and_onset(
-    jitter, kind, faulty_runs, healthy_run, clean_thresholds, tmp_path
+    jitter, kind, faulty_runs, healthy_run, clean_thresholds, clean_report, tmp_path
 ):
     sim = healthy_run if kind == "healthy" else faulty_runs[kind]
-    clean = tmp_path / "clean.csv"
-    write_log(sim, clean)
-    truth = detect(clean, clean_thresholds)
+    truth = clean_report(sim)
     for seed in (3, 4):
         log = sim.to_joint_log("x")
         log.time = log.time + WIDE_JITTER[jitter](np.random.default_rng(seed), log.samples)

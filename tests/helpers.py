@@ -1,0 +1,43 @@
+"""Helpers shared by the test modules."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+
+def slow_unless(quick: tuple[str, ...], cases: list[str]) -> list[Any]:
+    """``cases`` as parameters of a sweep, those not in ``quick`` marked slow (run with
+    ``-m slow``, as CI does)."""
+    return [c if c in quick else pytest.param(c, marks=pytest.mark.slow) for c in cases]
+
+
+def repeated_log(source: str | Path, seconds: int, path: Path) -> Path:
+    """A CSV log of ``seconds`` s at ``path``: the 1 kHz one-second log ``source`` over and
+    over, its time running on (long enough that a command is still at work when a test
+    kills or signals it)."""
+    lines = Path(source).read_text().splitlines()
+    header, rows = lines[0], lines[1:]
+    out = [header]
+    for rep in range(seconds):
+        for row in rows:
+            t, rest = row.split(",", 1)
+            out.append(f"{float(t) + rep * len(rows) * 1e-3:.6f},{rest}")
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def processes(field: int, value: int) -> list[tuple[int, str]]:
+    """(pid, /proc/PID/stat line) of every process (running or defunct) whose stat field
+    ``field`` after the command name is ``value``: 1 its parent, 3 its session."""
+    out = []
+    for d in Path("/proc").iterdir():
+        try:
+            stat = (d / "stat").read_text() if d.name.isdigit() else ""
+        except OSError:
+            continue
+        if stat and int(stat.rsplit(")", 1)[1].split()[field]) == value:
+            out.append((int(d.name), stat))
+    return sorted(out)
