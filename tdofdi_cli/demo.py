@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from tdofdi_cli.errors import BadOptions
+from tdofdi_cli.errors import BadOptions, OutputError
 from tdofdi_cli.wallclock import plural
 
 MARKER = ".tdofdi-demo"
@@ -90,7 +90,21 @@ def planned_files() -> list[str]:
 
 
 def prepare_folder(folder: Path, force: bool) -> None:
-    """Create ``folder``, or check that the demo may write into it (see the module doc)."""
+    """Create ``folder``, or check that the demo may write into it (see the module doc); an
+    OutputError naming the folder and the cause when it cannot be written (read-only, a
+    name too long)."""
+    from tdofdi_cli.outputs import check_name, why
+
+    check_name(folder)
+    for rel in planned_files():
+        check_name(folder / rel)
+    try:
+        _prepare_folder(folder, force)
+    except OSError as err:
+        raise OutputError(f"cannot write the demo into {folder}: {why(err)}") from err
+
+
+def _prepare_folder(folder: Path, force: bool) -> None:
     if folder.exists() and not folder.is_dir():
         raise BadOptions(f"{folder} exists and is not a folder")
     if folder.is_dir() and any(folder.iterdir()):
@@ -109,12 +123,18 @@ def prepare_folder(folder: Path, force: bool) -> None:
 
 def _atomic_write(path: Path, data: str | bytes) -> None:
     """Write ``path`` through a temporary sibling: never a half-written file."""
+    from tdofdi_cli.outputs import why
+
     tmp = path.with_name(f".{path.name}.tmp")
-    if isinstance(data, str):
-        tmp.write_text(data, encoding="utf-8")
-    else:
-        tmp.write_bytes(data)
-    tmp.replace(path)
+    try:
+        if isinstance(data, str):
+            tmp.write_text(data, encoding="utf-8")
+        else:
+            tmp.write_bytes(data)
+        tmp.replace(path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"cannot write {path}: {why(err)}") from err
 
 
 def check(run: DemoRun, report: dict[str, Any]) -> tuple[bool, str]:

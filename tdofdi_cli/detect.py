@@ -593,6 +593,7 @@ def report_events(
             "joint": jn,
             "status": "fault" if jn in faulty else "alarm" if jn in alarmed else "ok",
             "peak_over_threshold": float(max(peak[i + g * n] for g in range(groups))),
+            "peaks": {channel_names[g]: float(peak[i + g * n]) for g in range(groups)},
         }
         for i, jn in enumerate(res.joints)
     ]
@@ -639,10 +640,15 @@ def step_warnings(log: JointLog, th: Thresholds) -> list[str]:
     lo, hi, mine = min(steps), max(steps), log.log_step
     if lo / STEP_RANGE <= mine <= hi * STEP_RANGE:
         return []
+    calibrated = (
+        f"{lo * 1e3:.4g} ms"
+        if f"{lo:.4g}" == f"{hi:.4g}"
+        else (f"{lo * 1e3:.4g}-{hi * 1e3:.4g} ms")
+    )
     return [
-        f"steps of {mine * 1e3:.4g} ms (median), outside the {lo * 1e3:.4g}-{hi * 1e3:.4g} ms "
-        "of the calibration logs: each bound is held to at least the log's own spread; "
-        "calibrate on logs at this rate for bounds made for it"
+        f"steps of {mine * 1e3:.4g} ms (median), outside the {calibrated} of the calibration "
+        "logs: each bound is held to at least the log's own spread; calibrate on logs at "
+        "this rate for bounds made for it"
     ]
 
 
@@ -673,6 +679,60 @@ def _step_fields(log: JointLog) -> dict[str, float]:
 def _seconds(t: float) -> float:
     """Times in reports: to the nanosecond, without the float noise of k T sums."""
     return round(float(t), 9)
+
+
+# Rows read at a time when a log's readings are scanned whole (a long log's are file-backed).
+_SCAN_ROWS = 1 << 16
+
+
+def unobservable(log: JointLog) -> list[dict[str, str]]:
+    """The joints of ``log`` whose readings cannot show a fault, one entry per joint and
+    reading (the report's ``unobservable``): a position that never changes over the whole
+    log (a joint held still, or a frozen reading), a commanded torque that is zero
+    throughout (no command logged). Scanned a piece at a time: memory stays bounded for
+    any length of log."""
+    N, n = log.position.shape
+    if N == 0:
+        return []
+    lo = np.full(n, np.inf)
+    hi = np.full(n, -np.inf)
+    torqued = np.zeros(n, dtype=bool)
+    for a in range(0, N, _SCAN_ROWS):
+        q = np.asarray(log.position[a : a + _SCAN_ROWS])
+        np.minimum(lo, q.min(axis=0), out=lo)
+        np.maximum(hi, q.max(axis=0), out=hi)
+        torqued |= np.any(np.asarray(log.torque[a : a + _SCAN_ROWS]) != 0, axis=0)
+    out = [
+        {"joint": j, "reading": "position", "why": "never changes over the log"}
+        for j, still in zip(log.joints, lo == hi)
+        if still
+    ]
+    out += [
+        {"joint": j, "reading": "torque", "why": "zero throughout the log"}
+        for j, t in zip(log.joints, torqued)
+        if not t
+    ]
+    return out
+
+
+def unobservable_warnings(entries: list[dict[str, str]]) -> list[str]:
+    """The warnings that say :func:`unobservable`'s entries, one per reading."""
+    out = []
+    still = [e["joint"] for e in entries if e["reading"] == "position"]
+    if still:
+        out.append(
+            f"the position of {', '.join(still)} never changes over the whole log (a joint "
+            "held still, or a frozen reading): a fault there may not show; the verdict "
+            "holds for the joints that move"
+        )
+    zero = [e["joint"] for e in entries if e["reading"] == "torque"]
+    if zero:
+        out.append(
+            f"the commanded torque of {', '.join(zero)} is zero throughout the log (no "
+            "command logged, or the wrong column?): the observer compares the motion with "
+            "no torque, so its residuals are the joint's whole dynamics, not a fault's"
+        )
+    return out
 
 
 def error_report(path: str, message: str) -> dict[str, Any]:

@@ -136,6 +136,8 @@ def annotate(
             j["status"] = "alarm" if any(a["joint"] == j["joint"] for a in alarms) else "ok"
         if "peak_over_threshold" in j:
             j["peak_over_threshold"] = significant(j["peak_over_threshold"])
+        if "peaks" in j:
+            j["peaks"] = {c: significant(x) for c, x in j["peaks"].items()}
     return report
 
 

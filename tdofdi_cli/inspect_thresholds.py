@@ -11,7 +11,7 @@ bound (Poisson: 3 alarms per held-out duration when none was seen).
 
 from __future__ import annotations
 
-import json
+import copy
 import math
 import os
 from typing import Any
@@ -33,11 +33,10 @@ def looks_like_thresholds(path: str) -> bool:
 
 def describe_thresholds(path: str) -> dict[str, Any]:
     """The inspect report of a thresholds file (load_thresholds' error when it is damaged)."""
-    from tdofdi_cli.thresholds import load_thresholds
+    from tdofdi_cli.thresholds import Thresholds, read_thresholds_json
 
-    th = load_thresholds(path)
-    with open(path, encoding="utf-8") as fh:
-        raw = json.load(fh)
+    raw = read_thresholds_json(path)
+    th = Thresholds.from_dict(copy.deepcopy(raw), source=path)
     floor = None if th.floor is None else [float(x) for x in th.floor]
     bounds = [
         {

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from tdofdi_cli.errors import BadOptions, OutputError
+from tdofdi_cli.files import held_signals
 
 STDOUT = ("-", None)
 
@@ -55,18 +56,49 @@ def _identify(path: str, label: str = "an input of this command") -> _Id:
 
 def input_files(paths: Iterable[Input]) -> list[_Id]:
     """The files behind ``paths`` (a folder, e.g. a ROS 2 bag, stands for itself and every file
-    in it); ``-`` and ``None`` are left out (nothing there can be overwritten)."""
+    in it; a bag, named by its folder or its metadata.yaml, also for every file its
+    metadata.yaml names, wherever that is); ``-`` and ``None`` are left out (nothing there can
+    be overwritten)."""
     out: list[_Id] = []
     for item in paths:
         label, p = item if isinstance(item, tuple) else ("an input of this command", item)
         if p in STDOUT or p is None:
             continue
         ident = _identify(str(p), label)
+        bag = _bag_folder(ident)
+        if bag is not None and bag != ident.path:
+            ident = _identify(bag, label)  # metadata.yaml: the bag is its folder
         out.append(ident)
         if ident.folder:
             for root, _, files in os.walk(ident.path):
                 out.extend(_identify(os.path.join(root, f), label) for f in files)
+        if bag is not None:
+            out.extend(_identify(str(f), label) for f in _named_by_bag(bag))
     return out
+
+
+def _bag_folder(ident: _Id) -> str | None:
+    """The folder of the ROS 2 bag ``ident`` is (the folder, or its metadata.yaml), if any."""
+    if ident.folder:
+        return ident.path if os.path.isfile(os.path.join(ident.path, "metadata.yaml")) else None
+    if os.path.basename(ident.path) == "metadata.yaml" and ident.inode is not None:
+        return os.path.dirname(ident.path)
+    return None
+
+
+def _named_by_bag(folder: str) -> list[Path]:
+    """The files the bag's metadata.yaml names; none when it cannot be read as one (reading
+    the log then says why). Only a regular file is read: a device or FIFO there could hang."""
+    from tdofdi_cli.errors import TdofdiError
+    from tdofdi_cli.logs.bags import bag_metadata, named_files
+
+    meta_path = os.path.join(folder, "metadata.yaml")
+    try:
+        if not stat.S_ISREG(os.stat(meta_path).st_mode):
+            return []
+        return named_files(Path(folder), bag_metadata(Path(folder)))
+    except (OSError, TdofdiError):
+        return []
 
 
 def _same(a: _Id, b: _Id) -> bool:
@@ -86,8 +118,13 @@ def check_outputs(
     seen: list[tuple[str, _Id]] = []
     pairs = outputs.items() if isinstance(outputs, Mapping) else outputs
     for option, path in pairs:
-        if path in STDOUT or path is None or is_device(path):
+        if path in STDOUT or path is None:
             continue
+        check_name(path)
+        if is_device(path):
+            continue
+        if not os.path.isdir(path):
+            output_folder(path)  # a missing folder, a dangling link: said before any work
         out = _identify(path)
         for i in ins:
             if _same(out, i):
@@ -101,6 +138,53 @@ def check_outputs(
             if _same(out, o):
                 raise BadOptions(f"{option} and {other} are the same file {path}; give two names")
         seen.append((option, out))
+
+
+def check_name(path: str | os.PathLike[str]) -> None:
+    """Refuse an output name the filesystem cannot hold: a component longer than its folder's
+    NAME_MAX (255 bytes on most), or the whole path longer than PATH_MAX. Said before any work,
+    as the cause, not as the operating system's error half-way."""
+    shown = os.fspath(path)
+    if len(shown) > 160:  # the cause must stay on the line
+        shown = f"{shown[:80]}...{shown[-60:]} ({len(shown)} characters)"
+    raw = os.fsencode(path)
+    folder = os.path.dirname(os.path.abspath(raw)) or b"/"
+    while not os.path.isdir(folder) and folder != os.path.dirname(folder):
+        folder = os.path.dirname(folder)  # the nearest folder that exists says the limit
+    name_max, path_max = _limit(folder, "PC_NAME_MAX", 255), _limit(folder, "PC_PATH_MAX", 4096)
+    for part in raw.split(b"/"):
+        if len(part) > name_max:
+            raise OutputError(
+                f"cannot write {shown}: the file name is too long ({len(part)} bytes in one "
+                f"name; the filesystem holds {name_max})"
+            )
+    if len(os.path.abspath(raw)) >= path_max:
+        raise OutputError(
+            f"cannot write {shown}: the path is too long ({len(os.path.abspath(raw))} bytes; "
+            f"the limit is {path_max})"
+        )
+
+
+def output_folder(path: str | os.PathLike[str]) -> Path:
+    """The folder the regular-file output ``path`` is written into (through a symbolic link,
+    its target's); OutputError when there is none, naming a dangling link as one."""
+    shown = os.fspath(path)
+    target = Path(os.path.realpath(path))
+    if target.parent.is_dir():
+        return target.parent
+    if os.path.islink(path):
+        raise OutputError(
+            f"cannot write {shown}: it is a dangling symbolic link (to {os.readlink(path)}), "
+            f"and the folder {target.parent} it points into does not exist"
+        )
+    raise OutputError(f"cannot write {shown}: folder {Path(shown).parent} does not exist")
+
+
+def _limit(folder: bytes, name: str, fallback: int) -> int:
+    try:
+        return int(os.pathconf(folder, name))
+    except (OSError, ValueError):
+        return fallback
 
 
 def is_device(path: str) -> bool:
@@ -127,6 +211,14 @@ def why(err: OSError) -> str:
     return (err.strerror or str(err)).lower()
 
 
+def os_error(err: OSError) -> str:
+    """An OS error that no caller put in words, as one: the file and the cause."""
+    if err.filename is None:
+        return why(err)
+    name = err.filename
+    return f"{os.fsdecode(name) if isinstance(name, (str, bytes)) else name}: {why(err)}"
+
+
 @contextmanager
 def open_output(
     path: str | None,
@@ -144,6 +236,7 @@ def open_output(
         with _stdout(binary) as out:
             yield out
         return
+    check_name(path)
     target = Path(os.path.realpath(path))  # through a symlink: the link stays a link
     if is_device(path):
         with _direct(path, binary) as out:
@@ -153,15 +246,12 @@ def open_output(
         raise OutputError(f"cannot write {path}: it is a folder (give a file name)")
     if not force and (target.exists() or Path(path).is_symlink()):
         raise BadOptions(f"{path} exists; use --force to overwrite it")
-    folder = target.parent
-    if not folder.is_dir():
-        shown = Path(path).parent
-        raise OutputError(f"cannot write {path}: folder {shown} does not exist")
-    try:  # a short temporary name: a legal long target name must not overflow NAME_MAX
-        fd, tmp = tempfile.mkstemp(prefix=".tdofdi-", suffix=".tmp", dir=folder)
-    except OSError as err:
-        raise OutputError(f"cannot write {path}: {why(err)}") from err
+    folder = output_folder(path)
+    tmp: str | None = None
     try:
+        # a short temporary name: a legal long target name must not overflow NAME_MAX
+        with held_signals():
+            fd, tmp = tempfile.mkstemp(prefix=".tdofdi-", suffix=".tmp", dir=folder)
         with os.fdopen(fd, "wb" if binary else "w", encoding=None if binary else "utf-8") as fh:
             yield fh
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 is not what a user expects
@@ -169,7 +259,7 @@ def open_output(
     except OSError as err:
         raise OutputError(f"cannot write {path}: {why(err)}") from err
     finally:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
 
 

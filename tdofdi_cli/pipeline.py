@@ -14,6 +14,7 @@ residuals are held in memory for detection is its private detail.
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
@@ -22,8 +23,9 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli import momentum
-from tdofdi_cli.blocks import BlockPath
-from tdofdi_cli.channels import GROUPS, layout
+from tdofdi_cli.blocks import Block, BlockPath
+from tdofdi_cli.channels import GROUPS, layout, prediction_error
+from tdofdi_cli.condition import ConditionMeter
 from tdofdi_cli.errors import BadOptions, TdofdiError, ThresholdsMismatch
 from tdofdi_cli.logs import JointLog, read_log
 from tdofdi_cli.logs.stream import StreamedLog
@@ -66,6 +68,25 @@ class LogResult:
     @property
     def ok(self) -> bool:
         return self.report["status"] != "error"
+
+
+def _measure(meter: ConditionMeter, blk: Block) -> None:
+    assert blk.readings is not None
+    q, u, _ = blk.readings
+    meter.add(blk.residuals.time, q, u, prediction_error(blk.residuals))
+
+
+def failure(err: BaseException) -> str:
+    """The one-line report of what went wrong on one log: a TdofdiError's message; an OS
+    error (the machine's limits: no file descriptor left, a name too long) as its file and
+    cause; anything else, a bug, as an internal error."""
+    if isinstance(err, TdofdiError):
+        return str(err)
+    if isinstance(err, OSError):
+        from tdofdi_cli.outputs import os_error
+
+        return os_error(err)
+    return internal_error(err)
 
 
 def internal_error(err: BaseException) -> str:
@@ -311,11 +332,21 @@ class Analysis:
             runs.append(run)
         s = self.settings
         if s.friction == "fit":  # identify, then the runs' residuals with it
-            from tdofdi_cli.frictionfit import fit_friction
+            from tdofdi_cli.frictionfit import fit_friction, without_friction
 
-            fit = fit_friction([r.log for r in runs], self.model, self.config)
+            reuse = (
+                self.model.friction_fit is None
+                and without_friction(self.config)
+                and s.implementation == "batch"
+            )
+            without = [r.residuals for r in runs] if reuse else None
+            fit = fit_friction([r.log for r in runs], self.model, self.config, without)
             self.model = self.model.with_friction(fit)
-            runs = [replace(r, residuals=self.residuals(r.log, detection=True)) for r in runs]
+            if reuse and isinstance(self.config, MomentumConfig):  # e is linear in τ̂_f
+                for r in runs:
+                    momentum.add_friction(r.residuals, r.log, self.model, self.config)
+            else:
+                runs = [replace(r, residuals=self.residuals(r.log, detection=True)) for r in runs]
         resolution = (
             None if s.encoder_resolution is None else np.full(self.model.n, s.encoder_resolution)
         )
@@ -332,6 +363,12 @@ class Analysis:
         return th
 
     # -- detection -------------------------------------------------------------------------
+    def condition_meter(self) -> ConditionMeter | None:
+        """What measures a log's condition figures for the history, when there is one."""
+        if self.settings.history is None:
+            return None
+        return ConditionMeter(self.model, self.config.observer, self.config.friction)
+
     def detect(
         self, source: str | JointLog, raise_errors: bool = False, whole: bool = False
     ) -> LogResult:
@@ -343,7 +380,8 @@ class Analysis:
         the same report) unless ``whole``; then the result has no ``residuals`` but
         ``blocks``."""
         from tdofdi_cli.blocks import detect_blocks
-        from tdofdi_cli.detect import detect, error_report
+        from tdofdi_cli.detect import detect, error_report, unobservable, unobservable_warnings
+        from tdofdi_cli.report import finite
 
         th = self.thresholds
         if th is None:
@@ -357,12 +395,18 @@ class Analysis:
             groups = len(th.components) // self.model.n
             blocks = None if whole else self.block_path(jlog, groups)
             res: Residuals | None = None
+            meter = self.condition_meter()
             if blocks is not None:
-                report = detect_blocks(blocks, th)[0]
+                on_block = None if meter is None else functools.partial(_measure, meter)
+                report = detect_blocks(blocks, th, on_block)[0]
             else:
                 jlog = self.whole(jlog)
                 res = self.residuals(jlog, detection=True)
                 report = detect(jlog, res, th, self.model, self.config)
+                if meter is not None:
+                    meter.add(jlog.time, jlog.position, jlog.torque, prediction_error(res))
+            if meter is not None:
+                report["condition"] = meter.result().to_dict()
         except TdofdiError as err:
             if raise_errors:
                 raise
@@ -370,9 +414,14 @@ class Analysis:
         except Exception as err:  # a bug on this log must not cost the other logs
             if raise_errors:
                 raise
-            log.debug("%s: internal error", path, exc_info=True)
-            return LogResult(path, error_report(path, internal_error(err)))
+            log.debug("%s: %s", path, type(err).__name__, exc_info=True)
+            return LogResult(path, error_report(path, failure(err)))
+        blind = unobservable(jlog)
+        if blind:  # a reading that never moves, or no torque: said, never a silent verdict
+            report["unobservable"] = blind
+            report["warnings"] += unobservable_warnings(blind)
         damage = jlog.defects.get("damage")
         if damage and damage.get("damaged"):  # salvaged from a damaged file: say so
             report["damage"] = damage
+        finite(report)  # a figure the readings could not give is null, and said to be
         return LogResult(path, report, jlog, res, blocks)

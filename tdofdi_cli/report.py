@@ -8,7 +8,8 @@ from __future__ import annotations
 import csv
 import io
 import json
-from collections.abc import Iterable, Iterator
+import math
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from tdofdi_cli.events import absolute
@@ -54,27 +55,82 @@ CSV_FIELDS = [
 _LOG_FIELDS = ("start_time", "sample_time", "samples", "duration")
 
 
-def serialisable(report: dict[str, Any]) -> dict[str, Any]:
-    """The report, or (when a value in it is not JSON: a non-finite number a figure's
-    estimate left) that log's error report, which says so: one log's report never costs
-    the others theirs."""
+# Why a figure of an event is null when nothing more precise is known (events.py names the
+# log's start or a gap where that is the cause).
+NOT_FINITE = "not a finite number: the readings could not give it"
+
+
+def finite(report: dict[str, Any]) -> dict[str, Any]:
+    """``report`` with only numbers a JSON reader takes; changed in place and returned.
+
+    A non-finite float (NaN, inf: a figure the readings could not give) becomes null and
+    the report says where: an event's figure is listed in the event's ``unestimated``
+    (``figures`` and ``reason``), any other in the log's ``warnings``. numpy scalars become
+    Python numbers."""
+    notes: list[str] = []
+
+    def plain(value: Any, where: str, missing: list[str] | None) -> Any:
+        if type(value).__module__ == "numpy" and getattr(value, "ndim", None) == 0:
+            value = value.item()  # a numpy scalar
+        if isinstance(value, float) and not math.isfinite(value):
+            if missing is not None:
+                missing.append(where.rsplit(".", 1)[-1])
+            else:
+                notes.append(f"{where} is not a finite number ({value}); reported as null")
+            return None
+        if isinstance(value, dict):
+            return {k: plain(v, f"{where}.{k}", missing) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [plain(v, where, missing) for v in value]
+        return value
+
+    for key in list(report):
+        if key in ("faults", "alarms") and isinstance(report[key], list):
+            for ev in report[key]:
+                missing: list[str] = []
+                for k in list(ev):
+                    if k != "unestimated":
+                        ev[k] = plain(ev[k], k, missing)
+                if missing:
+                    known = ev.setdefault("unestimated", {"figures": [], "reason": NOT_FINITE})
+                    known["figures"] = list(dict.fromkeys([*known.get("figures", []), *missing]))
+        elif key == "joints" and isinstance(report[key], list):
+            report[key] = [
+                {k: plain(v, f"{j.get('joint', '?')}'s {k}", None) for k, v in j.items()}
+                for j in report[key]
+            ]
+        elif key != "warnings":
+            report[key] = plain(report[key], f"the log's {key}", None)
+    if notes:
+        report["warnings"] = [*report.get("warnings", []), *notes]
+    return report
+
+
+def checked(report: dict[str, Any], fmt: str) -> dict[str, Any]:
+    """``report`` as it can be written in ``fmt`` (:func:`finite`), or, when it still cannot
+    be rendered, that log's error report saying why: one log's report never costs the others
+    theirs. The replacement is made in place, so that a list holding the report (the
+    command's, for the exit status) holds the error."""
     try:
-        json.dumps(report, allow_nan=False)
-    except (TypeError, ValueError) as err:
+        finite(report)
+        _RENDERERS[fmt]([report])
+    except Exception as err:
         from tdofdi_cli.detect import error_report
 
-        return error_report(
-            str(report.get("log")), f"internal error: its report is not JSON ({err})"
-        )
+        text = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        why = f"{type(err).__name__}: {text}" if text else type(err).__name__
+        failed = error_report(str(report.get("log")), f"its report could not be written ({why})")
+        report.clear()
+        report.update(failed)
     return report
 
 
 def render_jsonl(reports: list[dict[str, Any]]) -> str:
-    return "".join(json.dumps(serialisable(r), allow_nan=False) + "\n" for r in reports)
+    return "".join(json.dumps(r, allow_nan=False) + "\n" for r in reports)
 
 
 def render_json(reports: list[dict[str, Any]]) -> str:
-    return json.dumps([serialisable(r) for r in reports], indent=2, allow_nan=False) + "\n"
+    return json.dumps(reports, indent=2, allow_nan=False) + "\n"
 
 
 def _cell(value: Any) -> Any:
@@ -119,9 +175,12 @@ def _number(x: float) -> str:
     return f"{x:+#.3g}"
 
 
-def format_size(size: float, unit: str) -> str:
+def format_size(size: float | None, unit: str) -> str:
     """A fault size for people, three significant digits: positions in mrad (µrad below
-    10 µrad, rad from 1 rad), torques in N m."""
+    10 µrad, rad from 1 rad), torques in N m; a size that could not be estimated (null) says
+    so."""
+    if size is None:
+        return "size not estimated"
     if unit == "rad":
         if abs(size) < 1e-5:
             return f"{_number(size * 1e6)} µrad"
@@ -135,22 +194,27 @@ def figures(ev: dict[str, Any]) -> str:
     """What an event's mode needs, in words: a bias or offset its size, a drift its rate and
     the error it reached, a scale or null fault its ratio, a ramp its level and rise time, a
     frozen reading where it stuck;
-    its end when it ended within the log."""
+    its end when it ended within the log. A figure that could not be estimated (null) is
+    left out, the size said to be."""
     mode = ev.get("mode")
-    size = format_size(ev["size"], ev["unit"])
-    if mode == "drift" and "rate" in ev:
+    size = format_size(ev.get("size"), ev["unit"])
+
+    def known(key: str) -> bool:
+        return ev.get(key) is not None
+
+    if mode == "drift" and known("rate"):
         text = f"{_number(ev['rate'])} rad/s, {size} at the end"
-    elif mode in ("scale", "null") and "ratio" in ev:
+    elif mode in ("scale", "null") and known("ratio"):
         text = f"ratio {ev['ratio']:.2f} ({size})"
-    elif mode == "ramp" and "rise_time" in ev:
+    elif mode == "ramp" and known("rise_time"):
         text = f"{size} reached over {ev['rise_time']:.2f} s"
-    elif mode == "freeze" and "frozen_at" in ev:
+    elif mode == "freeze" and known("frozen_at"):
         text = f"stuck at {ev['frozen_at']:.4f} rad, {size} off"
-    elif ev.get("alternative") == "scale" and "ratio" in ev:
+    elif ev.get("alternative") == "scale" and known("ratio"):
         text = f"{size} (or scale, ratio {ev['ratio']:.2f})"
     else:
         text = size
-    if "end_offset" in ev:
+    if known("end_offset"):
         text += f", ends {ev['end_offset']:.3f} s"
     return text
 
@@ -173,7 +237,7 @@ def headline(r: dict[str, Any]) -> str:
 
 def _cells(j: dict[str, Any], ev: dict[str, Any] | None, iso: bool) -> tuple[str, ...]:
     p = j.get("peak_over_threshold", 0.0)
-    peak = f"{p:.0f}" if p >= 100 else f"{p:.2f}"
+    peak = "" if p is None else f"{p:.0f}" if p >= 100 else f"{p:.2f}"
     if ev is None:
         return (j["joint"], j["status"], "", "", "", *([""] if iso else []), "", peak)
     if j["status"] == "fault":
@@ -238,12 +302,13 @@ def render_stream(reports: Iterable[dict[str, Any]], fmt: str) -> Iterator[str]:
     """The report text piece by piece, each log's as soon as its report arrives (``jsonl``,
     ``table``; ``json`` is one array and ``csv`` one table of every field: they wait for all):
     a long sweep shows its progress, and an interrupted one keeps the logs already done. The
-    pieces joined are :func:`render`'s text."""
+    pieces joined are :func:`render`'s text. Each report is :func:`checked` first."""
     if fmt in ("json", "csv"):  # csv: its columns are every field any event carries
         yield render(list(reports), fmt)
         return
     done: list[dict[str, Any]] = []
     for r in reports:
+        checked(r, fmt)
         if fmt == "jsonl":
             yield render_jsonl([r])
         else:
@@ -254,6 +319,13 @@ def render_stream(reports: Iterable[dict[str, Any]], fmt: str) -> Iterator[str]:
 
 
 def render(reports: list[dict[str, Any]], fmt: str) -> str:
-    return {"jsonl": render_jsonl, "json": render_json, "csv": render_csv, "table": render_table}[
-        fmt
-    ](reports)
+    """The reports as text in ``fmt``, each :func:`checked` first."""
+    return _RENDERERS[fmt]([checked(r, fmt) for r in reports])
+
+
+_RENDERERS: dict[str, Callable[[list[dict[str, Any]]], str]] = {
+    "jsonl": render_jsonl,
+    "json": render_json,
+    "csv": render_csv,
+    "table": render_table,
+}

@@ -50,6 +50,8 @@ OBSERVER = "observer"  # every command that runs the observer
 LOG = "log"  # every command that reads a log
 CALIBRATE = "calibrate"  # calibration only
 CLUSTER = "cluster"  # the commands that can run their logs on a Dask cluster (detect, calibrate)
+HISTORY = "history"  # the commands that read or write a history (detect, trend)
+TREND = "trend"  # trend only
 FILE = "file"  # the settings file only (the commands have their own options for these)
 
 
@@ -140,6 +142,24 @@ def nonnegative_finite(value: Any) -> float:
 
 def _optional_positive(value: Any) -> float | None:
     return None if value is None else positive_finite(value)
+
+
+# The controller periods tdofdi takes (s): a 1 MHz loop to a sample a minute. Outside, the
+# grid arithmetic of the time base overflows or has nothing to work on.
+SAMPLE_TIME_RANGE = (1e-6, 60.0)
+
+
+def sample_time(value: Any) -> float:
+    """A sample time in seconds within :data:`SAMPLE_TIME_RANGE`."""
+    x = _number(value)
+    lo, hi = SAMPLE_TIME_RANGE
+    if not (math.isfinite(x) and lo <= x <= hi):
+        raise ValueError(f"must be a positive finite number from {lo:g} to {hi:g} s, not {x:g}")
+    return x
+
+
+def _optional_sample_time(value: Any) -> float | None:
+    return None if value is None else sample_time(value)
 
 
 def _gains(value: Any) -> tuple[float, ...]:
@@ -346,9 +366,9 @@ class Settings:
     sample_time: float | None = setting(
         None,
         scope=OBSERVER,
-        coerce=_optional_positive,
+        coerce=_optional_sample_time,
         metavar="T",
-        what="a positive number of seconds",
+        what="a positive number of seconds (from {:g} to {:g})".format(*SAMPLE_TIME_RANGE),
         help="Sample time (the controller period) in seconds. Default: estimated from the "
         "log's timestamps (simulate: 0.001).",
     )
@@ -443,6 +463,41 @@ class Settings:
         "pip install 'tdofdi[dask]'): the workers read the logs from the paths given, so they "
         "must see the same files. Default: $TDOFDI_SCHEDULER, else the logs run here.",
     )
+    # condition monitoring
+    history: str | None = setting(
+        None,
+        scope=HISTORY,
+        path=True,
+        metavar="FILE",
+        what="a path",
+        help="History database (SQLite, created when missing): detect adds every reported "
+        "log's condition figures per joint to it (tdofdi_cli/history.py has the schema); "
+        "tdofdi trend reads it.",
+    )
+    cell: str = setting(
+        "default",
+        scope=HISTORY,
+        metavar="NAME",
+        help="The robot or cell the logs come from: a history holds many, each trended on its own.",
+    )
+    trend_days: float = setting(
+        14.0,
+        scope=TREND,
+        coerce=positive_finite,
+        metavar="DAYS",
+        what="a positive number of days",
+        help="The recent window whose slope a trend is (the baseline is the history's first "
+        "window).",
+    )
+    trend_limit: float = setting(
+        1.5,
+        scope=TREND,
+        coerce=positive_finite,
+        metavar="FACTOR",
+        what="a positive number",
+        help="A figure's limit: its baseline times this factor (peak_over_bound: 1, its "
+        "bound); trend says when a rising figure will reach it.",
+    )
     # files (settings file only; the commands have -o / --thresholds for them)
     thresholds: str | None = setting(
         None, scope=FILE, path=True, what="a path", help="The thresholds file."
@@ -508,7 +563,9 @@ def find_config(start: str | Path | None = None) -> Path | None:
     folder = Path(start if start is not None else os.getcwd()).absolute()
     for candidate in (folder, *folder.parents):
         path = candidate / DEFAULT_CONFIG
-        if path.is_file():
+        # anything but a folder by that name is the settings file, read or refused by what
+        # it is (a FIFO, a device, a dangling link): never passed over in silence
+        if os.path.lexists(path) and not path.is_dir():
             return path
     return None
 
@@ -518,14 +575,21 @@ def _load_toml(path: Path) -> dict[str, Any]:
         import tomllib
     else:  # pragma: no cover
         import tomli as tomllib
+    from tdofdi_cli.files import read_small
+
+    raw = read_small(path, "settings file", BadSettings)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise BadSettings(f"cannot read settings file {path}: {err.strerror or err}") from err
+        return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as err:
         raise BadSettings(f"settings file {path} is not UTF-8 text ({err.reason})") from err
     except tomllib.TOMLDecodeError as err:
         raise BadSettings(f"settings file {path} is not valid TOML: {err}") from err
+    except RecursionError:
+        raise BadSettings(f"settings file {path} is not valid TOML: nested too deep") from None
+    except ValueError:  # an integer of thousands of digits
+        raise BadSettings(
+            f"settings file {path} is not valid TOML: a number too long to read"
+        ) from None
 
 
 def file_sections(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -598,8 +662,9 @@ def settings_path(config: str | None) -> Path | None:
     """The settings file a command uses: ``config`` (which must exist), else the nearest
     ``tdofdi.toml`` (:func:`find_config`), else None. Said at -v (logging, info)."""
     if config is not None:
-        if not Path(config).is_file():
-            raise BadSettings(f"settings file {config} does not exist")
+        from tdofdi_cli.files import check_file
+
+        check_file(config, "settings file", BadSettings)
         log.info("settings from %s (--config)", config)
         return Path(config)
     found = find_config()

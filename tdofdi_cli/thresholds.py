@@ -55,7 +55,6 @@ import json
 import logging
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -188,29 +187,20 @@ class Thresholds:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "thresholds") -> Thresholds:
-        if not isinstance(data, dict) or data.get("tdofdi_thresholds") != FORMAT_VERSION:
-            raise BadThresholds(f"{source} is not a tdofdi thresholds file (version 1)")
-        try:
-            comps = list(data["components"])
-            lower = np.asarray(data["lower"], dtype=float)
-            upper = np.asarray(data["upper"], dtype=float)
-            config = data["config"]
-            config["model"]["joints"], config["sample_time"], config["observer"]
-        except (KeyError, TypeError, ValueError) as err:
-            raise BadThresholds(f"{source} is damaged: missing or bad {err}") from err
-        if not (len(comps) == len(lower) == len(upper)):
-            raise BadThresholds(f"{source} is damaged: {len(comps)} components, bounds differ")
-        if not (np.isfinite(lower).all() and np.isfinite(upper).all()):
-            raise BadThresholds(f"{source} is damaged: a bound is not a finite number")
+        """Thresholds from a thresholds file's JSON object, every field checked first
+        (:func:`check_fields`)."""
+        check_fields(data, source)
+        lower = np.asarray(data["lower"], dtype=float)
+        upper = np.asarray(data["upper"], dtype=float)
         if np.any(lower >= 0) or np.any(upper <= 0):
             raise BadThresholds(f"{source} is damaged: bounds must straddle zero")
         floor = data.get("floor")
         spread_ = data.get("spread")
         return cls(
-            components=comps,
+            components=list(data["components"]),
             lower=lower,
             upper=upper,
-            config=config,
+            config=data["config"],
             method=data.get("method", "extremes"),
             margin=float(data.get("margin", default("margin"))),
             quantile=data.get("quantile"),
@@ -222,18 +212,235 @@ class Thresholds:
         )
 
 
+# -- the fields of a thresholds file: checked in one place --------------------------------------
+# Friction coefficients beyond these are no joint's (N m s/rad, N m, rad/s): a larger one
+# overflows the model's torques.
+FRICTION_LIMIT = 1e6
+FRICTION_VELOCITY_LIMIT = 1e3
+FILTER_SAMPLES_LIMIT = 10**6  # a filter window of more samples is no detector's
+COUNT_LIMIT = 10**15  # samples, alarms, logging steps: integers of no larger size
+
+
+class _Fields:
+    """The checks of one thresholds file; each failure is :class:`BadThresholds` naming the
+    file, the field (``config.sample_time``) and what it must be."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, field_: str, must: str, value: Any) -> BadThresholds:
+        text = json.dumps(value, default=str)
+        if len(text) > 60:
+            text = f"{text[:60]}... ({len(text)} characters)"
+        return BadThresholds(
+            f"{self.source} is not valid thresholds (damaged): {field_} must be {must}, not {text}"
+        )
+
+    def mapping(self, value: Any, field_: str) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(field_, "an object", value)
+        return value
+
+    def items(self, value: Any, field_: str) -> list[Any]:
+        if not isinstance(value, list):
+            raise self.fail(field_, "a list", value)
+        return value
+
+    def text(self, value: Any, field_: str, optional: bool = False) -> None:
+        if not (isinstance(value, str) or (optional and value is None)):
+            raise self.fail(field_, "a string" + (" or null" if optional else ""), value)
+
+    def number(self, value: Any, field_: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if ok and not (math.isfinite(float(value)) and lo <= value <= hi):
+            ok = False
+        if not ok:
+            span = "" if (lo, hi) == (-math.inf, math.inf) else f" from {lo:g} to {hi:g}"
+            raise self.fail(field_, f"a finite number{span}", value)
+        return float(value)
+
+    def count(self, value: Any, field_: str, lo: int = 0, hi: int = COUNT_LIMIT) -> int:
+        if not (isinstance(value, int) and not isinstance(value, bool) and lo <= value <= hi):
+            raise self.fail(field_, f"an integer from {lo} to {hi:g}", value)
+        return value
+
+    def numbers(
+        self,
+        value: Any,
+        field_: str,
+        n: int | None = None,
+        lo: float = -math.inf,
+        hi: float = math.inf,
+    ) -> None:
+        items = self.items(value, field_)
+        if n is not None and len(items) != n:
+            raise self.fail(field_, f"a list of {n} numbers (one per component)", value)
+        for i, x in enumerate(items):
+            self.number(x, f"{field_}[{i}]", lo, hi)
+
+    def setting(self, name: str, value: Any, field_: str) -> None:
+        """A recorded setting, checked as the settings file's value would be."""
+        from tdofdi_cli.settings import specs
+
+        spec = specs()[name]
+        try:
+            spec.coerce(value)
+        except ValueError:
+            raise self.fail(field_, spec.what or "a valid value", value) from None
+
+
+def check_fields(data: Any, source: str = "thresholds") -> None:
+    """Refuse a thresholds file's JSON value unless every field tdofdi reads has its type and
+    a sane range (a sample time from 1 µs to 60 s, friction coefficients a joint can have,
+    bounds as finite numbers, one per component...): :class:`BadThresholds` naming the
+    first field that does not."""
+    if (
+        not isinstance(data, dict)
+        or isinstance(data.get("tdofdi_thresholds"), bool)
+        or data.get("tdofdi_thresholds") != FORMAT_VERSION
+    ):
+        raise BadThresholds(f"{source} is not a tdofdi thresholds file (version 1)")
+    f = _Fields(source)
+    for key in ("components", "lower", "upper", "config"):
+        if key not in data:
+            raise BadThresholds(f"{source} is damaged: missing or bad {key!r}")
+    comps = f.items(data["components"], "components")
+    if not comps:
+        raise f.fail("components", "a list of component names", comps)
+    for i, c in enumerate(comps):
+        f.text(c, f"components[{i}]")
+    n = len(comps)
+    for key in ("lower", "upper"):
+        f.numbers(data[key], key, n)
+    for key in ("floor", "spread"):
+        if data.get(key) is not None:
+            f.numbers(data[key], key, n, lo=0.0)
+    if "method" in data:
+        f.setting("method", data["method"], "method")
+    if "margin" in data:
+        f.setting("margin", data["margin"], "margin")
+    if data.get("quantile") is not None:
+        f.setting("quantile", data["quantile"], "quantile")
+    for key in ("created", "tool_version"):
+        if key in data:
+            f.text(data[key], key)
+    _check_config(f, f.mapping(data["config"], "config"))
+    _check_statistics(f, data.get("statistics", {}))
+    for i, entry in enumerate(f.items(data.get("leave_one_out", []), "leave_one_out")):
+        entry = f.mapping(entry, f"leave_one_out[{i}]")
+        if "alarms" in entry:
+            f.count(entry["alarms"], f"leave_one_out[{i}].alarms")
+        if "log" in entry:
+            f.text(entry["log"], f"leave_one_out[{i}].log")
+
+
+def _check_config(f: _Fields, config: dict[str, Any]) -> None:
+    from tdofdi_cli.settings import SAMPLE_TIME_RANGE, specs
+
+    for key in ("model", "sample_time", "observer"):
+        if key not in config:
+            raise BadThresholds(f"{f.source} is damaged: missing or bad 'config.{key}'")
+    model = f.mapping(config["model"], "config.model")
+    joints = f.items(model.get("joints"), "config.model.joints")
+    if not joints:
+        raise f.fail("config.model.joints", "a list of joint names", joints)
+    for i, j in enumerate(joints):
+        f.text(j, f"config.model.joints[{i}]")
+    for key in ("name", "urdf", "hash"):
+        if key in model:
+            f.text(model[key], f"config.model.{key}", optional=True)
+    f.number(config["sample_time"], "config.sample_time", *SAMPLE_TIME_RANGE)
+    observer = f.mapping(config["observer"], "config.observer")
+    known = specs()
+    for key, value in observer.items():
+        if key in known and value is not None:
+            f.setting(key, value, f"config.observer.{key}")
+    fit = observer.get("friction_fit")
+    if fit is not None:
+        fit = f.mapping(fit, "config.observer.friction_fit")
+        where = "config.observer.friction_fit"
+        for key in ("viscous", "coulomb"):
+            f.numbers(fit.get(key), f"{where}.{key}", len(joints), 0.0, FRICTION_LIMIT)
+        if "velocity" in fit:
+            f.numbers(
+                fit["velocity"], f"{where}.velocity", len(joints), 1e-9, FRICTION_VELOCITY_LIMIT
+            )
+        for key in ("rms_before", "rms_after"):
+            if key in fit:
+                f.numbers(fit[key], f"{where}.{key}", lo=0.0)
+        if "identified" in fit:
+            flags = f.items(fit["identified"], f"{where}.identified")
+            if not all(isinstance(x, bool) for x in flags):
+                raise f.fail(f"{where}.identified", "a list of true/false", flags)
+    if "detector" in config:
+        detector = f.mapping(config["detector"], "config.detector")
+        if "filter_samples" in detector:
+            f.count(
+                detector["filter_samples"],
+                "config.detector.filter_samples",
+                1,
+                FILTER_SAMPLES_LIMIT,
+            )
+    if config.get("logging") is not None:
+        logging_ = f.mapping(config["logging"], "config.logging")
+        if "steps" in logging_:
+            for i, k in enumerate(f.items(logging_["steps"], "config.logging.steps")):
+                f.count(k, f"config.logging.steps[{i}]", 1)
+        if "log_step" in logging_:
+            f.number(logging_["log_step"], "config.logging.log_step", *SAMPLE_TIME_RANGE)
+
+
+def _check_statistics(f: _Fields, stats: Any) -> None:
+    from tdofdi_cli.settings import SAMPLE_TIME_RANGE
+
+    stats = f.mapping(stats, "statistics")
+    if "samples" in stats:
+        f.count(stats["samples"], "statistics.samples")
+    for i, entry in enumerate(f.items(stats.get("logs", []), "statistics.logs")):
+        entry = f.mapping(entry, f"statistics.logs[{i}]")
+        where = f"statistics.logs[{i}]"
+        if entry.get("samples") is not None:
+            f.count(entry["samples"], f"{where}.samples")
+        for key in ("sample_time", "log_step"):
+            if entry.get(key) is not None:
+                f.number(entry[key], f"{where}.{key}", *SAMPLE_TIME_RANGE)
+    if stats.get("envelope") is not None:
+        envelope = f.mapping(stats["envelope"], "statistics.envelope")
+        for key, value in envelope.items():
+            f.numbers(value, f"statistics.envelope.{key}", lo=0.0)
+    if stats.get("expected_false_alarms_per_hour") is not None:
+        f.number(
+            stats["expected_false_alarms_per_hour"],
+            "statistics.expected_false_alarms_per_hour",
+            0.0,
+        )
+
+
 def load_thresholds(path: str) -> Thresholds:
+    """The thresholds file ``path``, checked (:class:`BadThresholds` naming the cause)."""
+    return Thresholds.from_dict(read_thresholds_json(path), source=path)
+
+
+def read_thresholds_json(path: str) -> Any:
+    """The JSON value of the file ``path`` (a regular file of bounded size,
+    :func:`tdofdi_cli.files.read_small`), not yet checked to be thresholds."""
+    from tdofdi_cli.files import read_small
+
+    raw = read_small(path, "thresholds file", BadThresholds)
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as err:
-        raise BadThresholds(f"cannot read thresholds {path}: {err.strerror or err}") from err
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
         raise BadThresholds(f"{path} is not a thresholds file (not UTF-8 text)") from err
     try:
-        data = json.loads(text)
+        return json.loads(text)
     except json.JSONDecodeError as err:
         raise BadThresholds(f"{path} is not JSON ({err.msg} at line {err.lineno})") from err
-    return Thresholds.from_dict(data, source=path)
+    except RecursionError:
+        raise BadThresholds(f"{path} is not a thresholds file (JSON nested too deep)") from None
+    except ValueError:  # an integer of thousands of digits
+        raise BadThresholds(
+            f"{path} is not a thresholds file (a number too long to read)"
+        ) from None
 
 
 def configuration(

@@ -140,11 +140,13 @@ def write_log(
 
     ``format`` is one of :data:`FORMATS` (default: from the name, :func:`format_for`).
     ``start_time`` (s since the epoch) overrides the source's log time of the first sample.
-    An existing ``path`` is refused unless ``overwrite``; an existing folder is only replaced
-    when it is a ROS 2 bag (holds metadata.yaml).
+    An existing ``path`` is refused unless ``overwrite``; an existing folder only when it is
+    a ROS 2 bag (holds metadata.yaml), and then only the bag in it is replaced
+    (:func:`_replace_bag`): the folder's other files stay.
     """
-    from tdofdi_cli.outputs import is_device, why, write_device
+    from tdofdi_cli.outputs import check_name, is_device, why, write_device
 
+    check_name(path)
     fmt = format_for(path, format)
     device = is_device(os.fspath(path))  # /dev/null, a FIFO: written into, never replaced
     if device and fmt in DIRECTORY_FORMATS:
@@ -189,9 +191,10 @@ def write_log(
         if device:
             write_device(os.fspath(path), os.fspath(staged))
         else:
-            if target.is_dir() and not target.is_symlink():
-                shutil.rmtree(target)
-            os.replace(staged, target)
+            if target.is_dir():
+                _replace_bag(staged, target)
+            else:
+                os.replace(staged, target)
     except BadOptions:
         raise
     except OSError as err:
@@ -201,6 +204,39 @@ def write_log(
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return fmt
+
+
+# Names of the storage files of a ROS 2 bag (a file compressed by rosbag2 ends in .zstd).
+STORAGE_SUFFIXES = (".db3", ".mcap", ".db3.zstd", ".mcap.zstd")
+
+
+def _replace_bag(new: Path, folder: Path) -> None:
+    """Put the ROS 2 bag written in the folder ``new`` in place of the bag in ``folder``,
+    leaving every other file of ``folder`` as it was: the new storage files and then
+    metadata.yaml are moved in (each replaced whole), then the old bag's storage files that
+    the new one does not have are removed; only those its metadata.yaml named, inside the
+    folder (symbolic links resolved) and named as storage files are."""
+    from tdofdi_cli.errors import TdofdiError
+    from tdofdi_cli.logs.bags import bag_metadata, named_files
+
+    inside = os.path.realpath(folder).rstrip(os.sep) + os.sep
+    try:
+        named = named_files(folder, bag_metadata(folder))
+    except TdofdiError:  # an unreadable metadata.yaml names nothing to remove
+        named = []
+    old = [
+        f
+        for f in named
+        if os.path.realpath(f).startswith(inside) and f.name.endswith(STORAGE_SUFFIXES)
+    ]
+    written = sorted(p for p in new.iterdir() if p.name != "metadata.yaml")
+    for f in written:
+        os.replace(f, folder / f.name)
+    os.replace(new / "metadata.yaml", folder / "metadata.yaml")
+    kept = {os.path.realpath(folder / f.name) for f in written}
+    for f in old:
+        if os.path.realpath(f) not in kept and os.path.isfile(f):
+            os.unlink(f)
 
 
 # -- CSV ---------------------------------------------------------------------------------------

@@ -48,7 +48,7 @@ def test_every_setting_has_one_option_with_the_tables_check():
         assert "--sample-time" in result.stderr and "positive" in result.stderr, result.stderr
     for value in ("nan", "inf"):
         result = CliRunner().invoke(cli, ["residuals", "x.csv", "--sample-time", value])
-        assert result.exit_code == 2 and "positive finite" in result.stderr
+        assert result.exit_code == 2 and "positive" in result.stderr and value in result.stderr
     result = CliRunner().invoke(cli, ["calibrate", "x.csv", "--margin", "nan"])
     assert result.exit_code == 2 and "--margin" in result.stderr
 

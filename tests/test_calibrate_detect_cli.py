@@ -12,6 +12,7 @@ import csv
 import io
 import json
 import struct
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -39,7 +40,7 @@ def png_size(path) -> tuple[int, int]:
 
 # -- calibrate ------------------------------------------------------------------------------
 def test_calibrate_writes_thresholds(thresholds, logs):
-    data = json.loads(open(thresholds).read())
+    data = json.loads(Path(thresholds).read_text())
     assert data["tdofdi_thresholds"] == 1
     assert data["config"]["model"]["joints"] == list(PUMA_JOINTS)
     assert data["config"]["sample_time"] == pytest.approx(1e-3)
@@ -53,17 +54,17 @@ def test_calibrate_writes_thresholds(thresholds, logs):
 
 
 def test_calibrate_refuses_to_overwrite_without_force(thresholds, logs):
-    before = open(thresholds).read()
+    before = Path(thresholds).read_text()
     result = run("calibrate", logs["healthy0"], "-o", thresholds)
     assert result.exit_code == 2
     assert "exists" in result.stderr and "--force" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
-    assert open(thresholds).read() == before
+    assert Path(thresholds).read_text() == before
     # --force replaces it (with thresholds from one log: a different file)
     result = run("-q", "calibrate", logs["healthy0"], "-o", thresholds, "--force")
     assert result.exit_code == 0, result.stderr
-    assert open(thresholds).read() != before
-    open(thresholds, "w").write(before)  # the session's thresholds, for the other tests
+    assert Path(thresholds).read_text() != before
+    Path(thresholds).write_text(before)  # the session's thresholds, for the other tests
 
 
 def test_calibrate_without_logs_is_an_error(tmp_path, monkeypatch):
@@ -120,6 +121,7 @@ def test_a_reader_that_stops_early_leaves_every_logs_verdict_in_the_exit_status(
     assert proc.stdout.read(10)
     proc.stdout.close()  # as head does
     err = proc.stderr.read().decode()
+    proc.stderr.close()
     assert proc.wait(timeout=300) == 1, err
     assert "Traceback" not in err
 
@@ -334,10 +336,10 @@ def test_missing_thresholds_say_how_to_make_them(logs, tmp_path, monkeypatch):
 
 def test_calibrate_never_writes_over_a_log(logs, tmp_path):
     log = tmp_path / "run.csv"
-    log.write_bytes(open(logs["healthy0"], "rb").read())
+    log.write_bytes(Path(logs["healthy0"]).read_bytes())
     result = run("calibrate", str(log), "-o", str(log), "--force")
     assert result.exit_code == 2 and "one of the logs" in result.stderr
-    assert log.read_bytes() == open(logs["healthy0"], "rb").read()
+    assert log.read_bytes() == Path(logs["healthy0"]).read_bytes()
 
 
 def test_detect_takes_the_model_from_the_thresholds(logs, tmp_path):

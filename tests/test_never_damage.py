@@ -326,11 +326,12 @@ def _stream_messages(path: Path) -> int:
     from mcap.stream_reader import StreamReader
 
     n = 0
-    try:
-        for r in StreamReader(open(path, "rb"), skip_magic=False).records:  # noqa: SIM115
-            n += isinstance(r, Message)
-    except Exception:  # the reader stops at the cut
-        pass
+    with open(path, "rb") as fh:
+        try:
+            for r in StreamReader(fh, skip_magic=False).records:
+                n += isinstance(r, Message)
+        except Exception:  # the reader stops at the cut
+            pass
     return n
 
 

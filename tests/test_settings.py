@@ -142,6 +142,10 @@ SAMPLES = {
     "momentum_gain": [40.0, 30.0],
     "thresholds": "th.json",
     "calibration_logs": ["runs/*.csv"],
+    "history": "fleet.db",
+    "cell": "cell-7",
+    "trend_days": 21.0,
+    "trend_limit": 2.0,
 }
 
 
@@ -166,6 +170,8 @@ def test_every_setting_of_the_table_is_settable_in_the_file(tmp_path):
     assert s.scheduler == "tcp://10.0.0.5:8786"
     assert s.observer == "momentum" and s.momentum_gain == (40.0, 30.0)
     assert s.block_size == 16384
+    assert s.history == str(tmp_path / "fleet.db") and s.cell == "cell-7"
+    assert s.trend_days == 21.0 and s.trend_limit == 2.0
 
 
 @pytest.mark.parametrize(

@@ -90,13 +90,22 @@ def refuse_overwriting_inputs(
     settings: Any,
     logs: list[str],
     *files: tuple[str, str | None],
+    thresholds: Any = None,
 ) -> None:
     """The guard "outputs never overwrite inputs" (:func:`tdofdi_cli.outputs.check_outputs`):
-    every output against the command's ``logs``, other input ``files`` ((what, path) pairs) and
-    the settings' URDF and settings file, and the outputs against each other. Call before any
-    work."""
+    every output against the command's ``logs``, other input ``files`` ((what, path) pairs),
+    the settings' URDF and settings file and, with ``thresholds`` (loaded), the URDF they
+    name when the command takes their model; and the outputs against each other. Call before
+    any work."""
     from tdofdi_cli.outputs import check_outputs
 
+    named: list[tuple[str, str | None]] = []
+    if thresholds is not None:
+        from tdofdi_cli.pipeline import with_thresholds_model
+
+        named.append(
+            ("the URDF the thresholds name", with_thresholds_model(settings, thresholds).urdf)
+        )
     check_outputs(
         outputs,
         [
@@ -104,6 +113,7 @@ def refuse_overwriting_inputs(
             *files,
             ("the URDF", settings.urdf),
             ("the settings file", settings.config_path),
+            *named,
         ],
     )
 

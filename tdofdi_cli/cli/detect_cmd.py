@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import TYPE_CHECKING, Any
 
 import click
@@ -15,6 +16,7 @@ from tdofdi_cli.cli.options import (
     SettingsCommand,
     all_observer_options,
     cluster_options,
+    history_options,
     pop_settings,
     report_format_option,
     verbosity_options,
@@ -95,6 +97,7 @@ def per_log_path(template: str | None, paths: list[str], option: str) -> dict[st
     "the number of cores). Reports keep the order of LOGS.",
 )
 @cluster_options
+@history_options
 @all_observer_options
 @verbosity_options
 def command(
@@ -118,8 +121,6 @@ def command(
     Exit status: 0 every log healthy, 1 a fault in at least one log, 2 an error (bad usage, an
     unreadable log, thresholds that do not match).
     """
-    from pathlib import Path
-
     from tdofdi_cli.errors import BadOptions, ExitStatus
     from tdofdi_cli.parallel import detect_reports
     from tdofdi_cli.pipeline import Analysis
@@ -132,24 +133,35 @@ def command(
     plot_files = per_log_path(plot_path, paths, "--plot")
     settings = pop_settings(kwargs)
     th_path = thresholds_path or settings.thresholds or "thresholds.json"
-    if not Path(th_path).exists():
+    if not os.path.lexists(th_path):  # a FIFO, a dangling link: refused by what it is below
         raise BadOptions(
             f"no thresholds file {th_path}: run tdofdi calibrate on fault-free logs first, "
             "or give --thresholds FILE"
         )
+    th = load_thresholds(th_path)
     refuse_overwriting_inputs(
         [("--residuals-out", f) for f in residual_files.values()]
-        + [("--plot", f) for f in plot_files.values()],
+        + [("--plot", f) for f in plot_files.values()]
+        + [("--history", settings.history)],
         settings,
         paths,
         ("the thresholds file", th_path),
+        thresholds=th,
     )
-    analysis = Analysis(settings, thresholds=load_thresholds(th_path))
+    analysis = Analysis(settings, thresholds=th)
     reports: list[dict[str, Any]] = []
     outputs = functools.partial(write_outputs, residual_files, plot_files)
-    with progress(paths, "detecting") as items:
+    with contextlib.ExitStack() as stack:
+        record = None
+        if settings.history is not None:
+            from tdofdi_cli import history
+
+            db = stack.enter_context(history.connect(settings.history))
+            digest = history.thresholds_digest(th)
+            record = functools.partial(_record, db, digest, settings.cell)
+        items = stack.enter_context(progress(paths, "detecting"))
         arriving = (r for _, r in zip(items, detect_reports(analysis, paths, jobs, outputs)))
-        emit_reports(arriving, fmt, reports)
+        emit_reports(arriving, fmt, reports, record)
     if any(r["status"] == "error" for r in reports):
         for r in reports:
             if r["status"] == "error":
@@ -159,14 +171,34 @@ def command(
     sys.exit(ExitStatus.FAULT if any(r["status"] == "fault" for r in reports) else ExitStatus.OK)
 
 
-def emit_reports(reports: Iterable[dict[str, Any]], fmt: str, done: list[dict[str, Any]]) -> None:
+def _record(db: Any, thresholds: str, cell: str, report: dict[str, Any]) -> None:
+    """A log's entry in the history; a failure to write it is this log's error."""
+    import sqlite3
+
+    from tdofdi_cli.history import record
+
+    try:
+        record(db, report, thresholds, cell)
+    except sqlite3.Error as err:
+        report.update(status="error", error=f"history: {err}")
+
+
+def emit_reports(
+    reports: Iterable[dict[str, Any]],
+    fmt: str,
+    done: list[dict[str, Any]],
+    record: Callable[[dict[str, Any]], None] | None = None,
+) -> None:
     """Write each log's report to stdout as it arrives (flushed: a pipe reader, or an
-    interrupted sweep, has every log done so far); ``done`` collects them for the exit code.
-    The one reporting path of detect, whatever computes the reports."""
+    interrupted sweep, has every log done so far); ``done`` collects them for the exit code;
+    ``record`` adds each to the history first (a report printed is a log kept). The one
+    reporting path of detect, whatever computes the reports."""
     from tdofdi_cli.report import render_stream
 
     def collect() -> Iterator[dict[str, Any]]:
         for r in reports:
+            if record is not None:
+                record(r)
             done.append(r)
             for w in r["warnings"]:  # what was wrong with the log, on stderr too (-q: none)
                 warn(f"{r['log']}: {w}")

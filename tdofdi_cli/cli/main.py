@@ -6,17 +6,22 @@ shows the Python traceback instead.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import io
 import os
+import signal
 import sys
+import threading
 import warnings
+from collections.abc import Iterator
 from typing import Any, NoReturn
 
 import click
 
 from tdofdi_cli import __version__
 from tdofdi_cli.cli.common import set_verbosity, verbosity
-from tdofdi_cli.errors import ExitStatus, TdofdiError
+from tdofdi_cli.errors import ExitStatus, OutputError, TdofdiError
 
 # name -> module in tdofdi_cli.cli; each module defines a click command named ``command``.
 # Imported on demand so that ``tdofdi --help`` does not load numpy, pinocchio or pandas.
@@ -26,6 +31,7 @@ COMMANDS = {
     "calibrate": "calibrate_cmd",
     "detect": "detect_cmd",
     "plot": "plot_cmd",
+    "trend": "trend_cmd",
     "simulate": "simulate_cmd",
     "demo": "demo_cmd",
     "man": "man_cmd",
@@ -61,8 +67,11 @@ class TdofdiGroup(click.Group):
         report on stdout and the exit status are the same."""
         if sys.stderr is None:
             sys.stderr = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+        if sys.stdout is None:
+            sys.stdout = _ClosedStdout()
         try:
-            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            with _terminate_as_interrupt():
+                rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.UsageError as err:
             hint = f" (see '{err.ctx.command_path} --help')" if err.ctx is not None else ""
             fail(f"{err.format_message()}{hint}")
@@ -71,6 +80,8 @@ class TdofdiGroup(click.Group):
         except click.exceptions.Abort:
             click.echo("tdofdi: aborted", err=True)
             sys.exit(ExitStatus.ERROR)
+        except OutputError as err:  # --help or --version into a closed stdout
+            fail(str(err))
         if not standalone_mode:
             return rv
         sys.exit(rv if isinstance(rv, int) else ExitStatus.OK)
@@ -91,19 +102,90 @@ class TdofdiGroup(click.Group):
             if ctx.meta.get("tdofdi.traceback"):
                 raise
             fail(str(err))
-        except KeyboardInterrupt:
-            click.echo("tdofdi: interrupted", err=True)
-            sys.exit(130)
+        except KeyboardInterrupt as err:  # Ctrl-C, SIGTERM, SIGHUP: what was begun is undone
+            signum = int(getattr(err, "signum", signal.SIGINT))
+            if signum == signal.SIGINT:
+                click.echo("tdofdi: interrupted", err=True)
+            else:
+                click.echo(f"tdofdi: terminated by {signal.Signals(signum).name}", err=True)
+            sys.exit(128 + signum)
         except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
         except BrokenPipeError:
             # stdout closed early (``tdofdi detect ... | head``): not an error of ours.
             sys.stderr.close()
             sys.exit(ExitStatus.OK)
+        except OSError as err:  # the machine's limits (no file descriptor left...), not a bug
+            if ctx.meta.get("tdofdi.traceback") or verbosity(ctx) >= 2:
+                raise
+            from tdofdi_cli.outputs import os_error
+
+            fail(os_error(err))
         except Exception as err:  # a bug: still one line, unless --traceback or -vv
             if ctx.meta.get("tdofdi.traceback") or verbosity(ctx) >= 2:
                 raise
             fail(f"internal error: {type(err).__name__}: {err} (rerun with --traceback)")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where the command is as Ctrl-C's KeyboardInterrupt is: the
+    cleanup that runs on Ctrl-C (a temporary output beside its target, a copy of a bag or a
+    URL's object in TMPDIR, the workers) runs on these as well."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+# Signals that end a command as Ctrl-C does (exit status 128 + the signal's number).
+TERMINATING = (signal.SIGTERM, signal.SIGHUP)
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM and SIGHUP raise :class:`Terminated` while the command runs (the first one:
+    later ones are ignored, so that the cleanup they start is not cut short); the handlers
+    before are put back after. A signal ignored (``nohup``) or handled by the caller already
+    is left as it is; so are threads other than the main one, which cannot set handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        for s in TERMINATING:
+            signal.signal(s, signal.SIG_IGN)
+        raise Terminated(signum)
+
+    before = {s: signal.getsignal(s) for s in TERMINATING}
+    for s, old in before.items():
+        if old == signal.SIG_DFL:
+            signal.signal(s, handler)
+    try:
+        yield
+    finally:
+        for s, old in before.items():
+            if old is not None:
+                signal.signal(s, old)
+
+
+class _ClosedStdout(io.TextIOBase):
+    """stdout when the command was started with it closed (``>&-``): what a command would
+    write there (a report, residuals) is an OutputError, so the command fails saying so
+    rather than succeed having written nothing (click writes to a missing stdout in
+    silence). Commands that write files only never notice."""
+
+    def writable(self) -> bool:
+        return True
+
+    def isatty(self) -> bool:
+        return False
+
+    def write(self, text: Any) -> int:
+        raise OutputError("cannot write to stdout: it is closed")
+
+    @property
+    def buffer(self) -> _ClosedStdout:
+        return self
 
 
 def fail(message: str, status: int = ExitStatus.ERROR) -> NoReturn:

@@ -166,6 +166,12 @@ FILES_BY_COMMAND: dict[str, list[tuple[str, str]]] = {
         ),
     ],
     "plot": [("thresholds.json", "Bounds drawn from --thresholds FILE when given.")],
+    "trend": [
+        (
+            "HISTORY",
+            "The SQLite database detect --history writes (schema in TREND FIELDS); read only.",
+        ),
+    ],
 }
 ENVIRONMENT = [
     ("TMPDIR", "Where tdofdi demo makes its folder when --out is not given."),
@@ -215,6 +221,17 @@ EXAMPLES: dict[str, list[tuple[str, str]]] = {
     "plot": [
         ("The figure of one log", "tdofdi plot run.mcap --thresholds thresholds.json -o run.png")
     ],
+    "trend": [
+        (
+            "A nightly sweep that keeps a history, then asks which joint wears",
+            "tdofdi -q detect --history fleet.db --cell cell-7 logs/cell-7/*.mcap\n"
+            "tdofdi trend fleet.db --cell cell-7 --plot cell-7.png",
+        ),
+        (
+            "The rising figures as JSON lines",
+            "tdofdi trend fleet.db --format jsonl | jq 'select(.trending)'",
+        ),
+    ],
     "simulate": [
         ("An actuator that fails", "tdofdi simulate -o null.mcap --fault actuator:5:null@2.0"),
     ],
@@ -253,10 +270,64 @@ REPORT_FIELDS: list[tuple[str, str]] = [
         "components",
         "The residual components that crossed (r_pos.<joint>, r_tau.<joint>, f_tau.<joint>).",
     ),
-    ("joints[]", "Every joint: joint, status (ok, fault or alarm), peak_over_threshold."),
+    (
+        "joints[]",
+        "Every joint: joint, status (ok, fault or alarm), peak_over_threshold (the largest "
+        "|statistic| over its bound), peaks (the same per monitored channel: r_pos, r_tau, ...).",
+    ),
     ("warnings[]", "What was found in the log and how it was handled."),
+    (
+        "unobservable[]",
+        "Only when there is one: a joint whose reading cannot show a fault, as joint, "
+        "reading (position: it never changes over the whole log, a joint held still or a "
+        "frozen reading; torque: the commanded torque is zero throughout) and why; each "
+        "also a warning.",
+    ),
     ("error", "Why the log could not be checked (status error only)."),
+    (
+        "condition",
+        "With --history: the log's content digest (SHA-256 of its time, position and torque "
+        "values), model, observer and per joint: error_rms, error_p95, error_p99 (the torque "
+        "prediction error over the joint's motion, N m), friction_coulomb, friction_viscous "
+        "(identified on this log where the joint moved both ways), travel (rad), "
+        "moving_seconds (s); null where the log cannot give one.",
+    ),
 ]
+
+# trend's output: one object per cell, thresholds, joint and figure.
+TREND_FIELDS: list[tuple[str, str]] = [
+    ("cell, joint", "The cell (setting cell) and the joint."),
+    (
+        "figure, unit",
+        "friction_coulomb (N m), friction_viscous (N m s/rad), error_rms, error_p99 (N m), "
+        "peak_over_bound (the largest |statistic| over its bound).",
+    ),
+    ("thresholds", "The first 16 hex digits of the thresholds' digest: a series per file."),
+    ("logs, first, last", "How many logs have the figure, the first and last (ISO 8601 UTC)."),
+    ("value, baseline", "The latest value; the median of the first --trend-days days."),
+    (
+        "slope_per_day, slope_stderr",
+        "Theil-Sen slope over the last --trend-days days, per day, and its standard error.",
+    ),
+    (
+        "trending",
+        "true when the slope is over 3 standard errors and the fitted line's latest value is "
+        "over the baseline by 4 robust spreads and by 5 % of it.",
+    ),
+    ("limit", "The baseline times --trend-limit (peak_over_bound: 1); null for a baseline <= 0."),
+    ("reaches_limit", "When the fitted line reaches the limit (ISO 8601), trending only."),
+]
+
+HISTORY_SCHEMA = (
+    "Table logs: id, digest, thresholds (SHA-256 of the thresholds file's content), cell, "
+    "path, time (the first sample's, s since the epoch; when the log's time is not absolute, "
+    "when it was recorded, time_source says which), start_time, duration, samples, status, "
+    "model, observer, recorded; one row per digest, thresholds and cell (the same log again "
+    "replaces it). Table joints: log (logs.id), joint, status, peak_over_bound, peaks (JSON "
+    "per channel), error_rms, error_p95, error_p99, friction_coulomb, friction_viscous, "
+    "travel, moving_seconds. Table meta: schema_version (1). WAL mode; one transaction per "
+    "log, written before its report is printed."
+)
 
 
 def _tp(term: str, text: str) -> str:
@@ -340,6 +411,18 @@ def command_page(group: click.Group, name: str) -> str:
             )
         )
         lines += [_tp(field, text) for field, text in REPORT_FIELDS]
+    if name == "trend":
+        lines.append(".SH TREND FIELDS")
+        lines.append(
+            ".PP\n"
+            + escape(
+                "--format jsonl writes one JSON object per cell, joint and figure and line, "
+                "json the same objects as one array, csv one row each. The fields:"
+            )
+        )
+        lines += [_tp(field, text) for field, text in TREND_FIELDS]
+    if name in ("detect", "trend"):
+        lines += [".SH HISTORY", ".PP\n" + escape(HISTORY_SCHEMA)]
     examples = _help_examples(help_text) + EXAMPLES.get(name, [])
     lines += _common_sections(name, _help_exit_status(help_text), examples)
     lines += [".SH SEE ALSO", f"\\fB{PROG}\\fR(1), \\fB{PROG}\\-settings\\fR(5)"]

@@ -103,6 +103,7 @@ def all_observer_options(f: F) -> F:
 
 calibrate_options = scope_options(table.CALIBRATE)
 cluster_options = scope_options(table.CLUSTER)
+history_options = scope_options(table.HISTORY)
 
 
 def pop_settings(kwargs: dict[str, Any], **extra: Any) -> table.Settings:
@@ -217,13 +218,15 @@ def apply_file_section(ctx: click.Context) -> None:
 
     from tdofdi_cli.cli.main import COMMANDS
     from tdofdi_cli.errors import BadSettings
+    from tdofdi_cli.files import check_file
 
     if "config" not in ctx.params:
         return
     config = ctx.params["config"]
     path = Path(config) if config is not None else table.find_config()
-    if path is None or not path.is_file():
-        return  # a missing --config FILE is reported by pop_settings
+    if path is None:
+        return
+    check_file(path, "settings file", BadSettings)  # a FIFO, a device: refused by what it is
     sections = table.file_sections(path)
     unknown = sorted(set(sections) - set(COMMANDS))
     if unknown:

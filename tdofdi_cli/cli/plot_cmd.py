@@ -42,7 +42,7 @@ def command(log: str, thresholds_path: str | None, output: str, **kwargs: Any) -
     lines, samples beyond them red, the onset of each detected fault and alarm a vertical
     line, and the title carries the verdict.
     """
-    from pathlib import Path
+    import os
 
     from tdofdi_cli.pipeline import Analysis
     from tdofdi_cli.plot import save_residual_plot
@@ -51,12 +51,14 @@ def command(log: str, thresholds_path: str | None, output: str, **kwargs: Any) -
     settings = pop_settings(kwargs)
     th_path = thresholds_path
     if th_path is None and settings.thresholds is not None:
-        if Path(settings.thresholds).is_file():
+        if os.path.lexists(settings.thresholds):  # read, or refused by what it is
             th_path = settings.thresholds
         else:
             note(f"no thresholds ({settings.thresholds} does not exist): residuals only")
-    refuse_overwriting_inputs({"-o": output}, settings, [log], ("the thresholds file", th_path))
     th = load_thresholds(th_path) if th_path is not None else None
+    refuse_overwriting_inputs(
+        {"-o": output}, settings, [log], ("the thresholds file", th_path), thresholds=th
+    )
     analysis = Analysis(settings, thresholds=th)
     jlog = analysis.read(log)
     for w in jlog.warnings:

@@ -47,10 +47,10 @@ def command(log: str, output: str | None, thresholds_path: str | None, **kwargs:
     from tdofdi_cli.thresholds import check_match, load_thresholds
 
     settings = pop_settings(kwargs)
-    refuse_overwriting_inputs(
-        {"-o": output}, settings, [log], ("the thresholds file", thresholds_path)
-    )
     th = load_thresholds(thresholds_path) if thresholds_path is not None else None
+    refuse_overwriting_inputs(
+        {"-o": output}, settings, [log], ("the thresholds file", thresholds_path), thresholds=th
+    )
     analysis = Analysis(settings, thresholds=th)
     if th is not None:  # options that differ from the thresholds' are refused, as by detect
         check_match(th, analysis.model, analysis.config)

@@ -436,6 +436,12 @@ def _csv_container(
     _span(container, out["start_time"], out["end_time"])
 
 
+def _regular(path: str) -> bool:
+    from tdofdi_cli.files import not_a_file
+
+    return not_a_file(path) is None
+
+
 def _size(path: str) -> int | None:
     from tdofdi_cli.logs.source import is_stream, stream_bytes
 
@@ -443,8 +449,9 @@ def _size(path: str) -> int | None:
         return len(stream_bytes(path))
     if not os.path.exists(path):
         return None
-    if os.path.isdir(path):
-        return sum(os.path.getsize(os.path.join(path, f)) for f in os.listdir(path))
+    if os.path.isdir(path):  # a bag folder: its regular files (a dangling link counts none)
+        sizes = (os.stat(e.path).st_size for e in os.scandir(path) if _regular(e.path))
+        return sum(sizes)
     return os.path.getsize(path)
 
 

@@ -186,26 +186,78 @@ def _bag1_item(fields: dict[str, bytes], data: bytes, seen: set[int]) -> Iterato
 def bag_metadata(folder: Path) -> dict[str, Any]:
     from ruamel.yaml import YAML
 
+    from tdofdi_cli.files import read_small
+
+    raw = read_small(folder / "metadata.yaml", "bag metadata", BadLog)
     try:
-        meta = YAML(typ="safe").load((folder / "metadata.yaml").read_text(encoding="utf-8"))
-        return meta["rosbag2_bagfile_information"]
+        meta = YAML(typ="safe").load(raw.decode("utf-8"))
+        info = meta["rosbag2_bagfile_information"]
     except Exception as err:
         raise BadLog(f"{folder}: unreadable metadata.yaml ({short_error(err)})") from err
+    if not isinstance(info, dict):
+        raise BadLog(f"{folder}: metadata.yaml: rosbag2_bagfile_information is not a mapping")
+    return info
+
+
+def named_files(folder: Path, meta: dict[str, Any]) -> list[Path]:
+    """The storage files a bag's ``metadata.yaml`` names, as paths from ``folder`` (not
+    checked: :func:`storage_files` checks them). Bags of metadata version 3 and older name
+    them from the folder's parent (``bag/bag_0.db3``), as rosbag2 reads them."""
+    files = meta.get("relative_file_paths") or []
+    if not isinstance(files, list):
+        raise BadLog(f"{folder}: metadata.yaml: relative_file_paths is not a list")
+    version = meta.get("version")
+    base = folder.parent if isinstance(version, int) and version <= 3 else folder
+    return [base / str(f) for f in files]
+
+
+def storage_files(folder: Path, meta: dict[str, Any]) -> list[Path]:
+    """The storage files of the bag in ``folder``: those its ``metadata.yaml`` names (or,
+    naming none, the .db3 and .mcap files there). A named file must lie in the folder, its
+    symbolic links resolved: a bag that names ``../other.mcap`` or ``/etc/x`` is refused, as
+    the folder is what the user named (and what the input guard of a command covers)."""
+    named = named_files(folder, meta)
+    if not named:
+        return sorted(p for p in folder.iterdir() if p.suffix in (".db3", ".mcap"))
+    inside = os.path.realpath(folder).rstrip(os.sep) + os.sep
+    for f in named:
+        real = os.path.realpath(f)
+        if not real.startswith(inside):
+            shown = os.path.relpath(f, folder) if not f.is_absolute() else str(f)
+            link = "," if real == os.path.abspath(f) else f", a link to {real},"
+            raise BadLog(
+                f"{folder}: metadata.yaml names {shown}{link} which is outside the bag "
+                "folder; not reading it"
+            )
+    return named
 
 
 def open_rosbag2(path: str, damage: Damage) -> Iterator[tuple[str, Any]]:
+    """The channels and messages of a ROS 2 bag folder's storage files. Its metadata.yaml is
+    read and its files checked (:func:`storage_files`) before this returns: a bag refused is
+    a BadLog, not damage found while reading."""
     folder = Path(path)
     if folder.name == "metadata.yaml":
         folder = folder.parent
     meta = bag_metadata(folder)
+    files = storage_files(folder, meta)
+    return _rosbag2_items(meta, files, damage)
+
+
+def _rosbag2_items(
+    meta: dict[str, Any], files: list[Path], damage: Damage
+) -> Iterator[tuple[str, Any]]:
     storage = meta.get("storage_identifier", "sqlite3")
-    files = meta.get("relative_file_paths") or []
-    if not files:
-        files = sorted(p.name for p in folder.iterdir() if p.suffix in (".db3", ".mcap"))
     damage.expected_messages = meta.get("message_count")
-    present = [folder / f for f in files if (folder / f).is_file()]
+    from tdofdi_cli.files import not_a_file
+
+    why = {f: not_a_file(f) for f in files}
+    present = [f for f in files if why[f] is None]
     if len(present) < len(files):
-        damage.error = f"{len(files) - len(present)} of {len(files)} storage files missing"
+        unread = "; ".join(f"{f.name}: {why[f]}" for f in files if why[f] is not None)
+        damage.error = (
+            f"{len(files) - len(present)} of {len(files)} storage files unreadable ({unread})"
+        )
     offset = 0
     for offset, f in enumerate(present):
         part = Damage()

@@ -146,7 +146,7 @@ def _bag1(path: str) -> dict[str, Any]:
 
 
 def _rosbag2(path: str) -> dict[str, Any]:
-    from tdofdi_cli.logs.bags import bag_metadata
+    from tdofdi_cli.logs.bags import bag_metadata, storage_files
 
     folder = Path(path)
     if folder.name == "metadata.yaml":
@@ -156,11 +156,11 @@ def _rosbag2(path: str) -> dict[str, Any]:
     out = _empty(storage)
     out["version"] = meta.get("version")
     out["ros_distro"] = meta.get("ros_distro")
-    files = [str(f) for f in (meta.get("relative_file_paths") or [])]
-    out["files"] = files
+    named = storage_files(folder, meta) if meta.get("relative_file_paths") else []
+    out["files"] = [str(f) for f in (meta.get("relative_file_paths") or [])]
     mode, name = meta.get("compression_mode") or "", meta.get("compression_format") or ""
     out["compression"] = f"{name} ({mode.lower()} mode)" if name and mode else "none"
-    present = [folder / f for f in files if (folder / f).is_file()]
+    present = [f for f in named if f.is_file()]
     if storage == "mcap" and present:
         inner = [_mcap(str(f)) for f in present]
         out["library"] = inner[0]["library"]

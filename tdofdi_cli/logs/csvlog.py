@@ -137,7 +137,13 @@ def _is_gzip(source: str | io.BytesIO) -> bool:
         return fh.read(2) == GZIP_MAGIC
 
 
-def _head(source: str | io.BytesIO, size: int = 65536) -> bytes:
+# The first read of a CSV text, for its header; a longer header line is read up to
+# HEADER_BYTES (the comments before it included).
+HEAD_BYTES = 65536
+HEADER_BYTES = 16 * 2**20
+
+
+def _head(source: str | io.BytesIO, size: int = HEAD_BYTES) -> bytes:
     """The first ``size`` bytes of the CSV text, decompressed if the source is gzip."""
     fh = io.BytesIO(source.getvalue()) if isinstance(source, io.BytesIO) else open(source, "rb")
     with fh:
@@ -182,18 +188,30 @@ def _header_line(source: str | io.BytesIO) -> tuple[list[str], str, int]:
     delimiter, and how many lines (blank or ``#`` comments) come before the header."""
     import csv
 
-    try:
-        raw = _head(source)
-    except (EOFError, zlib.error, gzip.BadGzipFile) as err:
-        raise BadLog(f"damaged gzip stream ({err})") from err
-    text = raw.decode("utf-8", errors="replace").removeprefix("\ufeff")
-    lines = text.splitlines()
-    skipped = next(
-        (k for k, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")), None
-    )
+    size = HEAD_BYTES
+    while True:  # the head read again, longer, until it holds the whole header line
+        try:
+            raw = _head(source, size)
+        except (EOFError, zlib.error, gzip.BadGzipFile) as err:
+            raise BadLog(f"damaged gzip stream ({err})") from err
+        text = raw.decode("utf-8", errors="replace").removeprefix("\ufeff")
+        lines = text.splitlines(keepends=True)
+        skipped = next(
+            (k for k, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")),
+            None,
+        )
+        whole = len(raw) < size  # the whole text
+        if whole or (skipped is not None and lines[skipped].endswith(("\n", "\r"))):
+            break
+        if size >= HEADER_BYTES:
+            raise BadLog(
+                f"no header line within the first {HEADER_BYTES // 2**20} MiB "
+                "(a header that long, or no line breaks: not a CSV log)"
+            )
+        size = min(4 * size, HEADER_BYTES)
     if skipped is None:
         raise BadLog("empty CSV log (no header row)")
-    line = lines[skipped]
+    line = lines[skipped].rstrip("\r\n")
     for delim in (",", ";", "\t"):
         if delim in line:
             names = next(csv.reader([line], delimiter=delim, skipinitialspace=True))
@@ -318,7 +336,9 @@ class _Columns:
 
         def block(cols: list[str]) -> np.ndarray:
             if all(c in numeric for c in cols):  # the common case: one conversion, no loop
-                return frame[cols].to_numpy(dtype=float)
+                # pandas may hand out a read-only view of its own block: the arrays are the
+                # log's, marked in place later (plausible.Tally), so a copy then
+                return np.require(frame[cols].to_numpy(dtype=float), requirements="W")
             out = np.empty((len(frame), len(cols)))
             for i, c in enumerate(cols):
                 col = frame[c]

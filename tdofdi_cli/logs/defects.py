@@ -74,7 +74,14 @@ from tdofdi_cli.logs.pieces import (
     without,
 )
 from tdofdi_cli.logs.spill import log_zeros
-from tdofdi_cli.logs.timebase import GridFit, fit_phase_grid, grid_period, median_step
+from tdofdi_cli.logs.timebase import (
+    GridFit,
+    all_equal,
+    fit_phase_grid,
+    grid_period,
+    median_step,
+    never_increase,
+)
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.wallclock import plural
 
@@ -234,7 +241,7 @@ def _fit_period(t: np.ndarray, g: np.ndarray) -> float:
     gc = g - g.mean()
     denom = float(gc @ gc)
     if denom == 0:
-        raise BadLog("cannot estimate the sample time: the timestamps never increase")
+        raise BadLog(f"cannot estimate the sample time: {never_increase(t)}")
     return float(gc @ (t - t.mean()) / denom)
 
 
@@ -540,6 +547,8 @@ def condition(
         order = np.argsort(t, kind="stable")
         t, q, u, gap_after = t[order], q[order], u[order], gap_after[order]
         v = v[order] if v is not None else None
+    if t[0] == t[-1]:  # sorted: every stamp the same, whatever the readings do
+        raise BadLog(f"{path}: {all_equal(t)}")
 
     # 3. Repeated samples. A row stamped as the row before is a repeat when it reads the same
     # positions too; one that moved on is a sample of its own that shares the stamp (a coarse

@@ -28,6 +28,7 @@ from dataclasses import fields, is_dataclass, replace
 from typing import Any, TypeVar
 
 from tdofdi_cli.errors import BadLog
+from tdofdi_cli.files import held_signals
 
 # RFC 3986 scheme followed by "://"; a Windows drive letter ("C:\\") has no "//".
 _URL = re.compile(r"^[A-Za-z][A-Za-z0-9+.\-]*://")
@@ -59,8 +60,10 @@ def local_copy(url: str) -> str:
         raise BadLog(
             f"{url}: reading logs by URL needs fsspec (pip install 'tdofdi[dask]')"
         ) from None
-    fd, tmp = tempfile.mkstemp(prefix="tdofdi-url-", suffix=_suffix(url))
+    tmp: str | None = None
     try:
+        with held_signals():
+            fd, tmp = tempfile.mkstemp(prefix="tdofdi-url-", suffix=_suffix(url))
         try:
             with os.fdopen(fd, "wb") as dst, fsspec.open(url, "rb") as src:
                 shutil.copyfileobj(src, dst, _BLOCK)
@@ -73,7 +76,8 @@ def local_copy(url: str) -> str:
         except OSError as err:
             raise BadLog(f"{url}: cannot read ({err.strerror or _first_line(err)})") from None
     except BaseException:
-        _unlink(tmp)
+        if tmp is not None:
+            _unlink(tmp)
         raise
     return tmp
 

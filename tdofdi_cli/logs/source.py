@@ -20,6 +20,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from tdofdi_cli.errors import BadLog
+from tdofdi_cli.files import held_signals
 
 FIFO_WAIT_S = 5.0  # how long a named FIFO may have no writer before it is an error
 
@@ -100,10 +101,13 @@ def as_file(path: str, suffix: str = "") -> Iterator[str]:
     if not is_stream(path):
         yield path
         return
-    fd, tmp = tempfile.mkstemp(prefix="tdofdi-", suffix=suffix)
+    tmp: str | None = None
     try:
+        with held_signals():
+            fd, tmp = tempfile.mkstemp(prefix="tdofdi-", suffix=suffix)
         with os.fdopen(fd, "wb") as fh:
             fh.write(stream_bytes(path))
         yield tmp
     finally:
-        os.unlink(tmp)
+        if tmp is not None:
+            os.unlink(tmp)

@@ -98,6 +98,15 @@ def lazy_zeros(shape: tuple[int, ...], dtype: DTypeLike = float) -> np.ndarray:
     return np.frombuffer(buf, dtype=dt, count=count).reshape(shape)
 
 
+def temporary_file(owner: object, prefix: str) -> tuple[IO[bytes], weakref.finalize]:
+    """An anonymous temporary file for ``owner``, and what closes it: called by the owner
+    when done with it (and on its error paths), else when the owner is let go or the
+    process exits. A temporary file is never left to the garbage collector, which would
+    say so on stderr ("unclosed file")."""
+    f = tempfile.TemporaryFile(prefix=prefix)
+    return f, weakref.finalize(owner, f.close)
+
+
 def _mapped(f: IO[bytes], dt: np.dtype, count: int) -> np.ndarray:
     """``count`` values of ``dt`` mapped (shared, writable) from the file ``f``."""
     buf = mmap.mmap(f.fileno(), max(count * dt.itemsize, 1))
@@ -116,9 +125,10 @@ class Column:
         self.width = width
         self.n = 0
         self.file: IO[bytes] | None = None
+        self._closing: weakref.finalize | None = None
         self.parts: list[np.ndarray] = []
         try:
-            self.file = tempfile.TemporaryFile(prefix="tdofdi-column-")
+            self.file, self._closing = temporary_file(self, "tdofdi-column-")
         except OSError:
             pass
 
@@ -149,8 +159,7 @@ class Column:
         self.file.seek(0)
         data = np.frombuffer(self.file.read(), dtype=self.dtype)
         self.parts = [data.reshape(self._shape(len(data) // (self.width or 1))).copy()]
-        self.file.close()
-        self.file = None
+        self._close_file()
 
     def array(self) -> np.ndarray:
         """The values added, one writable array (mapped from the file: what it holds now)."""
@@ -173,9 +182,13 @@ class Column:
 
     def close(self) -> None:
         """The file given up (arrays mapped from it keep their values)."""
-        if self.file is not None:
-            self.file.close()
-        self.file, self.parts = None, []
+        self._close_file()
+        self.parts = []
+
+    def _close_file(self) -> None:
+        if self._closing is not None:
+            self._closing()
+        self.file = self._closing = None
 
 
 def _map_of(a: object) -> object:
@@ -224,6 +237,7 @@ class Spill:
     def __init__(self, budget: int) -> None:
         self.budget = budget
         self.file: IO[bytes] | None = None
+        self._closing: weakref.finalize | None = None
         self.n = 0
         self.velocity = False
         self.rows = 0
@@ -245,7 +259,7 @@ class Spill:
         try:
             if self.file is None:
                 self.n, self.velocity = q.shape[1], v is not None
-                self.file = tempfile.TemporaryFile(prefix="tdofdi-spill-")
+                self.file, self._closing = temporary_file(self, "tdofdi-spill-")
             if (v is not None) != self.velocity or (self.rows + len(q)) * self.width * 8 > (
                 self.budget
             ):
@@ -257,8 +271,15 @@ class Spill:
             self.rows += len(block)
         except OSError:
             self.failed = True
-            if self.file is not None:
-                self.file.close()
+            self.close()
+
+    def close(self) -> None:
+        """The file given up: the rows are read again from the log (:attr:`complete` no
+        more)."""
+        if self._closing is not None:
+            self._closing()
+        self._closing = None
+        self.failed = True
 
     def chunks(self) -> Iterator[Chunk]:
         """(first row, positions, torques, velocities or None) of the rows added, in order."""

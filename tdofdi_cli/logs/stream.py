@@ -244,60 +244,66 @@ def plan_csv(
     has_vel = False
     spill = Spill(spill_budget())  # the values, for the second pass (parsed once)
     try:
-        for _, arrays in reader.chunks():
-            q, u, v, ti, tf = arrays
-            assert q is not None and u is not None
-            has_vel = v is not None
-            spill.add(q, u, v)
-            # the time column as the screen sees it: finite, or NaN where infinite
-            tt = tf if tf is not None else np.zeros(len(q))
-            tally.chunk(tt, {"position": q, "torque": u, "velocity": v})
-            ok = np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1) & np.isfinite(tt)
-            if want_velocity and v is not None:
-                ok &= np.isfinite(v).all(axis=1)
-            usable.add(ok)
-            runs.chunk(q[ok])
-            if ti is not None:
-                ints.add(ti)
-            if tf is not None:
-                floats.add(tf)
-    except MixedTime as err:
-        raise Unstreamable("the time column is integer in some chunks only") from err
-    runs.finish()
-    rows = usable.n
-    good = usable.array()
-    ti_all = ints.array() if ints.n else None
-    tf_all = floats.array() if floats.n else None
-    for c in (usable, ints, floats):
-        c.close()
-    del ints, floats
-    t, t0, warnings, signals = reader.times(ti_all, tf_all, rows)  # (tf_all: overwritten)
-    del ti_all, tf_all
-    if not in_order(t, good):
-        raise Unstreamable("out-of-order timestamps")
-    runs.check(t, good)
-    raw = RawSamples(
-        time=t,
-        t0=t0,
-        position=stand_ins(good, t),
-        torque=np.broadcast_to(np.zeros(1), (rows, 1)),
-        velocity=None,
-        warnings=warnings,
-    )
-    raw.signals = signals
-    tally.finish(raw, path, joints)
-    del t, good
-    try:
-        plan = condition(
-            raw, path, reader.cmap.name, joints, sample_time, False, stand_in=True, consume=True
+        try:
+            for _, arrays in reader.chunks():
+                q, u, v, ti, tf = arrays
+                assert q is not None and u is not None
+                has_vel = v is not None
+                spill.add(q, u, v)
+                # the time column as the screen sees it: finite, or NaN where infinite
+                tt = tf if tf is not None else np.zeros(len(q))
+                tally.chunk(tt, {"position": q, "torque": u, "velocity": v})
+                ok = np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1) & np.isfinite(tt)
+                if want_velocity and v is not None:
+                    ok &= np.isfinite(v).all(axis=1)
+                usable.add(ok)
+                runs.chunk(q[ok])
+                if ti is not None:
+                    ints.add(ti)
+                if tf is not None:
+                    floats.add(tf)
+        except MixedTime as err:
+            raise Unstreamable("the time column is integer in some chunks only") from err
+        runs.finish()
+        rows = usable.n
+        good = usable.array()
+        ti_all = ints.array() if ints.n else None
+        tf_all = floats.array() if floats.n else None
+        for c in (usable, ints, floats):
+            c.close()
+        t, t0, warnings, signals = reader.times(ti_all, tf_all, rows)  # (tf_all: overwritten)
+        del ti_all, tf_all
+        if not in_order(t, good):
+            raise Unstreamable("out-of-order timestamps")
+        runs.check(t, good)
+        raw = RawSamples(
+            time=t,
+            t0=t0,
+            position=stand_ins(good, t),
+            torque=np.broadcast_to(np.zeros(1), (rows, 1)),
+            velocity=None,
+            warnings=warnings,
         )
-    except NeedsValues as err:
-        raise Unstreamable(
-            "its time base needs its values (timestamps on no fixed-rate grid)"
-        ) from err
-    del raw
-    source: RawRows = spill if spill.complete else CsvRows(reader)
-    return streamed_log(plan, rows, source, want_velocity and has_vel)
+        raw.signals = signals
+        tally.finish(raw, path, joints)
+        del t, good
+        try:
+            plan = condition(
+                raw, path, reader.cmap.name, joints, sample_time, False, stand_in=True, consume=True
+            )
+        except NeedsValues as err:
+            raise Unstreamable(
+                "its time base needs its values (timestamps on no fixed-rate grid)"
+            ) from err
+        del raw
+        source: RawRows = spill if spill.complete else CsvRows(reader)
+        return streamed_log(plan, rows, source, want_velocity and has_vel)
+    except BaseException:  # a parse error, a log that cannot stream: no file left open
+        spill.close()
+        raise
+    finally:
+        for c in (usable, ints, floats):
+            c.close()
 
 
 def in_order(t: np.ndarray, good: np.ndarray) -> bool:

@@ -97,12 +97,27 @@ class GridFit:
         return _plausible(self.grid, self.t_rel, self.phase, T, self.grid.size)
 
 
+def all_equal(t: np.ndarray) -> str:
+    """What a log whose ``t`` (s) are one and the same stamp is, in words."""
+    return (
+        f"the timestamps are all equal (in all {len(t)} rows): the log has no time base (a "
+        "clock that did not run?)"
+    )
+
+
+def never_increase(t: np.ndarray) -> str:
+    """Why no step can be found in the times ``t``, in words: all equal, or never rising."""
+    if len(t) and bool(np.all(t == t[0])):
+        return all_equal(t)
+    return "the timestamps never increase"
+
+
 def median_step(t_rel: np.ndarray) -> float:
     """Median of the positive timestamp increments, s."""
     steps = diffs(t_rel, positive=True)
     n = count(steps)
     if n == 0:
-        raise BadLog("cannot estimate the sample time: the timestamps never increase")
+        raise BadLog(f"cannot estimate the sample time: {never_increase(t_rel)}")
     return median(steps, n)
 
 
@@ -237,7 +252,7 @@ def grid_period(t_rel: np.ndarray, loose: bool = False) -> GridFit | None:
     steps = diffs(t_rel, positive=True)
     n = count(steps)
     if n == 0:
-        raise BadLog("cannot estimate the sample time: the timestamps never increase")
+        raise BadLog(f"cannot estimate the sample time: {never_increase(t_rel)}")
     bases = [percentile(steps, q, n) for q in (50.0, 25.0, 75.0)]
     cands = sorted({float(b / d) for b in bases for d in range(1, MAX_DIVISOR + 1)}, reverse=True)
     # Only a period coarser than the stamps' own resolution says anything about a grid; a

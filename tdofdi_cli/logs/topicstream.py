@@ -297,35 +297,39 @@ class TopicPlan:
         t = plan.raw.time
         got = 0
         spill = Spill(spill_budget())  # the values, for the block pass (decoded twice, not 3x)
-        for r0, q, u, v in rows.chunks():
-            spill.add(q, u, v)  # as read, before the screen marks them
-            tt = t[r0 : r0 + len(q)]
-            if tally_v is not None:
-                assert v is not None
-                tally_v.chunk(tt, {"position": q.copy(), "torque": u.copy(), "velocity": v})
-            tally.chunk(tt, {"position": q, "torque": u})
-            ok = np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1)
-            usable[r0 : r0 + len(q)] = ok
-            runs.chunk(q[ok])
-            if runs_v is not None and usable_v is not None:
-                assert v is not None
-                ok_v = ok & np.isfinite(v).all(axis=1)
-                usable_v[r0 : r0 + len(q)] = ok_v
-                runs_v.chunk(q[ok_v])
-            got = r0 + len(q)
-            tidy()  # the pages of the plan's file-backed arrays this chunk read
-        trim_heap()
-        if got != N:
-            raise Unstreamable("the file gave other messages on its second reading")
-        self.has_vel = plan.velocity and rows.any_velocity
-        if self.has_vel and with_v:
-            assert runs_v is not None and usable_v is not None
-            runs, usable = runs_v, usable_v
-        runs.finish()
-        runs.check(t, usable)
-        self.tally = tally_v if self.has_vel else tally
-        self.rows = N
-        rows.velocity = self.want_velocity and self.has_vel  # what the blocks read
+        try:
+            for r0, q, u, v in rows.chunks():
+                spill.add(q, u, v)  # as read, before the screen marks them
+                tt = t[r0 : r0 + len(q)]
+                if tally_v is not None:
+                    assert v is not None
+                    tally_v.chunk(tt, {"position": q.copy(), "torque": u.copy(), "velocity": v})
+                tally.chunk(tt, {"position": q, "torque": u})
+                ok = np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1)
+                usable[r0 : r0 + len(q)] = ok
+                runs.chunk(q[ok])
+                if runs_v is not None and usable_v is not None:
+                    assert v is not None
+                    ok_v = ok & np.isfinite(v).all(axis=1)
+                    usable_v[r0 : r0 + len(q)] = ok_v
+                    runs_v.chunk(q[ok_v])
+                got = r0 + len(q)
+                tidy()  # the pages of the plan's file-backed arrays this chunk read
+            trim_heap()
+            if got != N:
+                raise Unstreamable("the file gave other messages on its second reading")
+            self.has_vel = plan.velocity and rows.any_velocity
+            if self.has_vel and with_v:
+                assert runs_v is not None and usable_v is not None
+                runs, usable = runs_v, usable_v
+            runs.finish()
+            runs.check(t, usable)
+            self.tally = tally_v if self.has_vel else tally
+            self.rows = N
+            rows.velocity = self.want_velocity and self.has_vel  # what the blocks read
+        except BaseException:  # a log that cannot stream: its spill file closed now
+            spill.close()
+            raise
         self.source = spill if spill.complete else rows
         zeros = np.broadcast_to(np.zeros(1), (N, 1))
         raw = with_values(plan, pos, stand_ins(usable, t), zeros, None)
