@@ -405,3 +405,48 @@ def test_a_header_line_past_the_limit_is_refused_naming_the_cause(tmp_path, monk
     gc.collect()  # what earlier tests left to the collector is not this command's to report
     out = run("inspect", str(path))
     assert_one_line_error(out, "no header line within the first 1 MiB")
+
+
+# -- rows without readings ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("pattern", ["every 2nd", "every 3rd", "random 10 %", "a block"])
+def test_rows_without_readings_leave_the_other_rows_at_their_stamps(
+    pattern, logs, thresholds, tmp_path
+):
+    """Positions emptied on some rows (stamps intact): the rows left keep their stamps, so the
+    log's duration, the fault's joint, type and onset are those of the whole log."""
+    import numpy as np
+
+    with open(logs["actuator"], newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], rows[1:]
+    n = len(body)
+    rng = np.random.default_rng(len(pattern))
+    drop = {
+        "every 2nd": np.arange(1, n, 2),
+        "every 3rd": np.arange(1, n, 3),
+        "random 10 %": np.flatnonzero(rng.random(n) < 0.1),
+        "a block": np.arange(200, 260),
+    }[pattern]
+    drop = drop[drop < n - 1]
+    pos = [i for i, name in enumerate(header) if name.startswith("pos.")]
+    for r in drop:
+        for i in pos:
+            body[r][i] = "nan"
+    path = tmp_path / "holes.csv"
+    with open(path, "w", newline="") as fh:
+        csv.writer(fh).writerows([header, *body])
+    whole = json.loads(run("-q", "detect", "--thresholds", thresholds, logs["actuator"]).stdout)
+    result = run("-q", "detect", "--thresholds", thresholds, str(path))
+    assert_no_internal_error(result)
+    report = json.loads(result.stdout)
+    assert report["duration"] == pytest.approx(whole["duration"], abs=2e-3)
+    assert report["samples"] == n - len(drop)
+    first = report["faults"][0]
+    truth = whole["faults"][0]
+    assert (
+        (first["joint"], first["type"]) == (truth["joint"], truth["type"]) == ("joint3", "actuator")
+    )
+    assert first["onset_offset"] == pytest.approx(truth["onset_offset"], abs=0.01)
+    assert {f["joint"] for f in report["faults"]} == {"joint3"}

@@ -290,7 +290,7 @@ _positive = _checked(positive_finite)
     metavar="SPEC",
     help="Slow wear of the true robot, JOINT:FIGURE=RATE@DAY (repeatable): its friction "
     "coefficient FIGURE (coulomb or viscous) grows by RATE of its value a day from day DAY, "
-    "e.g. joint2:coulomb=0.01@20 (1 %% a day from day 20); --truth records it.",
+    "e.g. joint2:coulomb=0.01@20 (1 % a day from day 20); --truth records it.",
 )
 @click.option(
     "--friction-scale",

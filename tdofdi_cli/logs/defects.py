@@ -298,8 +298,10 @@ def logging_pattern(steps: dict[int, int]) -> tuple[list[int], int]:
     """The logger's pattern of grid steps (:func:`step_counts`) and the largest step that is
     not data loss.
 
-    A fixed-rate log (at least half of its steps are one period) has pattern [1]: every
-    longer step is a skip or a gap. Otherwise the log comes from a sub-sampled logger: its
+    A fixed-rate log (at least half of its steps are one period) has pattern [1] and the
+    skips of up to ``MAX_SKIP`` periods that make up at least ``_PATTERN_SHARE`` of the log
+    each (rows dropped all along it: the stamps give the step, as a sub-sampled logger's);
+    every longer step is a skip or a gap. Otherwise the log comes from a sub-sampled logger: its
     pattern is the steps that make up at least ``_PATTERN_SHARE`` of the log (5 and 6 for a
     500 Hz controller logged at about 94 Hz), every step up to the largest of them is a
     regular step of the variable-step observer, and only longer steps are data loss."""
@@ -309,7 +311,11 @@ def logging_pattern(steps: dict[int, int]) -> tuple[list[int], int]:
     counts = np.array([steps[v] for v in vals.tolist()], dtype=np.int64)
     share = counts / counts.sum()
     if share[vals == 1].sum() >= 0.5:
-        return [1], 1
+        common = [
+            1,
+            *(int(x) for x in vals[(share >= _PATTERN_SHARE) & (vals > 1)] if x <= MAX_SKIP),
+        ]
+        return common, max(common)
     main = [int(x) for x in vals[share >= _PATTERN_SHARE] if x >= 1]
     if not main:
         main = [int(vals[np.argmax(counts)])]
@@ -394,11 +400,10 @@ def _place(
             return _Placement(T, g, "timestamps", fit)
     if stand_in:  # the readings are compared on the log's values: they are not here
         raise NeedsValues
-    cuts = np.flatnonzero(gap_after[:-1]) + 1
     options: list[_Placement] = []
     if grid_fit is not None:
         T, g, fit = grid_fit
-        options.append(_Placement(T, _with_breaks(g, gap_after), "timestamps", fit))
+        options.append(_Placement(T, _with_breaks(g, None), "timestamps", fit))
     step = median_step(t)
     T_v = float(sample_time) if sample_time is not None else step
     if v is not None:
@@ -417,7 +422,7 @@ def _place(
                 f"Δq/(T v) = {typical:.3g}, not 1): not used to place samples"
             )
     regular, late = anchored(t, step)
-    runs = segments(regular, step, np.union1d(cuts, late))
+    runs = segments(regular, step, late)
     options.append(_Placement(step, _counts(len(t), runs), "stamps", instants=regular, runs=runs))
     smooth = smoothed(regular, step, runs)
     options.append(_Placement(step, _counts(len(t), runs), "smoothed", instants=smooth, runs=runs))
@@ -522,8 +527,9 @@ def condition(
     defects["nan_rows"] = nan_rows
     if nan_rows:
         warnings.append(
-            f"{plural(nan_rows, 'row')} with empty, NaN or implausible fields dropped (treated as "
-            "gaps: the observer restarts after them)"
+            f"{plural(nan_rows, 'row')} with empty, NaN or implausible fields dropped (the "
+            "rows around them keep their stamps; where the step across them is longer than the "
+            "log's own, the observer restarts)"
         )
         # A gap after the last good row before each dropped stretch.
         before = _before_stretch(bad, bad)
@@ -600,7 +606,7 @@ def condition(
     T, g, placement, fit = placed.T, placed.grid, placed.how, placed.fit
     v_unusable = placed.v_unusable
     clean = clean_clock(t, T)
-    g = _with_breaks(g, gap_after)
+    g = _with_breaks(g, gap_after if placement == "velocities" else None)
     # (piece by piece: a long log's time base holds its times and grid, not temporaries of
     # their size)
     residuals = (fit if fit is not None else GridFit(T, 0.0, g, t)).residuals()
@@ -835,13 +841,19 @@ def on_grid(log: JointLog, sample_time: float) -> JointLog:
     )
 
 
-def _with_breaks(g: np.ndarray, gap_after: np.ndarray) -> np.ndarray:
+def _with_breaks(g: np.ndarray, gap_after: np.ndarray | None) -> np.ndarray:
     """The grid with every step at least 1 (two samples never on one grid point) and at
     least 2 after a known break (``gap_after``: NaN rows, a sample without its command);
-    ``g`` itself when no step needs it."""
+    ``g`` itself when no step needs it. A grid placed by its stamps takes no breaks
+    (``gap_after`` None): the stamps tell the step across a dropped row, and a grid made
+    longer there would move every later sample off its stamp."""
 
     def need(s: slice) -> np.ndarray:
-        return np.where(gap_after[s], 2, 1)
+        return (
+            np.ones(s.stop - s.start, np.int64)
+            if gap_after is None
+            else np.where(gap_after[s], 2, 1)
+        )
 
     def steps(s: slice) -> np.ndarray:
         return np.diff(g[s.start : s.stop + 1])

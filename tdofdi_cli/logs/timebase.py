@@ -254,16 +254,21 @@ def grid_period(t_rel: np.ndarray, loose: bool = False) -> GridFit | None:
     if n == 0:
         raise BadLog(f"cannot estimate the sample time: {never_increase(t_rel)}")
     bases = [percentile(steps, q, n) for q in (50.0, 25.0, 75.0)]
-    cands = sorted({float(b / d) for b in bases for d in range(1, MAX_DIVISOR + 1)}, reverse=True)
-    # Only a period coarser than the stamps' own resolution says anything about a grid; a
-    # clean log whose stamps are printed at its period fits at the median step (d = 1).
+    cands = sorted(
+        {(float(b / d), d == 1) for b in bases for d in range(1, MAX_DIVISOR + 1)}, reverse=True
+    )
+    # Only a period coarser than the stamps' own resolution says anything about a grid (every
+    # stamp fits the resolution's); a step the log takes itself (a quartile of its steps, d =
+    # 1) does: a clean log whose stamps are printed at its period, or one with rows dropped.
     floor = max(_MIN_PERIOD, 1.5 * stamp_resolution(t_rel))
     tried: list[float] = []
     best: GridFit | None = None
     best_rms = 0.0
-    for i, T0 in enumerate(cands):
-        if T0 < _MIN_PERIOD or (i > 0 and T0 < floor):
+    for T0, taken in cands:
+        if T0 < _MIN_PERIOD:
             break
+        if T0 < floor and not taken:
+            continue
         if any(abs(T0 - x) < 1e-3 * x for x in tried):
             continue
         tried.append(T0)
