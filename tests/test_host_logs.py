@@ -156,6 +156,19 @@ def test_a_late_delivery_and_its_queue_are_spread_back() -> None:
     assert np.percentile(spread, 99.5) < 0.5 and np.median(spread) < 0.2
 
 
+def test_a_queue_delivers_in_order_however_late() -> None:
+    """Rows behind a late delivery are received after it and after each other: sorted by
+    stamp, the rows are in the order they were sampled, with long Pareto delays too."""
+    rng = np.random.default_rng(7)
+    time = np.arange(20000) * 1e-3
+    q = np.cumsum(np.ones((len(time), 1)), axis=0)
+    rec = Recorder(rate=300.0, jitter=0.3, late=0.02, late_periods=5.0, stamp_resolution=0)
+    out = record(time, q, q, None, rec, rng)
+    order = np.argsort(out.stamps, kind="stable")
+    assert np.all(np.diff(out.instant[order]) >= 0)
+    assert np.diff(np.sort(out.stamps)).min() < 1e-4  # queues were there
+
+
 def test_the_readings_tell_the_steps_of_a_poller_at_another_rate() -> None:
     # 233 Hz from 1 kHz: steps of 4 or 5 controller periods, stamps 4.3 ms apart
     s, true, q = _poller(Recorder(rate=233.0, jitter=0.05, decimals=6))

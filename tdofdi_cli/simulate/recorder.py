@@ -12,7 +12,7 @@ the class of logs tdofdi is developed against (:class:`Recorder`, :meth:`Recorde
 - **stamps**: the host's receive time, the poll instant plus a receive delay: a small
   Gaussian jitter (clipped at 0.45 logger periods either way) and, now and then, a late
   delivery (heavy-tailed: a Pareto delay of shape 1.5) after which the samples queued behind
-  it arrive at once, early for their period;
+  it arrive at once, in order, early for their period;
 - **repeated reads** (a row written twice, the copy received before the next row),
   **dropped samples** and **gaps** (the logger
   stalled for 0.05-0.5 s);
@@ -237,9 +237,11 @@ def record(
     late = rng.random(n) < rec.late
     extra = np.where(late, (rng.pareto(LATE_SHAPE, n) + 1.0) * rec.late_periods * period, 0.0)
     arrival = polls + rec.latency + jitter + extra
-    queued = np.maximum.accumulate(np.where(late, arrival, -np.inf))
-    for k in np.flatnonzero(arrival < queued):  # the queue empties 20 µs a sample
-        arrival[k] = max(queued[k], arrival[k - 1] + QUEUE_SPACING)
+    # A FIFO queue that empties QUEUE_SPACING a sample: each row is received at its own
+    # arrival or QUEUE_SPACING after the row before, whichever is later, a(k) = max over j <= k
+    # of arrival(j) + (k - j) QUEUE_SPACING (rows behind a late one keep their order).
+    step = np.arange(n) * QUEUE_SPACING
+    arrival = np.maximum.accumulate(arrival - step) + step
     # Repeated reads: a row written twice, the copy stamped on its own receive.
     again = np.flatnonzero(rng.random(n) < rec.repeats)
     order = np.sort(np.concatenate([np.arange(n), again]), kind="stable")
