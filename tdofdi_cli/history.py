@@ -124,14 +124,7 @@ def connect(path: str, create: bool = True) -> Iterator[sqlite3.Connection]:
         raise BadOptions(f"history {path}: {err}") from None
     try:
         try:
-            db.execute("PRAGMA journal_mode=WAL")
-            db.execute("PRAGMA foreign_keys=ON")
-            if create:
-                db.executescript(
-                    f"BEGIN IMMEDIATE;{_SCHEMA}INSERT OR IGNORE INTO meta VALUES "
-                    f"('schema_version', '{SCHEMA_VERSION}');COMMIT;"
-                )
-            row = db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+            row = _set_up(db, create)
         except sqlite3.DatabaseError as err:
             raise BadOptions(f"history {path} is not a tdofdi history: {err}") from None
         if row is None or row[0] != str(SCHEMA_VERSION):
@@ -142,6 +135,30 @@ def connect(path: str, create: bool = True) -> Iterator[sqlite3.Connection]:
         yield db
     finally:
         db.close()
+
+
+def _set_up(db: sqlite3.Connection, create: bool) -> Any:
+    """WAL mode, the schema (with ``create``) and the schema version row. Switching to WAL
+    while another run creates the database fails at once with "database is locked" (the
+    busy timeout does not cover it): tried again until :data:`BUSY_SECONDS` have passed."""
+    deadline = _time.monotonic() + BUSY_SECONDS
+    while True:
+        try:
+            db.execute("PRAGMA journal_mode=WAL")
+            db.execute("PRAGMA foreign_keys=ON")
+            if create:
+                db.executescript(
+                    f"BEGIN IMMEDIATE;{_SCHEMA}INSERT OR IGNORE INTO meta VALUES "
+                    f"('schema_version', '{SCHEMA_VERSION}');COMMIT;"
+                )
+            return db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+        except sqlite3.OperationalError as err:
+            busy = "locked" in str(err) or "busy" in str(err)
+            if not busy or _time.monotonic() > deadline:
+                raise
+            if db.in_transaction:
+                db.execute("ROLLBACK")
+            _time.sleep(0.02)
 
 
 def record(db: sqlite3.Connection, report: dict[str, Any], thresholds: str, cell: str) -> bool:

@@ -197,6 +197,27 @@ def test_two_runs_at_once_both_land_and_a_killed_run_keeps_what_it_printed(
     assert run("trend", str(db2), "--format", "json").exit_code == 0
 
 
+def test_runs_that_create_one_history_at_once_all_open_it(tmp_path: Path) -> None:
+    """Eight processes opening a new history at the same instant: none is refused."""
+    path = tmp_path / "h.db"
+    code = (
+        "import sys, time; from tdofdi_cli.history import connect\n"
+        "time.sleep(max(0.0, float(sys.argv[2]) - time.time()))\n"
+        "with connect(sys.argv[1]) as db: pass\n"
+    )
+    start = f"{__import__('time').time() + 1.5}"
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(path), start],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
+        for _ in range(8)
+    ]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert [p.returncode for p in procs] == [0] * 8, [e.decode()[-300:] for _, e in outs]
+
+
 def test_trend_refuses_what_is_not_a_history(tmp_path: Path) -> None:
     assert_one_line_error(run("trend", str(tmp_path / "none.db")), "no history")
     junk = tmp_path / "junk.db"
