@@ -178,3 +178,62 @@ def test_the_readings_tell_the_steps_of_a_poller_at_another_rate() -> None:
     told = instants.motion(instants.smoothed(at, step, runs), q, runs, 2e-5)
     assert np.median(_step_error(told, true)) < 0.25 * np.median(_step_error(at, true))
     assert instants.roughness(told, q, runs) < instants.roughness(at, q, runs)
+
+
+def _placed(rec: Recorder, seed: int) -> tuple[Any, np.ndarray]:
+    """The JointLog tdofdi reads from a 3-joint motion at 1 kHz that ``rec`` recorded, and
+    each placed sample's true instant."""
+    from tdofdi_cli.logs.defects import RawSamples, condition
+
+    t = np.arange(0.0, 12.0, 1e-3)
+    q = np.stack([0.5 * np.sin(2 * np.pi * f * t + f) for f in (0.2, 0.31, 0.43)], axis=1)
+    out = record(t, q, np.zeros_like(q), None, rec, np.random.default_rng(seed))
+    raw = RawSamples(
+        time=out.stamps - out.stamps.min(), t0=0.0, position=out.position, torque=out.position
+    )
+    log = condition(raw, "poller", "test", ("a", "b", "c"))
+    true = np.array(
+        [out.instant[np.flatnonzero((out.position == p).all(axis=1))[0]] for p in log.position]
+    )
+    return log, true
+
+
+def test_a_poller_with_regular_stamps_is_placed_by_the_steps_its_readings_tell() -> None:
+    """Loggers polling a 1 kHz controller at rates drawn from 110-900 Hz with clean stamps
+    (samples 1-9 controller periods apart, stamps evenly spaced): in most draws the placed
+    steps are at least twice as close to the true ones as the stamps' (where the readings
+    cannot tell 6 ms steps from 7 ms ones, about as close), and never farther."""
+    better = 0
+    for seed in range(12):
+        rng = np.random.default_rng(100 + seed)
+        rate = float(np.exp(rng.uniform(np.log(110.0), np.log(900.0))))
+        rec = Recorder(rate=rate, jitter=0.0, latency=0.001, decimals=6, stamp_resolution=1e-6)
+        log, true = _placed(rec, seed)
+        h_true = np.diff(true)
+        placed = np.abs(np.diff(log.time) - h_true).mean()
+        stamps = np.abs(1.0 / rate - h_true).mean()
+        assert placed <= 1.01 * stamps, (rate, placed, stamps)
+        better += placed < 0.5 * stamps
+    assert better >= 9
+
+
+def test_late_deliveries_in_a_steady_log_do_not_make_a_finer_grid() -> None:
+    """A 58 Hz logger, its stamps within 0.04 ms of its poll instants, but for rows delivered
+    late, just before the next one (steps of 33 ms, then 1 ms): its step is its own, not a
+    1.6 ms grid's (on which the late rows would sit one grid period after their
+    predecessors, their velocity ten times too high)."""
+    from tdofdi_cli.logs.defects import RawSamples, condition
+
+    rng = np.random.default_rng(3)
+    P = 1 / 57.8
+    k = np.arange(700)
+    true = k * P
+    stamps = true + 0.002 + rng.normal(0.0, 4e-5, len(k))
+    late = rng.choice(np.arange(5, 695), 6, replace=False)
+    stamps[late] += 0.94 * P
+    q = np.stack([0.5 * np.sin(2 * np.pi * f * true + f) for f in (0.2, 0.31, 0.43)], axis=1)
+    raw = RawSamples(time=stamps - stamps[0], t0=0.0, position=q, torque=q)
+    log = condition(raw, "late", "test", ("a", "b", "c"))
+    assert log.sample_time == pytest.approx(P, rel=0.02)
+    v = np.diff(log.position, axis=0) / np.diff(log.time)[:, None]
+    assert np.abs(v).max() < 2 * np.pi * 0.43 * 0.5 * 1.5  # no velocity spike at the late rows

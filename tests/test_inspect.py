@@ -104,7 +104,8 @@ def test_table_and_stderr(tmp_path):
 def test_real_log_inspect():
     rep = inspect_json(str(PANDA_LOG))
     assert rep["placement"] == "velocities"
-    assert rep["defects"]["repeated_positions"] > 1000 and rep["defects"]["skips"] > 1000
+    assert rep["defects"]["repeated_positions"] > 1000
+    assert rep["logging"]["steps"] == [1, 2]  # steps of 2 periods all along: the pattern
 
 
 def test_columns_option_maps_another_csv_layout(tmp_path):

@@ -45,10 +45,12 @@ def test_defects_found(handled):
     assert not d["jitter"]["clean_clock"] and d["jitter"]["step_max_ms"] > 8
     assert 1000 < d["repeated_positions"] < 1300
     assert d["placement"] == "velocities"
-    assert 1400 < d["skips"] < 1700
+    # steps of 2 periods all along (1400-1700 of them): stepped over, as a logger's pattern
+    assert d["logging"]["steps"] == [1, 2] and d["skips"] == 0
+    assert 1400 < round((d["logging"]["mean_step"] - 1) * d["samples"]) < 1900
     assert abs(handled.sample_time - 1e-3) < 1e-6
     text = " ".join(handled.warnings)
-    assert "jitter" in text and "repeat" in text and "skipped" in text
+    assert "jitter" in text and "repeat" in text and "misses samples all along" in text
 
 
 def test_residuals_stay_healthy(handled, model):

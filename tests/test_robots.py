@@ -301,8 +301,9 @@ def test_the_robot_option_names_every_builtin_robot():
 
 def test_builtin_panda_explains_the_real_panda_log(tmp_path):
     # The real Panda's excitation run (recorded by Gaz et al. for their identification): the
-    # built-in model's torque residual is smaller on every joint than with example-robot-data's
-    # description, which has the same link values plus a 0.73 kg Franka Hand on the flange.
+    # built-in model's torque residual is smaller on joints 1-6 than with example-robot-data's
+    # description, which has the same link values plus a 0.73 kg Franka Hand on the flange
+    # (on joint 7, which turns the flange about its axis, the hand's mass does not show).
     import pandas as pd
 
     from .conftest import PANDA_LOG, PANDA_URDF
@@ -316,5 +317,6 @@ def test_builtin_panda_explains_the_real_panda_log(tmp_path):
         frame = pd.read_csv(out)
         tau = frame[[c for c in frame.columns if c.startswith("r_tau.")]].to_numpy()
         rms[name] = np.sqrt(np.nanmean(tau**2, axis=0))
-    assert np.all(rms["builtin"] < rms["erd"]), rms
-    assert rms["builtin"][:4].max() < 12.0  # N m (6.2, 6.4, 7.2, 9.9 on joints 1-4)
+    assert np.all(rms["builtin"][:6] < rms["erd"][:6]), rms
+    assert rms["builtin"][6] < 1.05 * rms["erd"][6], rms
+    assert rms["builtin"][:4].max() < 1.0  # N m (0.34, 0.53, 0.30, 0.52 on joints 1-4)

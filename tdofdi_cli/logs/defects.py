@@ -3,7 +3,8 @@
 Every reader (CSV, MCAP, bags) produces :class:`RawSamples` (one row per position sample, in
 file order, times relative to ``t0``) and hands it to :func:`condition`, which
 
-1. drops rows with NaN or empty fields (the rows around them are separated by a gap);
+1. drops rows with NaN or empty fields (the rows around them keep their stamps: a step
+   across them that is longer than the log's own is a gap);
 2. sorts out-of-order timestamps (stable sort; warned);
 3. drops repeated samples: a row with the same timestamp as the row before, or a short run
    (at most ``MAX_REPEAT_RUN`` rows) of positions identical to the row before while the arm
@@ -18,7 +19,9 @@ file order, times relative to ``t0``) and hands it to :func:`condition`, which
    ``clean_clock`` only reports whether the steps are whole periods. A given sample time
    (``--sample-time``, or the thresholds' controller period at detection) is kept: the
    stamps are only checked to sit on its grid (or on a multiple of it) and a log whose
-   clock plainly disagrees is refused;
+   clock plainly disagrees is read by its own time base (warned). A clean grid whose
+   motion reads at least twice as rough as on the steps the readings tell is a logger
+   polling the controller at another rate (:func:`_polled`), and is read as in 5;
 5. where the stamps fit no grid (a PC-side logger whose stamps lag by whole periods in
    bursts, the real Panda log), the number of periods between rows comes from the logged
    velocities, ``Δq_j / (T v̄_j)`` per moving joint, taken only where a strict majority of
@@ -101,6 +104,10 @@ _VOTE_RELATIVE = 0.05
 # Of the readings of a log's time base, the most literal one whose motion is at most this
 # much rougher than the smoothest is taken (_place).
 ROUGHER = 0.25
+# A clean grid is a poller's stamps when the readings' steps make the motion this many times
+# smoother, on this many first samples (_polled).
+POLLED = 2.0
+POLL_PROBE = 20000
 # A sub-sampled logger's pattern: the steps that make up at least this share of the log.
 _PATTERN_SHARE = 0.05
 
@@ -377,6 +384,21 @@ def _grid_runs(g: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
+def _polled(g: np.ndarray, T: float, q: np.ndarray, moving_step: float) -> bool:
+    """Whether the motion on a clean grid ``g`` (period ``T``) reads at most half as rough
+    when the readings tell the steps (:func:`.instants.motion`), on the first
+    :data:`POLL_PROBE` samples: the stamps of a logger that polls a controller at another
+    rate are regular, its samples are not (a 435 Hz poller of a 1 kHz controller takes
+    samples 2 or 3 ms apart at stamps 2.3 ms apart: the velocity is off by a third every
+    other step). A controller's own log reads alike both ways (ratios 1.0-1.55 on the real
+    Panda and Kinova logs and the simulator's, 3-37 on pollers)."""
+    n = min(len(g), POLL_PROBE)
+    at = g[:n] * T
+    runs = _grid_runs(g[:n])
+    told = motion(at, q[:n], runs, moving_step)
+    return roughness(at, q[:n], runs) > POLLED * roughness(told, q[:n], runs)
+
+
 def _place(
     t: np.ndarray,
     q: np.ndarray,
@@ -397,7 +419,8 @@ def _place(
     if grid_fit is not None:
         T, g, fit = grid_fit
         if fit.fits and (logging_pattern(step_counts(g))[1] == 1 or clean_clock(t, T)):
-            return _Placement(T, g, "timestamps", fit)
+            if stand_in or not _polled(g, T, q, moving_step):
+                return _Placement(T, g, "timestamps", fit)
     if stand_in:  # the readings are compared on the log's values: they are not here
         raise NeedsValues
     options: list[_Placement] = []
@@ -660,7 +683,13 @@ def condition(
     if max_step > 1:
         warnings.append(
             f"logged every {'-or-'.join(map(str, pattern))} controller periods of "
-            f"{T * 1e3:.4g} ms (a sub-sampled logger, mean step {mean_step:.3g} periods): "
+            f"{T * 1e3:.4g} ms ("
+            + (
+                "a logger that misses samples all along"
+                if pattern[0] == 1
+                else "a sub-sampled logger"
+            )
+            + f", mean step {mean_step:.3g} periods): "
             "the observer steps by each sample's own interval"
         )
     if fitted:

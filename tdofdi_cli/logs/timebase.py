@@ -22,11 +22,13 @@ velocities place the samples (:mod:`tdofdi_cli.logs.defects`).
 500 Hz controller logged every 5 or 6 periods: steps of 10 and 12 ms): the largest period
 on whose grid every stamp fits, tried from the step distribution down (median, quartiles,
 over 1 .. ``MAX_DIVISOR``), unless a finer one among them fits with the stamps at least
-twice as close to their points. The resolution the stamps are written with is no controller
-grid: a time column printed to 6 significant digits steps by 0.1 ms after 10 s, and every
-stamp then "fits" a 0.1 ms grid. So a period below 1.5 times that resolution
-(:func:`stamp_resolution`, the coarsest power of ten of which every stamp is a multiple)
-is never taken for the controller's.
+twice as close to their points; a finer grid on which at least 95 % of the steps are one
+multiple is not taken (:func:`_one_multiple`: only late deliveries ask for it). The
+resolution the stamps are written with is no controller grid: a time column printed to 6
+significant digits steps by 0.1 ms after 10 s, and every stamp then "fits" a 0.1 ms grid.
+So a period below 1.5 times that resolution (:func:`stamp_resolution`, the coarsest power
+of ten of which every stamp is a multiple) is never taken for the controller's, unless the
+log steps by it itself (a quartile of its steps).
 """
 
 from __future__ import annotations
@@ -51,6 +53,8 @@ _SEARCH = 0.02  # relative range of the first period search around the guess
 _REFITS = 4  # rounds of rounding to the grid and fitting it, per span
 _CHECKED_FROM = 4096  # samples: a span this long that fits no grid rejects the period
 _EPOCH_ERROR = 5e-7  # s: what a stamp relative to the first may be off a printed multiple
+# A grid finer than the log's steps whose steps are this share one multiple of it is none.
+ONE_MULTIPLE = 0.95
 
 
 @dataclass(frozen=True)
@@ -275,7 +279,7 @@ def grid_period(t_rel: np.ndarray, loose: bool = False) -> GridFit | None:
         if best is not None and not _closer_on_prefix(t_rel, T0, best):
             continue
         fit = fit_phase_grid(t_rel, T0)
-        if fit is None:
+        if fit is None or (not taken and _one_multiple(fit)):
             continue
         if best is None:
             if fit.within_half if loose else fit.fits:
@@ -288,6 +292,25 @@ def grid_period(t_rel: np.ndarray, loose: bool = False) -> GridFit | None:
         if best is not None and best_rms <= 1e-9 * best.sample_time:
             break
     return best
+
+
+def _one_multiple(fit: GridFit) -> bool:
+    """Whether at least :data:`ONE_MULTIPLE` of the grid's steps are one and the same
+    multiple of its period, over 1: a grid finer than the log's own step that only the
+    log's exceptions ask for (a late delivery 1 ms after its predecessor in a 17 ms log is
+    no sample one period of a 1.6 ms grid later). A sub-sampled logger's grid shows in steps
+    of several multiples (10 and 12 ms on a 2 ms grid)."""
+    total = 0
+    counts: dict[int, int] = {}
+    for s in spans(len(fit.grid) - 1):
+        vals, n = np.unique(np.diff(fit.grid[s.start : s.stop + 1]), return_counts=True)
+        for v, c in zip(vals.tolist(), n.tolist()):
+            counts[v] = counts.get(v, 0) + c
+        total += int(n.sum())
+    if not total:
+        return False
+    top = max(counts, key=lambda v: counts[v])
+    return top > 1 and counts[top] >= ONE_MULTIPLE * total
 
 
 def _rms(fit: GridFit, rows: int | None = None) -> float:
