@@ -10,7 +10,11 @@ joint. :func:`annotate` then, on the report:
   ``end_iso``), not an alarm; such an event that does not undo the fault (the same fault
   growing, or coming back after its end) is a fault of its own; where the mode finds the
   end inside the fault's own event (a short pulse), an event of that joint starting there
-  (within the quiet time) is the end's step back, not a fault;
+  (within the quiet time) is the end's step back, not a fault; with the momentum observer,
+  an actuator fault whose residual was back at its level before the onset (within a
+  quarter of its size, for the quiet time, :func:`level_end`) well before the later event
+  taken for its end ended there, and that event (the next collision on the joint) is a
+  fault of its own;
 - makes an actuator event of a joint whose sensor fault has not ended by then an alarm
   caused by that sensor fault: the observer evaluates the model at the wrong reading for as
   long as the fault lasts (a drifting reading takes the arm's gravity torque with it, a
@@ -92,7 +96,10 @@ def annotate(
     faults, alarms = _ends(report["faults"], report["alarms"], quiet)
     found: list[tuple[str, float]] = []  # (joint, end) of the faults whose mode saw them end
     kept = []
-    for f in faults:
+    pending = sorted(faults, key=lambda f: f["onset_offset"])
+    while pending:
+        f = pending.pop(0)
+        ended_by = f.pop("_ended_by", None)
         if any(f["joint"] == jn and abs(f["onset_offset"] - end) <= quiet for jn, end in found):
             continue  # the step back of a fault that ended there: its end, no fault of its own
         kept.append(f)
@@ -102,9 +109,23 @@ def annotate(
         mode = classify(log, res, model, inertia, j, f["type"], k0, stop, fallback=f["size"])
         f.pop("rate", None)  # isolation's first-samples rate: the mode says which applies
         f.update(mode.fields())
-        if mode.end is not None and "end_offset" not in f:
-            f["end_offset"] = round(float(res.time[mode.end]), 9)
-            found.append((f["joint"], f["end_offset"]))
+        if mode.end is not None:
+            end = round(float(res.time[mode.end]), 9)
+            if "end_offset" not in f:
+                f["end_offset"] = end
+                found.append((f["joint"], end))
+            elif ended_by is not None and end < ended_by["onset_offset"] - quiet:
+                _ended_before(f, ended_by, end, pending, found)
+                ended_by = None
+        if ended_by is not None and f["type"] == "actuator" and res.observer == "momentum":
+            back = level_end(res, j, k0, _sample(res, ended_by["onset_offset"]), f["size"], quiet)
+            if back is not None and res.time[back] < ended_by["onset_offset"] - quiet:
+                for key in mode.fields():  # the figures read up to the end found
+                    if key != "size":
+                        f.pop(key, None)
+                mode = classify(log, res, model, inertia, j, f["type"], k0, back, f["size"])
+                f.update(mode.fields())
+                _ended_before(f, ended_by, round(float(res.time[back]), 9), pending, found)
         for key in FIGURES:
             if isinstance(f.get(key), float):
                 f[key] = significant(f[key])
@@ -154,6 +175,43 @@ def _unestimated(ev: dict[str, Any]) -> None:
         }
 
 
+def _ended_before(
+    f: dict[str, Any],
+    later: dict[str, Any],
+    end: float,
+    pending: list[dict[str, Any]],
+    found: list[tuple[str, float]],
+) -> None:
+    """Fault ``f`` ended at ``end``, well before the later event of its joint that was taken
+    for its end: that event (the next collision on the joint) is a fault of its own."""
+    f["end_offset"] = end
+    found.append((f["joint"], end))
+    pending.append(later)
+    pending.sort(key=lambda g: g["onset_offset"])
+
+
+def level_end(res: Residuals, j: int, k0: int, stop: int, size: float, quiet: float) -> int | None:
+    """The first sample after onset ``k0`` (and before ``stop``) from which joint ``j``'s
+    momentum residual r is back within a quarter of the fault's ``size`` of its level before
+    the onset, and stays there for ``quiet`` seconds: where a torque error of that size has
+    gone (r is its low-pass, :mod:`tdofdi_cli.momentum`); None when it does not come back."""
+    n = len(res.joints)
+    r = res.values[:, n + j]
+    pre = r[max(0, k0 - 20) : k0]
+    pre = pre[np.isfinite(pre)]
+    base = float(np.median(pre)) if pre.size else 0.0
+    if not (math.isfinite(size) and size != 0.0) or stop <= k0 + 1:
+        return None
+    seg = r[k0:stop]
+    near = np.isfinite(seg) & (np.abs(seg - base) < 0.25 * abs(size))
+    t = res.time[k0:stop]
+    edges = np.flatnonzero(np.diff(np.r_[0, near.astype(np.int8), 0]))
+    for a, b in zip(edges[::2], edges[1::2]):
+        if a > 0 and t[b - 1] - t[a] >= quiet:
+            return k0 + int(a)
+    return None
+
+
 def _sample(res: Residuals, offset: float) -> int:
     k = int(np.searchsorted(res.time, offset - 1e-9))
     return min(k, len(res.time) - 1)
@@ -183,6 +241,7 @@ def _ends(
         last = mine[-1] if mine else None
         if last is not None and "end_offset" not in last and undoes(last, a):
             last["end_offset"] = a["onset_offset"]
+            last["_ended_by"] = a  # a fault of its own if the mode finds an earlier end
         else:  # growing, or back after its end: a fault of its own
             out.append(a)
             out.sort(key=lambda f: f["onset_offset"])

@@ -237,3 +237,70 @@ def test_late_deliveries_in_a_steady_log_do_not_make_a_finer_grid() -> None:
     assert log.sample_time == pytest.approx(P, rel=0.02)
     v = np.diff(log.position, axis=0) / np.diff(log.time)[:, None]
     assert np.abs(v).max() < 2 * np.pi * 0.43 * 0.5 * 1.5  # no velocity spike at the late rows
+
+
+# -- many collisions in one log -------------------------------------------------------------------
+# A 6-joint arm at 100 Hz on a host recorder (late rows, repeated reads, shuffled chunks, a
+# 0.19 s stall), calibrated on one fault-free run of its program.
+ROBOT_A = (
+    "rate=100,jitter=0.05,late=0.03,late_periods=0.5,repeats=0.02,chunk=50,shuffle=0.3,"
+    "decimals=4,torque_decimals=3,gaps_per_minute=1,gap_seconds=0.19/0.19"
+)
+PROGRAM = ("--robot", "ur10e", "--dq", "0.8,-0.6,0.7,0.5,-0.9,0.8", "--back", "--hold", "2")
+
+
+def _collisions(seed: int, count: int) -> list[str]:
+    """``count`` collisions at random: 0.45-0.7 s each on joints 1-4, 8-91 N m (4-15 on the
+    wrist), 3.2-4.6 s apart."""
+    rng = np.random.default_rng(seed)
+    top = {1: 91.0, 2: 91.0, 3: 60.0, 4: 15.0}
+    t, out = 3.0, []
+    for _ in range(count):
+        j = int(rng.integers(1, 5))
+        size = float(rng.uniform(8.0 if j < 4 else 4.0, top[j])) * float(rng.choice([-1, 1]))
+        length = float(rng.uniform(0.45, 0.7))
+        out += ["--fault", f"actuator:{j}:push={size:.2f}/0.15@{t:.2f}-{t + length:.2f}"]
+        t += float(rng.uniform(3.2, 4.6))
+    return out
+
+
+@pytest.fixture(scope="module")
+def collisions(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("collisions")
+    common = (*PROGRAM, "--recorder", ROBOT_A)
+    jobs = [
+        ("-q", "simulate", "-o", str(d / "cal.csv"), "--seed", "11", "--duration", "18", *common),
+        ("-q", "simulate", "-o", str(d / "healthy.csv"), "--seed", "13", "--duration", "14",
+         *common),
+        ("-q", "simulate", "-o", str(d / "coll.csv"), "--seed", "12", "--duration", "14",
+         "--truth", str(d / "coll.json"), *common, *_collisions(5, 8)),
+    ]  # fmt: skip
+    for code, stderr in in_workers(tdofdi, jobs):
+        assert code == 0, stderr
+    r = run("-q", "calibrate", "--robot", "ur10e", str(d / "cal.csv"), "-o", str(d / "th.json"))
+    assert r.exit_code == 0, r.stderr
+    return d
+
+
+def test_every_collision_of_a_log_is_one_actuator_fault_and_nothing_else(
+    collisions: Path,
+) -> None:
+    """Eight collisions in one log, on four joints, several on the same joint: each is one
+    actuator fault on its joint, onset within 0.1 s of its start, ended before the next
+    collision on that joint; no other fault; the same program without them is healthy."""
+    r = run("-q", "detect", "--thresholds", str(collisions / "th.json"), "--format", "jsonl",
+            str(collisions / "coll.csv"), str(collisions / "healthy.csv"))  # fmt: skip
+    coll, healthy = (json.loads(line) for line in r.stdout.splitlines())
+    assert healthy["status"] == "healthy", healthy["faults"]
+    truth = json.loads((collisions / "coll.json").read_text())["faults"]
+    assert len(truth) == 8 and len({f["joint"] for f in truth}) >= 3
+    faults = sorted(coll["faults"], key=lambda f: f["onset_offset"])
+    assert len(faults) == len(truth), [(f["joint"], f["onset_offset"]) for f in faults]
+    for f, c in zip(faults, sorted(truth, key=lambda c: c["onset_offset"])):
+        assert (f["joint"], f["type"]) == (c["joint"], "actuator")
+        assert abs(f["onset_offset"] - c["onset_offset"]) <= 0.1
+        later = [
+            g for g in truth if g["joint"] == c["joint"] and g["onset_offset"] > c["onset_offset"]
+        ]
+        if later and "end_offset" in f:
+            assert f["end_offset"] < later[0]["onset_offset"]
