@@ -576,3 +576,58 @@ def test_the_handlers_before_a_command_are_back_after_it(logs):
     before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP)}
     assert run("-q", "inspect", logs["validation"]).exit_code == 0
     assert {s: signal.getsignal(s) for s in before} == before
+
+
+# -- decompression bombs --------------------------------------------------------------------------
+
+
+def _mcap_with_a_bomb(path: Path, claimed: int) -> Path:
+    """An MCAP file of a few KiB whose one zstd chunk holds ``claimed`` bytes of zeros."""
+    import struct
+
+    import zstandard
+
+    def record(op: int, body: bytes) -> bytes:
+        return struct.pack("<BQ", op, len(body)) + body
+
+    def string(s: str) -> bytes:
+        return struct.pack("<I", len(s)) + s.encode()
+
+    z = zstandard.ZstdCompressor().compressobj()
+    zeros = bytes(2**20)
+    data = b"".join(z.compress(zeros) for _ in range(claimed // 2**20)) + z.flush()
+    chunk = struct.pack("<QQQI", 0, 0, claimed, 0) + string("zstd")
+    chunk += struct.pack("<Q", len(data)) + data
+    body = (
+        b"\x89MCAP0\r\n"
+        + record(0x01, string("ros2") + string("bomb"))
+        + record(0x06, chunk)
+        + record(0x0F, struct.pack("<I", 0))
+        + record(0x02, struct.pack("<QQI", 0, 0, 0))
+        + b"\x89MCAP0\r\n"
+    )
+    path.write_bytes(body)
+    return path
+
+
+def test_an_mcap_chunk_that_decompresses_to_gigabytes_is_skipped_as_damage(thresholds, tmp_path):
+    """A 1 GiB chunk of zeros in a file of a few KiB: one line naming the chunk, in seconds,
+    and the command's memory stays that of a small log."""
+    import subprocess
+    import sys
+
+    bomb = _mcap_with_a_bomb(tmp_path / "bomb.mcap", 2**30)
+    assert bomb.stat().st_size < 2**16
+    code = (
+        "import resource, subprocess, sys\n"
+        "p = subprocess.run(sys.argv[1:], capture_output=True, text=True, timeout=120)\n"
+        "print(p.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
+        "sys.stderr.write(p.stderr)\n"
+    )
+    cmd = [sys.executable, "-m", "tdofdi_cli", "detect", "--thresholds", thresholds, str(bomb)]
+    out = subprocess.run([sys.executable, "-c", code, *cmd], capture_output=True, text=True)
+    status, peak_kib = map(int, out.stdout.split())
+    lines = out.stderr.strip().splitlines()
+    assert status == 2 and len(lines) == 1 and "Traceback" not in out.stderr, out.stderr
+    assert "decompression bomb" in out.stderr, out.stderr
+    assert peak_kib < 400 * 1024, peak_kib

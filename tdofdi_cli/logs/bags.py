@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tdofdi_cli.errors import BadLog
-from tdofdi_cli.logs.mcaplog import open_mcap, short_error
+from tdofdi_cli.logs.mcaplog import bounded_stream, open_mcap, short_error
 from tdofdi_cli.logs.topics import Channel, Damage, make_batch
 
 if TYPE_CHECKING:
@@ -134,9 +134,9 @@ def _bag1_walk(buf: bytes | mmap.mmap, damage: Damage) -> Iterator[tuple[str, An
                 if comp == b"none":
                     inner = bytes(data)
                 elif comp == b"bz2":
-                    inner = bz2.decompress(data)
+                    inner = bounded_stream(bz2.BZ2Decompressor().decompress, bytes(data))
                 elif comp == b"lz4":
-                    inner = lz4.frame.decompress(data)
+                    inner = bounded_stream(lz4.frame.LZ4FrameDecompressor().decompress, bytes(data))
                 else:
                     raise ValueError(f"unknown chunk compression {comp!r}")
                 for f2, d2, _ in _records(inner, 0, len(inner)):
@@ -157,10 +157,10 @@ def _partial(compression: bytes, data: bytes) -> bytes:
         if compression == b"none":
             return data
         if compression == b"bz2":
-            return bz2.BZ2Decompressor().decompress(data)
+            return bounded_stream(bz2.BZ2Decompressor().decompress, data)
         if compression == b"lz4":
-            return lz4.frame.LZ4FrameDecompressor().decompress(data)
-    except Exception:  # too little of the stream
+            return bounded_stream(lz4.frame.LZ4FrameDecompressor().decompress, data)
+    except Exception:  # too little of the stream, or more than a chunk holds
         pass
     return b""
 

@@ -48,7 +48,25 @@ def _string(buf: Buffer, o: int) -> tuple[str, int]:
     return bytes(buf[o + 4 : o + 4 + n]).decode("utf-8", errors="replace"), o + 4 + n
 
 
+# No chunk of a robot log holds more than this uncompressed (writers make chunks of 1-4 MiB):
+# a chunk that says it does, or decompresses to more, is skipped as damaged (a chunk of a
+# few hundred KiB can hold gigabytes of zeros).
+CHUNK_LIMIT = 256 * 2**20
+# Compressed bytes fed to a stream decompressor at a time: at most a few tens of MiB out.
+_FEED = 1024
+
+
+def _too_large(size: float) -> ValueError:
+    return ValueError(
+        f"a chunk of {size / 2**20:.4g} MiB uncompressed, over the {CHUNK_LIMIT >> 20} MiB a "
+        "log's chunk holds (a decompression bomb, or damage): skipped"
+    )
+
+
 def _decompress(compression: str, data: Buffer, size: int) -> bytes:
+    """A chunk's bytes, decompressed to the ``size`` its record gives and never beyond it."""
+    if size > CHUNK_LIMIT:
+        raise _too_large(size)
     if compression == "":
         return bytes(data)
     if compression == "zstd":
@@ -58,8 +76,26 @@ def _decompress(compression: str, data: Buffer, size: int) -> bytes:
     if compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.decompress(bytes(data))
+        out = lz4.frame.LZ4FrameDecompressor().decompress(bytes(data), max_length=size + 1)
+        if len(out) > size:
+            raise ValueError(f"the chunk decompresses to more than the {size} bytes it says")
+        return out
     raise ValueError(f"unknown chunk compression {compression!r}")
+
+
+def bounded_stream(decompress: Any, data: bytes) -> bytes:
+    """As much of ``data`` as the stream decompressor ``decompress`` (its ``decompress``
+    method) gives, fed :data:`_FEED` bytes at a time, up to :data:`CHUNK_LIMIT`: ValueError
+    beyond it."""
+    parts: list[bytes] = []
+    total = 0
+    for i in range(0, len(data), _FEED):
+        part = decompress(data[i : i + _FEED])
+        total += len(part)
+        if total > CHUNK_LIMIT:
+            raise _too_large(total)
+        parts.append(part)
+    return b"".join(parts)
 
 
 class _Reader:
@@ -157,11 +193,13 @@ class _Reader:
             if compression == "zstd":
                 import zstandard
 
-                inner = zstandard.ZstdDecompressor().decompressobj().decompress(data)
+                inner = bounded_stream(
+                    zstandard.ZstdDecompressor().decompressobj().decompress, data
+                )
             elif compression == "lz4":
                 import lz4.frame
 
-                inner = lz4.frame.LZ4FrameDecompressor().decompress(data)
+                inner = bounded_stream(lz4.frame.LZ4FrameDecompressor().decompress, data)
             elif compression == "":
                 inner = data
             else:
