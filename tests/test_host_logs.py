@@ -304,3 +304,65 @@ def test_every_collision_of_a_log_is_one_actuator_fault_and_nothing_else(
         ]
         if later and "end_offset" in f:
             assert f["end_offset"] < later[0]["onset_offset"]
+
+
+# -- a controller logged by a PC at a fraction of its rate ----------------------------------------
+# A 500 Hz controller whose torques carry 18 N m of Coulomb friction (motor currents), logged
+# every 5 or 6 periods, and by a host recorder at 94 Hz with 1 ms stamps; pushes at rest.
+ROBOT_B = ("--robot", "ur10e", "--sample-time", "0.002", "--back", "--hold", "1.5",
+           "--payload-mass", "0.5")  # fmt: skip
+B_MOVES = ("0.6,0.5,-0.5,0.3,-0.8,0.9", "-0.5,0.6,0.4,-0.3,0.9,-0.7", "0.4,-0.5,0.6,0.2,0.7,0.8",
+           "-0.6,-0.4,-0.5,0.4,-0.6,-0.9")  # fmt: skip
+B_HOST = ("--recorder", "rate=94,jitter=0.05,stamp_resolution=0.001,decimals=4")
+
+
+def _b_run(out: Path, seed: int, host: bool, *extra: str) -> tuple[str, ...]:
+    logging = B_HOST if host else ("--log-every", "5,6")
+    return ("-q", "simulate", "-o", str(out), "--seed", str(seed), *ROBOT_B, "--dq",
+            B_MOVES[seed % 4], "--duration", str(2 + seed % 3), "--friction-scale",
+            f"1.{seed % 5}", *logging, *extra)  # fmt: skip
+
+
+@pytest.mark.slow
+def test_a_sub_sampled_controller_with_friction_calibrates_on_mixed_steps_and_finds_pushes(
+    tmp_path: Path,
+) -> None:
+    """16 fault-free runs (14 logged every 5 or 6 periods, 2 by a 94 Hz host recorder with
+    1 ms stamps) calibrate together; 11 unseen runs are healthy; a push at rest on the
+    shoulder and one on the base are each one actuator fault on their joint, onset within
+    0.1 s."""
+    jobs = [_b_run(tmp_path / f"cal-{s}.csv", s, s > 14) for s in range(1, 17)]
+    jobs += [_b_run(tmp_path / f"healthy-{s}.csv", s, s % 3 == 0) for s in range(21, 32)]
+    for n, (joint, size, at) in enumerate([(2, 25, "7.5-8.5"), (1, -20, "7.8-8.6")], 1):
+        jobs.append(
+            _b_run(
+                tmp_path / f"push-{n}.csv",
+                40 + n,
+                False,
+                "--duration",
+                "3",
+                "--hold",
+                "3",
+                "--fault",
+                f"actuator:{joint}:push={size}/0.2@{at}",
+                "--truth",
+                str(tmp_path / f"push-{n}.json"),
+            )  # fmt: skip
+        )
+    for code, stderr in in_workers(tdofdi, jobs):
+        assert code == 0, stderr
+    cal = sorted(str(p) for p in tmp_path.glob("cal-*.csv"))
+    r = run("-q", "calibrate", "--robot", "ur10e", *cal, "-o", str(tmp_path / "th.json"))
+    assert r.exit_code == 0, r.stderr
+    healthy = sorted(str(p) for p in tmp_path.glob("healthy-*.csv"))
+    pushes = [str(tmp_path / "push-1.csv"), str(tmp_path / "push-2.csv")]
+    r = run("-q", "detect", "--thresholds", str(tmp_path / "th.json"), "--format", "jsonl",
+            *healthy, *pushes)  # fmt: skip
+    reports = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [x["status"] for x in reports[:11]] == ["healthy"] * 11, [x["faults"] for x in reports]
+    for rep, n in zip(reports[11:], (1, 2)):
+        truth = json.loads((tmp_path / f"push-{n}.json").read_text())["faults"][0]
+        assert len(rep["faults"]) == 1, rep["faults"]
+        f = rep["faults"][0]
+        assert (f["joint"], f["type"]) == (truth["joint"], "actuator")
+        assert abs(f["onset_offset"] - truth["onset_offset"]) <= 0.1
