@@ -631,3 +631,26 @@ def test_an_mcap_chunk_that_decompresses_to_gigabytes_is_skipped_as_damage(thres
     assert status == 2 and len(lines) == 1 and "Traceback" not in out.stderr, out.stderr
     assert "decompression bomb" in out.stderr, out.stderr
     assert peak_kib < 400 * 1024, peak_kib
+
+
+@pytest.mark.parametrize("extra", [100_000, 1_000_000])
+def test_a_header_of_very_many_columns_is_read_or_refused_by_its_count(extra, thresholds, tmp_path):
+    """100 k columns besides the joints' are read (the log's own columns kept); a million
+    are refused in one line naming the count, before the parser takes its memory."""
+    names = ["time", *(f"{k}.joint{i}" for k in ("pos", "tau") for i in range(1, 7))]
+    names += [f"extra{i}" for i in range(extra)]
+    path = tmp_path / "wide.csv"
+    with open(path, "w") as fh:
+        fh.write(",".join(names) + "\n")
+        for k in range(200):
+            t = k * 1e-3
+            fh.write(",".join([f"{t:.3f}", *(f"{0.1 * t + i:.6f}" for i in range(12))]) + "\n")
+    result = run("-q", "detect", "--thresholds", thresholds, str(path))
+    if extra > 200_000:
+        lines = result.stderr.strip().splitlines()
+        assert result.exit_code == 2 and len(lines) == 1, result.stderr
+        assert f"{extra + 13} columns" in lines[0] and "Traceback" not in result.stderr
+        assert json.loads(result.stdout)["status"] == "error"
+    else:
+        assert result.exit_code in (0, 1), result.stderr
+        assert json.loads(result.stdout)["samples"] == 200

@@ -141,6 +141,9 @@ def _is_gzip(source: str | io.BytesIO) -> bool:
 # HEADER_BYTES (the comments before it included).
 HEAD_BYTES = 65536
 HEADER_BYTES = 16 * 2**20
+# The most columns a CSV log may name: pandas' parser needs about 750 bytes a column however
+# few it keeps (a peak of 186 MB at 100 k columns, 750 MB at 1 M), and no recorder writes more.
+COLUMN_LIMIT = 200_000
 
 
 def _head(source: str | io.BytesIO, size: int = HEAD_BYTES) -> bytes:
@@ -215,8 +218,18 @@ def _header_line(source: str | io.BytesIO) -> tuple[list[str], str, int]:
     for delim in (",", ";", "\t"):
         if delim in line:
             names = next(csv.reader([line], delimiter=delim, skipinitialspace=True))
-            return [c.strip() for c in names], delim, skipped
-    return line.split(), r"\s+", skipped
+            return _columns([c.strip() for c in names]), delim, skipped
+    return _columns(line.split()), r"\s+", skipped
+
+
+def _columns(names: list[str]) -> list[str]:
+    """``names``, unless there are more than :data:`COLUMN_LIMIT` (BadLog)."""
+    if len(names) > COLUMN_LIMIT:
+        raise BadLog(
+            f"a header of {len(names)} columns, over the {COLUMN_LIMIT} a CSV log may have "
+            "(parsing it would take about 750 bytes of memory a column): not read"
+        )
+    return names
 
 
 def _duplicates(names: list[str], wanted: list[str]) -> list[str]:
