@@ -55,7 +55,7 @@ warning per joint (:mod:`tdofdi_cli.envelope`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,6 +80,7 @@ from tdofdi_cli.channels import (
     windowed,
 )
 from tdofdi_cli.envelope import log_envelope, outside
+from tdofdi_cli.logs.pieces import spans
 from tdofdi_cli.logs.types import JointLog, segment_start
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.momentum import MomentumConfig
@@ -287,13 +288,15 @@ def _external(sig: Signature, stats: np.ndarray, th: Thresholds, rows: slice, n:
     if sig.type == "actuator" or sig.mode == "freeze":
         return sig
     tau = slice(n, 2 * n)
-    nu = abs_normalised(stats[rows, tau], th.lower[tau], th.upper[tau])
-    has = np.isfinite(stats[rows, tau])
-    if not has.any():  # no momentum residual in the event's rows
+    best = np.full(n, -np.inf)
+    for p in _pieces(rows):
+        x = stats[p, tau]
+        nu = abs_normalised(x, th.lower[tau], th.upper[tau])
+        np.maximum(best, np.where(np.isfinite(x), nu, -np.inf).max(axis=0), out=best)
+    if not np.isfinite(best).any():  # no momentum residual in the event's rows
         return sig
-    j = int(np.argmax(np.where(has, nu, -np.inf).max(axis=0)))
-    seg = np.where(has[:, j], stats[rows, n + j], 0.0)
-    size = float(seg[int(np.argmax(np.abs(seg)))])
+    j = int(np.argmax(best))
+    size = _largest(stats, rows, n + j, nan=0.0)
     return Signature(j, "actuator", size, "N m", None, sig.persistence)
 
 
@@ -344,10 +347,72 @@ def _position_jump(log: JointLog, seg_start: int, k0: int, j: int) -> float:
     return float(log.position[k0, j] - np.polyval(coef, 0.0))
 
 
-def _crossed(over_rows: np.ndarray, names: list[str], joint: int, n: int) -> list[str]:
-    """Names of the joint's components (r_pos, r_tau, f_tau) that crossed in these rows."""
-    cols = [joint + g * n for g in range(over_rows.shape[1] // n)]
-    return [names[c] for c in cols if over_rows[:, c].any()]
+def _crossed(crossed: np.ndarray, names: list[str], joint: int, n: int) -> list[str]:
+    """Names of the joint's components (r_pos, r_tau, f_tau) that crossed (``crossed``: per
+    column, :func:`_any` of the event's rows)."""
+    cols = [joint + g * n for g in range(len(crossed) // n)]
+    return [names[c] for c in cols if crossed[c]]
+
+
+# An event's rows are read a piece at a time (an alarm may last the whole log, and its rows
+# of the statistics would be arrays of the log's size): the same figures as from all at once.
+def _pieces(rows: slice) -> Iterator[slice]:
+    for s in spans(rows.stop - rows.start):
+        yield slice(rows.start + s.start, rows.start + s.stop)
+
+
+def _any(a: np.ndarray, rows: slice) -> np.ndarray:
+    """Per column, whether the boolean ``a`` is set in any of ``rows``."""
+    out = np.zeros(a.shape[1], dtype=bool)
+    for p in _pieces(rows):
+        out |= a[p].any(axis=0)
+    return out
+
+
+def _first(a: np.ndarray, rows: slice, cols: Any) -> int:
+    """The first of ``rows`` where the boolean ``a`` is set in one of ``cols`` (one is)."""
+    for p in _pieces(rows):
+        hit = np.flatnonzero(a[p, cols].any(axis=1))
+        if hit.size:
+            return p.start + int(hit[0])
+    raise ValueError("no row set")
+
+
+def _peaks(stats: np.ndarray, rows: slice, cols: Any, th: Thresholds) -> np.ndarray:
+    """Per column of ``cols``, the largest |ν| over ``rows`` (NaN as 0)."""
+    lo, hi = th.lower[cols], th.upper[cols]
+    out = np.zeros(len(lo))
+    for p in _pieces(rows):
+        np.maximum(out, abs_normalised(stats[p][:, cols], lo, hi).max(axis=0), out=out)
+    return out
+
+
+def _peak_row(stats: np.ndarray, rows: slice, c: int, th: Thresholds) -> int:
+    """The first of ``rows`` where column ``c``'s |ν| is largest."""
+    best, at = -1.0, rows.start
+    for p in _pieces(rows):
+        nu = abs_normalised(stats[p, c : c + 1], th.lower[c : c + 1], th.upper[c : c + 1])[:, 0]
+        i = int(np.argmax(nu))
+        if nu[i] > best:
+            best, at = float(nu[i]), p.start + i
+    return at
+
+
+def _largest(x: np.ndarray, rows: slice, c: int, nan: float | None = None) -> float:
+    """Column ``c``'s value of largest magnitude over ``rows`` (the first such): NaN taken
+    as ``nan``, or passed over when None (ValueError when every value is NaN)."""
+    best, value = -1.0, float("nan")
+    for p in _pieces(rows):
+        col = x[p, c]
+        mag = np.abs(col) if nan is None else np.abs(np.where(np.isfinite(col), col, nan))
+        mag = np.where(np.isnan(mag), -1.0, mag)
+        i = int(np.argmax(mag))
+        if mag[i] > best:
+            best = float(mag[i])
+            value = float(col[i]) if nan is None or np.isfinite(col[i]) else nan
+    if best < 0:
+        raise ValueError("All-NaN slice encountered")
+    return value
 
 
 def detect(
@@ -434,19 +499,18 @@ def report_events(
                 # The position channel crossed and the reading is where it was (one sample
                 # off its instant or stale, on a host recorder): no sensor fault; the event
                 # is a torque channel's if one crossed in it, else nothing.
-                torque = over[rows].reshape(-1, groups, n)[:, 1:]
+                torque = _any(over, rows).reshape(groups, n)[1:]
                 if not torque.any():
                     ignored += 1
                     continue
-                rel = np.flatnonzero(torque.any(axis=2).any(axis=0))[0]
-                group = 1 + int(rel)
-                hit = over[first : last + 1].reshape(-1, groups, n)[:, group]
-                k_fire = first + int(np.flatnonzero(hit.any(axis=1))[0])
+                group = 1 + int(np.flatnonzero(torque.any(axis=1))[0])
+                k_fire = _first(over, rows, slice(group * n, (group + 1) * n))
         gc = slice(group * n, (group + 1) * n)
         nu_fire = abs_normalised(stats[k_fire : k_fire + 1, gc], th.lower[gc], th.upper[gc])
         fired = group * n + int(np.argmax(np.where(over[k_fire, gc], nu_fire[0], -1.0)))
         channel = channel_names[group]
-        crossed = np.asarray(over[rows].reshape(-1, groups, n).any(axis=(0, 1)))
+        crossed_cols = _any(over, rows)
+        crossed = np.asarray(crossed_cols.reshape(groups, n).any(axis=0))
         if momentum and channel == "r_tau":
             # First seen on the lagging r: where r's rise began (a level, then a step and a
             # ramp: a first-order lag's response to a step or a ramp of torque), looked for
@@ -491,10 +555,9 @@ def report_events(
             # First seen on the slow channel: the start of the change of e.
             slow = group_slice(res.observer, "s_tau", n)
             assert slow is not None
-            nu_rows = abs_normalised(stats[rows, slow], th.lower[slow], th.upper[slow])
-            ratio = np.where(over[rows, slow].any(axis=0), nu_rows.max(axis=0), 0.0)
+            ratio = np.where(crossed_cols[slow], _peaks(stats, rows, slow, th), 0.0)
             j = int(np.argmax(ratio))
-            k_peak = first + int(np.argmax(nu_rows[:, j]))
+            k_peak = _peak_row(stats, rows, slow.start + j, th)
             changes = e if res.on_grid and e is not None else windowed(res, slow=True)
             onset = change_start(changes[:, j], first, a_slow + 2 * b_slow)
             while onset > 0 and not np.isfinite(res.values[onset - 1]).all() and onset < first:
@@ -525,7 +588,7 @@ def report_events(
             **when(onset),
             "size": sig.size,
             "unit": sig.unit,
-            "components": _crossed(over[rows], names, sig.joint, n),
+            "components": _crossed(crossed_cols, names, sig.joint, n),
             "channel": channel,
         }
         if onset != first:
@@ -563,22 +626,18 @@ def report_events(
             if i == sig.joint:
                 continue
             cols = [i + g * n for g in range(groups)]
-            hit = over[rows][:, cols]
-            if not hit.any():
+            if not crossed_cols[cols].any():
                 continue
-            k_i = first + int(np.flatnonzero(hit.any(axis=1))[0])
-            c = cols[
-                int(np.argmax(abs_normalised(stats[rows], th.lower, th.upper)[:, cols].max(axis=0)))
-            ]
-            seg = stats[rows, c]
+            k_i = _first(over, rows, cols)
+            c = cols[int(np.argmax(_peaks(stats, rows, cols, th)))]
             alarms.append(
                 {
                     "joint": res.joints[i],
                     "type": sig.type,
                     **when(k_i),
-                    "size": float(seg[np.nanargmax(np.abs(seg))]),
+                    "size": _largest(stats, rows, c),
                     "unit": "rad" if c < n else "N m",
-                    "components": _crossed(over[rows], names, i, n),
+                    "components": _crossed(crossed_cols, names, i, n),
                     "caused_by": res.joints[sig.joint],
                 }
             )
