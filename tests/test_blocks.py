@@ -265,16 +265,24 @@ def _defective(log: JointLog, name: str) -> JointLog:
         return replace(
             log, time=log.time[twice], position=log.position[twice], torque=log.torque[twice]
         )
-    if name == "repeated positions":  # the same readings with a new stamp: needs the values
+    if name == "repeated positions":  # the same readings with a new stamp, on a clean clock
         q = log.position.copy()
         q[EDGE + 5] = q[EDGE + 4]
         return replace(log, position=q)
+    if name == "repeated positions, jittery clock":  # a repeated read or a slow joint?
+        q = log.position.copy()
+        q[EDGE + 5] = q[EDGE + 4]
+        step = float(np.median(np.diff(log.time)))
+        jitter = np.random.default_rng(1).uniform(-0.2, 0.2, log.samples) * step
+        return replace(log, position=q, time=log.time + jitter)
     return log
 
 
-STREAMED = [*CASES, "nan rows", "implausible", "gzip"]
-# (read whole: sorting moves rows; whether a row repeats the one before needs the readings)
-WHOLE = ["out of order", "repeated", "repeated positions"]
+# (a reading repeated with its own stamp on a clean clock and without logged velocities is a
+# sample: the readings do not decide it, and the log streams)
+STREAMED = [*CASES, "nan rows", "implausible", "gzip", "repeated positions"]
+# (read whole: sorting moves rows; a row that repeats its stamp and readings)
+WHOLE = ["out of order", "repeated", "repeated positions, jittery clock"]
 
 
 # quick: a plain CSV, a gzip-compressed one and one read whole

@@ -121,8 +121,10 @@ def test_a_streamed_mcap_log_gives_the_whole_logs_report(
         assert abs(first["onset_offset"] - EDGE * 1e-3) <= 2e-3
 
 
-DEFECTS = ["nan rows", "implausible", "repeated"]  # stream
-WHOLE = ["out of order", "repeated positions"]  # read whole: their values decide
+# stream (a reading repeated with its own stamp on a clean clock, without logged velocities,
+# is a sample: its values do not decide it)
+DEFECTS = ["nan rows", "implausible", "repeated", "repeated positions"]
+WHOLE = ["out of order"]  # read whole: sorting moves rows
 
 
 @pytest.mark.parametrize("name", slow_unless(("repeated", "out of order"), DEFECTS + WHOLE))

@@ -275,7 +275,7 @@ def plan_csv(
         del ti_all, tf_all
         if not in_order(t, good):
             raise Unstreamable("out-of-order timestamps")
-        runs.check(t, good)
+        runs.check(t, good, sample_time, has_vel)
         raw = RawSamples(
             time=t,
             t0=t0,
@@ -422,17 +422,43 @@ class RepeatRuns:
             self._close(self.run_start, self.rows)
             self.run_start = None
 
-    def check(self, t: np.ndarray, usable: np.ndarray) -> None:
+    def check(
+        self, t: np.ndarray, usable: np.ndarray, sample_time: float | None, velocities: bool
+    ) -> None:
         """Unstreamable where a short run of repeated rows needs the readings: it is dropped
         only where the arm moved (a run of rows that repeat their stamp too, ``t`` the raw
-        rows' times, ``usable`` theirs, is the stamps' business alone)."""
+        rows' times, ``usable`` theirs, is the stamps' business alone). On a clean clock and
+        without logged velocities none is dropped, whatever the readings
+        (:func:`.defects._repeat_rows`: identical readings with their own stamps are a slow
+        joint's samples through a coarse encoder, an arm at rest's)."""
         if not self.short:
+            return
+        if not velocities and _clean(t, usable, sample_time):
             return
         at = np.unique(np.concatenate([np.arange(a - 1, b) for a, b in self.short]))
         tg = dict(zip(at.tolist(), _usable_times(t, usable, at).tolist()))
         for a, b in self.short:
             if any(tg[k] != tg[k - 1] for k in range(a, b)):
                 raise Unstreamable("short runs of repeated positions")
+
+
+def _clean(t: np.ndarray, usable: np.ndarray, sample_time: float | None) -> bool:
+    """Whether the usable rows' stamps are a clean clock, as :func:`.defects.condition`
+    judges it for the repeated readings (its guess of the period: ``sample_time``, or the
+    median step); the times held in a file-backed array, piece by piece."""
+    from tdofdi_cli.logs.defects import clean_clock
+    from tdofdi_cli.logs.timebase import median_step
+
+    tu = log_zeros(int(sum(int(np.count_nonzero(usable[s])) for s in spans(len(t)))))
+    at = 0
+    for s in spans(len(t)):
+        x = t[s][usable[s]]
+        tu[at : at + len(x)] = x
+        at += len(x)
+    if len(tu) < 2:
+        return False
+    T = float(sample_time) if sample_time is not None else median_step(tu)
+    return clean_clock(tu, T)
 
 
 def _usable_times(t: np.ndarray, usable: np.ndarray, at: np.ndarray) -> np.ndarray:

@@ -323,7 +323,7 @@ class TopicPlan:
                 assert runs_v is not None and usable_v is not None
                 runs, usable = runs_v, usable_v
             runs.finish()
-            runs.check(t, usable)
+            runs.check(t, usable, self.sample_time, bool(plan.velocity and rows.any_velocity))
             self.tally = tally_v if self.has_vel else tally
             self.rows = N
             rows.velocity = self.want_velocity and self.has_vel  # what the blocks read
