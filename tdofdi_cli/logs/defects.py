@@ -84,6 +84,7 @@ from tdofdi_cli.logs.timebase import (
     grid_period,
     median_step,
     never_increase,
+    step_counts,
 )
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.wallclock import plural
@@ -289,16 +290,6 @@ def _velocity_steps(
         win &= np.isfinite(step) & (step >= 1)
         out[a : a + rows] = np.where(win, step, 0).astype(np.int64)
     return out, typical
-
-
-def step_counts(grid: np.ndarray) -> dict[int, int]:
-    """How many times the grid steps by each number of periods, piece by piece."""
-    out: dict[int, int] = {}
-    for s in spans(len(grid) - 1):
-        vals, counts = np.unique(np.diff(grid[s.start : s.stop + 1]), return_counts=True)
-        for v, c in zip(vals.tolist(), counts.tolist()):
-            out[v] = out.get(v, 0) + c
-    return out
 
 
 def logging_pattern(steps: dict[int, int]) -> tuple[list[int], int]:

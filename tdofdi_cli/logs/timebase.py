@@ -300,17 +300,22 @@ def _one_multiple(fit: GridFit) -> bool:
     log's exceptions ask for (a late delivery 1 ms after its predecessor in a 17 ms log is
     no sample one period of a 1.6 ms grid later). A sub-sampled logger's grid shows in steps
     of several multiples (10 and 12 ms on a 2 ms grid)."""
-    total = 0
-    counts: dict[int, int] = {}
-    for s in spans(len(fit.grid) - 1):
-        vals, n = np.unique(np.diff(fit.grid[s.start : s.stop + 1]), return_counts=True)
-        for v, c in zip(vals.tolist(), n.tolist()):
-            counts[v] = counts.get(v, 0) + c
-        total += int(n.sum())
+    counts = step_counts(fit.grid)
+    total = sum(counts.values())
     if not total:
         return False
     top = max(counts, key=lambda v: counts[v])
     return top > 1 and counts[top] >= ONE_MULTIPLE * total
+
+
+def step_counts(grid: np.ndarray) -> dict[int, int]:
+    """How many times the grid steps by each number of periods, piece by piece."""
+    out: dict[int, int] = {}
+    for s in spans(len(grid) - 1):
+        vals, counts = np.unique(np.diff(grid[s.start : s.stop + 1]), return_counts=True)
+        for v, c in zip(vals.tolist(), counts.tolist()):
+            out[v] = out.get(v, 0) + c
+    return out
 
 
 def _rms(fit: GridFit, rows: int | None = None) -> float:
