@@ -52,6 +52,9 @@ from tdofdi_cli.channels import (
     SIGNATURE_SAMPLES,
     crossings,
     filter_length,
+    held,
+    held_lengths,
+    held_rows,
     quiet_seconds,
     reach,
     slow_lengths,
@@ -75,12 +78,14 @@ def history(config: ObserverConfig | MomentumConfig, sample_time: float, log_ste
     and the window statistics read the chunk before: a chunk and that memory more."""
     m = filter_length(log_step)
     a, b = slow_lengths(log_step)
+    c, d = held_lengths(log_step)
     per_sample = log_step / sample_time
-    widths = (2 * m, a + b) if config.delay_compensation else (m, a)
+    widths = (2 * m, a + b, c + d) if config.delay_compensation else (m, a, c)
     rows = config.warmup + max(reach(w, per_sample) for w in widths) + 1
     if isinstance(config, MomentumConfig):
         rows += ANCHOR + memory_rows(config, log_step)
-    return rows
+    lag = config.lag if isinstance(config, MomentumConfig) else 0.0
+    return max(rows, held_rows(log_step, lag))
 
 
 def event_margins(
@@ -94,12 +99,33 @@ def event_margins(
 
     m = filter_length(log_step)
     a, b = slow_lengths(log_step)
+    c, d = held_lengths(log_step)
     per_second = int(np.ceil(1.0 / sample_time))  # rows are at least a period apart
     pre = max(3 * detect.PRE, int(np.ceil(modes.PRE_SECONDS * per_second)), modes.CLEAN_START)
-    back = max(a + 2 * b, 2 * m) + pre + 3 * detect.PRE + config.warmup + 4
+    back = max(a + 2 * b, c + 2 * d, 2 * m) + pre + 3 * detect.PRE + config.warmup + 4
     after = max(modes.POST_SECONDS, modes.RAMP_SECONDS, modes.DRIFT_SECONDS) * per_second
     fwd = SIGNATURE_SAMPLES + int(np.ceil(after)) + max(modes.SENSOR_WINDOW, 2 * m) + 4
     return back, fwd
+
+
+def pose_inertia(log: JointLog, model: NominalModel) -> np.ndarray | None:
+    """M̂ at the log's first row with every reading (the held channel's coupling weights,
+    :func:`tdofdi_cli.channels.held`: one pose for the whole log, whatever path reads it);
+    None when no row has them all."""
+    first = log.rows(0, min(log.samples, ANCHOR)) if isinstance(log, StreamedLog) else log
+    q = first.position[: min(len(first.position), ANCHOR)]
+    ok = np.flatnonzero(np.isfinite(q).all(axis=1))
+    return model.inertia(q[ok[0]]) if ok.size else None
+
+
+def with_held(
+    res: Residuals, position: np.ndarray, inertia: np.ndarray | None, row0: int = 0
+) -> Residuals:
+    """``res`` with where each joint is held still (:func:`tdofdi_cli.channels.held`) over
+    the rows of ``position`` (the log's rows from ``row0``)."""
+    if inertia is not None:
+        res.held = held(position, inertia, res.step, res.lag, row0)
+    return res
 
 
 def rows_of(log: JointLog, lo: int, hi: int) -> JointLog:
@@ -147,6 +173,7 @@ class BlockPath:
         self.groups = groups
         self.log_step = log.log_step
         self.history = history(config, log.sample_time, self.log_step)
+        self.inertia = pose_inertia(log, model)
         self.envelope: Envelope | None = None  # gathered while the blocks are computed
 
     def compute(self, start: int, stop: int) -> Block:
@@ -170,6 +197,7 @@ class BlockPath:
             )
         res.log_step = self.log_step
         res.row0 = lo
+        with_held(res, part.position, self.inertia, lo)
         stats = statistics(res, share=True, groups=self.groups) if self.groups >= 3 else res.values
         k = start - lo
         if self.envelope is not None:  # the envelope's pieces of these rows

@@ -9,7 +9,21 @@ Four statistics per joint, in this order (their names prefix the component names
   (:func:`filtered_torque`), N m;
 - ``s_tau``: the slow torque channel, the step of e between its mean over the last
   :data:`SLOW_SECONDS` [0] (0.1 s) and its mean over the :data:`SLOW_SECONDS` [1] (0.3 s)
-  before (:func:`slow_torque`), N m.
+  before (:func:`slow_torque`), N m;
+- ``h_tau``: the held torque channel, where the joint is held still (:func:`held`): the
+  step of the slow channel's e between its means over the two :data:`HELD_SECONDS` windows
+  (0.3 s each), N m; NaN where the joint moves.
+
+Why the held channel: the slow channel's bound is set by the model's error over the
+calibration motion (inertia, friction, a payload the model lacks), up to 14 times its
+spread on an arm at rest on the host-recorded class (``tests/hostclass.py``). On a joint
+held still, with the other joints' motion coupling little into it, that error is a constant
+(gravity, stiction) that the slow channel's step cancels: what is left is the readings'
+noise, and a person pushing the arm moves it by the push's size. Its own bound, calibrated
+on the calibration logs' held samples, sees pushes that the motion's bound hides. Its
+windows are longer than the slow channel's: a push lasts, while the stick-slip of a joint
+that hunts about its set point (a position loop against Coulomb friction) comes and goes
+within a tenth of a second and averages out of a 0.3 s mean.
 
 Why the slow channel: f_tau sees steps, a change of e within 10 ms. A torque that ramps up
 over a few tenths of a second (a person pushing the arm, a wearing actuator, a brake that
@@ -58,6 +72,7 @@ GROUPS: dict[str, tuple[str, str]] = {
     "r_tau": ("torque residual", "N m"),
     "f_tau": ("filtered torque residual", "N m"),
     "s_tau": ("slow torque residual", "N m"),
+    "h_tau": ("held torque residual", "N m"),
 }
 # Window of the filtered torque channel (s); at least two samples.
 FILTER_SECONDS = 0.01
@@ -68,6 +83,13 @@ SLOW_SECONDS = (0.1, 0.3)
 QUIET = 0.05
 # Samples after an onset over which isolation reads the signature (detect.py).
 SIGNATURE_SAMPLES = 8
+# A joint is held still (:func:`held`) where its reading stayed within HELD_RANGE (rad) over
+# the slow channel's windows and the residual's lag before, and the other joints' motion
+# over that time, weighted by their inertial coupling into it (|M̂_ji|), stayed within what
+# its own HELD_RANGE would be (M̂_jj HELD_RANGE).
+HELD_RANGE = 0.01
+# Windows of the held channel (s): the recent mean and the reference mean before it.
+HELD_SECONDS = (0.3, 0.3)
 
 
 def filter_length(sample_time: float) -> int:
@@ -81,11 +103,61 @@ def slow_lengths(sample_time: float) -> tuple[int, int]:
     return a, b
 
 
+def held_lengths(sample_time: float) -> tuple[int, int]:
+    """(a, b): the samples of the held channel's recent and reference windows."""
+    a, b = (max(2, int(round(w / sample_time))) for w in HELD_SECONDS)
+    return a, b
+
+
 def history(sample_time: float) -> int:
     """Samples of e before a row that the statistics of that row read (the longest window):
     a block of a log extended back by this many rows gives the whole log's values."""
     a, b = slow_lengths(sample_time)
-    return max(2 * filter_length(sample_time), a + b)
+    c, d = held_lengths(sample_time)
+    return max(2 * filter_length(sample_time), a + b, c + d)
+
+
+def held_rows(step: float, lag: float) -> int:
+    """Rows of the window over which :func:`held` looks back: the held channel's windows and
+    the residual's lag (``lag`` s), in rows of the log's typical ``step``."""
+    return max(2, int(np.ceil((sum(HELD_SECONDS) + lag) / step)))
+
+
+def running_range(x: np.ndarray, rows: int) -> np.ndarray:
+    """max - min of each column of x over its last ``rows`` rows (fewer at the start), by
+    doubling windows: log2(rows) passes; NaN makes the range of every window holding it NaN."""
+    hi, lo = x.copy(), x.copy()
+    w = 1
+    while 2 * w <= rows:
+        np.maximum(hi[w:], hi[:-w], out=hi[w:])
+        np.minimum(lo[w:], lo[:-w], out=lo[w:])
+        w *= 2
+    if w < rows:  # the last w rows, and the w rows that end rows - w before
+        s = rows - w
+        top, bottom = hi.copy(), lo.copy()
+        np.maximum(hi[s:], hi[:-s], out=top[s:])
+        np.minimum(lo[s:], lo[:-s], out=bottom[s:])
+        hi, lo = top, bottom
+    hi -= lo
+    return hi
+
+
+def held(
+    position: np.ndarray, inertia: np.ndarray, step: float, lag: float, row0: int = 0
+) -> np.ndarray:
+    """(N, n) bool: where each joint is held still (see :data:`HELD_RANGE`): its reading's
+    range over the last :func:`held_rows` rows within HELD_RANGE, and the others' ranges
+    weighted by |M̂_ji| (``inertia``: M̂ at one pose of the log, (n, n)) within
+    M̂_jj HELD_RANGE. A function of those rows only: ``row0`` is the log row of the first
+    row, and a row with fewer rows before it in the log is not held."""
+    rows = held_rows(step, lag)
+    span = running_range(position, rows)
+    M = np.abs(inertia)
+    own = np.diag(M).copy()
+    coupled = span @ (M - np.diag(own)).T
+    out = (span <= HELD_RANGE) & (coupled <= own * HELD_RANGE)
+    out[: max(0, rows - 1 - row0)] = False
+    return out
 
 
 def quiet_seconds(sample_time: float) -> float:
@@ -97,8 +169,8 @@ def quiet_seconds(sample_time: float) -> float:
 
 # The statistics each method monitors, in column order.
 LAYOUTS: dict[str, tuple[str, ...]] = {
-    "td": ("r_pos", "r_tau", "f_tau", "s_tau"),
-    "momentum": ("r_pos", "r_tau", "f_tau", "s_tau"),
+    "td": ("r_pos", "r_tau", "f_tau", "s_tau", "h_tau"),
+    "momentum": ("r_pos", "r_tau", "f_tau", "s_tau", "h_tau"),
 }
 
 
@@ -259,6 +331,21 @@ def slow_torque(res: Residuals, out: np.ndarray | None = None) -> np.ndarray:
     return window_step(e, res.grid, a, b, res.delay_compensation, out, per_sample, res.row0)
 
 
+def held_torque(res: Residuals, out: np.ndarray | None = None) -> np.ndarray:
+    """h_tau (N, n), N m: the step of the slow channel's e between its means over the two
+    :func:`held_lengths` windows (or the recent mean alone, without delay compensation),
+    where the joint is held still (``res.held``); NaN elsewhere."""
+    a, b = held_lengths(res.step)
+    per_sample = res.step / res.sample_time
+    e = windowed(res, slow=True)
+    out = window_step(e, res.grid, a, b, res.delay_compensation, out, per_sample, res.row0)
+    if res.held is None:
+        out[:] = np.nan
+    else:
+        out[~res.held] = np.nan
+    return out
+
+
 def window_step(
     e: np.ndarray,
     grid: np.ndarray,
@@ -285,9 +372,10 @@ def window_step(
     return _window_statistic(e, grid, width, per_sample, row0, step, out)
 
 
-def statistics(res: Residuals, share: bool = False, groups: int = 4) -> np.ndarray:
-    """What detection compares with thresholds: the first ``groups`` (3 or 4) statistics of
-    the residuals' method (:data:`LAYOUTS`), (N, groups n).
+def statistics(res: Residuals, share: bool = False, groups: int = len(GROUPS)) -> np.ndarray:
+    """What detection compares with thresholds: the first ``groups`` (3 or more; a
+    thresholds file's own count) statistics of the residuals' method (:data:`LAYOUTS`),
+    (N, groups n).
 
     ``share``: afterwards ``res.values`` is a view of the first 2n columns (the same numbers),
     so that the log-sized residuals are held once, not twice, while detection runs; when the
@@ -317,8 +405,10 @@ def statistics(res: Residuals, share: bool = False, groups: int = 4) -> np.ndarr
             out[:] = np.nan  # steps of a few samples of e: the instants' noise (windowed)
         elif name == "f_tau":
             filtered_torque(res, out=out)
-        else:
+        elif name == "s_tau":
             slow_torque(res, out=out)
+        else:
+            held_torque(res, out=out)
     return stats
 
 

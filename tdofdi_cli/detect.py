@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli.channels import (
+    HELD_SECONDS,
     SIGNATURE_SAMPLES,
     SLOW_SECONDS,
     abs_normalised,
@@ -71,6 +72,7 @@ from tdofdi_cli.channels import (
     filter_length,
     find_events,
     group_slice,
+    held_lengths,
     layout,
     prediction_error,
     quiet_seconds,
@@ -93,6 +95,9 @@ WINDOW = SIGNATURE_SAMPLES
 PRE = 12
 # e's level over its peak above which a signature is an actuator fault.
 PERSISTENCE = 0.5
+# The channels that step through e's window means: the slow one, and the same where the
+# joint is held still.
+SLOW_CHANNELS = ("s_tau", "h_tau")
 
 
 @dataclass
@@ -551,15 +556,16 @@ def report_events(
             if sig.type == "actuator" and onset - held > 0:
                 if np.isfinite(res.values[onset - held]).all():
                     onset -= held
-        elif e is not None and channel == "s_tau":
-            # First seen on the slow channel: the start of the change of e.
-            slow = group_slice(res.observer, "s_tau", n)
+        elif e is not None and channel in SLOW_CHANNELS:
+            # First seen on the slow channel (or the held one): the start of the change of e.
+            slow = group_slice(res.observer, channel, n)
             assert slow is not None
             ratio = np.where(crossed_cols[slow], _peaks(stats, rows, slow, th), 0.0)
             j = int(np.argmax(ratio))
             k_peak = _peak_row(stats, rows, slow.start + j, th)
             changes = e if res.on_grid and e is not None else windowed(res, slow=True)
-            onset = change_start(changes[:, j], first, a_slow + 2 * b_slow)
+            a_w, b_w = (a_slow, b_slow) if channel == "s_tau" else held_lengths(res.step)
+            onset = change_start(changes[:, j], first, a_w + 2 * b_w)
             while onset > 0 and not np.isfinite(res.values[onset - 1]).all() and onset < first:
                 onset += 1  # never before the run's first residual
             fresh = onset > previous_end + 1
@@ -603,10 +609,11 @@ def report_events(
         # crossing a window edge), not a new fault; unless e changed anew after the earlier
         # event ended (a fault that recurs: a new step, not the old one leaving a window).
         echo = (
-            channel == "s_tau"
+            channel in SLOW_CHANNELS
             and not fresh
             and last_fault is not None
-            and res.time[first] - last_fault[0] <= sum(SLOW_SECONDS) + 2 * quiet
+            and res.time[first] - last_fault[0]
+            <= sum(SLOW_SECONDS if channel == "s_tau" else HELD_SECONDS) + 2 * quiet
         )
         if echo and last_fault is not None and last_fault[1] == res.joints[sig.joint]:
             pass  # the echo on the fault's own joint is that fault: not listed again

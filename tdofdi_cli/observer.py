@@ -161,6 +161,9 @@ class Residuals:
     # How long after a change of the unmodelled torque the residual may still be crossing
     # its bound, s (the momentum observer's 3/K_O; none for the time-delayed observer).
     lag: float = 0.0
+    # (N, n) bool: where each joint is held still (tdofdi_cli.channels.held), for the held
+    # channel; None: nowhere.
+    held: np.ndarray | None = None
 
     @property
     def step(self) -> float:

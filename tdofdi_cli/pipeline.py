@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from tdofdi_cli import momentum
-from tdofdi_cli.blocks import Block, BlockPath
+from tdofdi_cli.blocks import Block, BlockPath, pose_inertia, with_held
 from tdofdi_cli.channels import GROUPS, layout, prediction_error
 from tdofdi_cli.condition import ConditionMeter
 from tdofdi_cli.errors import BadOptions, TdofdiError, ThresholdsMismatch
@@ -251,23 +251,27 @@ class Analysis:
         method = self.settings.implementation
         if isinstance(self.config, MomentumConfig):  # r, and e for isolation, in one pass
             spare = (len(layout("momentum")) - 2) * self.model.n if detection else 0
-            return momentum.compute_residuals(
+            res = momentum.compute_residuals(
                 jlog,
                 self.model,
                 self.config,
                 method=method,  # type: ignore[arg-type]
                 spare_columns=spare,
             )
-        if not detection:
+        elif not detection:
             return compute_residuals(jlog, self.model, self.config, method=method)  # type: ignore[arg-type]
-        return compute_residuals(
-            jlog,
-            self.model,
-            self.config,
-            method=method,  # type: ignore[arg-type]
-            prediction=True,
-            spare_columns=(len(GROUPS) - 2) * self.model.n,
-        )
+        else:
+            res = compute_residuals(
+                jlog,
+                self.model,
+                self.config,
+                method=method,  # type: ignore[arg-type]
+                prediction=True,
+                spare_columns=(len(GROUPS) - 2) * self.model.n,
+            )
+        if detection:
+            with_held(res, jlog.position, pose_inertia(jlog, self.model))
+        return res
 
     def streams(self) -> bool:
         """Whether the block-wise path applies: either method's batch path."""

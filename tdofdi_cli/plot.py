@@ -118,7 +118,7 @@ def residual_figure(
     columns.append((None, LEVEL_TITLE, 1.0))
     zooms = faults[:MAX_ZOOMS]
     C = len(columns)
-    fig = Figure(figsize=(4.6 * C, 1.45 * n + 1.3 + 2.0 * len(zooms)), layout="constrained")
+    fig = Figure(figsize=(4.0 * C, 1.45 * n + 1.3 + 2.0 * len(zooms)), layout="constrained")
     grid = fig.add_gridspec(n + len(zooms), C, height_ratios=[1.0] * n + [1.25] * len(zooms))
     axes = np.empty((n, C), dtype=object)
     for i in range(n):
@@ -136,7 +136,7 @@ def residual_figure(
         ax.plot(tt_, yy, color=_TRACE, linewidth=0.8, zorder=2, label="residual")
         if col is None:
             ax.axhline(0.0, color=_BOUND, linewidth=0.6, zorder=1)
-        elif thresholds is not None:
+        elif thresholds is not None and thresholds.watched(col + i):
             lo, hi = thresholds.lower[col + i] * s, thresholds.upper[col + i] * s
             for b in (lo, hi):
                 ax.axhline(b, color=_BOUND, linestyle="--", linewidth=0.9, zorder=3, label="bounds")

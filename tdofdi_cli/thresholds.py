@@ -66,6 +66,7 @@ from tdofdi_cli.channels import (
     crossings,
     filter_length,
     find_events,
+    held_lengths,
     layout,
     normalised,
     quiet_seconds,
@@ -147,10 +148,12 @@ class Thresholds:
         with np.errstate(divide="ignore", invalid="ignore"):
             factor = np.where(ref > 0, mine / ref, 1.0)
         factor = np.where(np.isfinite(factor), np.maximum(factor, 1.0), 1.0)
-        # the position channel only: its healthy spread is the instants' and the readings'
-        # noise, which a step or a recorder sets; the torque channels' is the model's error
-        # over the motion, and a fault that lasts moves their spread (it is no noise)
-        factor = np.where([c.startswith("r_pos.") for c in self.components], factor, 1.0)
+        # the position channel and the held one only: their healthy spread is noise (the
+        # instants' and the readings', which a step or a recorder sets; the torque readings'
+        # on a joint held still, which a controller sets); the other torque channels' is the
+        # model's error over the motion, and a fault that lasts moves it (it is no noise)
+        noise = [c.startswith("r_pos.") for c in self.components]
+        factor = np.where(noise, factor, 1.0)
         if not np.any(factor > 1.0):
             return self, None
         th = replace(self, lower=self.lower * factor, upper=self.upper * factor)
@@ -162,6 +165,11 @@ class Thresholds:
             f"noisier than the calibration logs: bounds of {plural(len(wide), 'component')} "
             f"widened in proportion, up to x{worst[0]:.3g} ({worst[1]})"
         )
+
+    def watched(self, c: int) -> bool:
+        """Whether component ``c`` is watched: a bound other than :data:`UNMONITORED` (a
+        statistic no calibration log had a value of)."""
+        return bool(self.upper[c] < UNMONITORED and self.lower[c] > -UNMONITORED)
 
     def normalised(self, values: np.ndarray) -> np.ndarray:
         """Residuals over their bound (:func:`tdofdi_cli.channels.normalised`)."""
@@ -588,6 +596,50 @@ def quantisation_floor(
     return np.concatenate([2 * resolution, zero, zero, zero])
 
 
+# A joint held still for less than this in all the calibration logs together (s) gets no
+# bound on the held channel (it is not watched): a few held samples are no calibration.
+HELD_CALIBRATION = 1.0
+
+
+def held_floor(floor: np.ndarray, groups: int, n: int) -> np.ndarray:
+    """The quantisation floor of every group: the held channel's is the slow channel's (the
+    same values, where the joint is held)."""
+    if groups > 4 and len(floor) == 4 * n:
+        return np.concatenate([floor, floor[3 * n : 4 * n]])
+    return floor
+
+
+# The held channel's bound is at least this share of the slow channel's: at most this many
+# times more sensitive than the motion's bound, whatever a few held seconds of calibration
+# showed (a joint that hunts about its set point shows more on the next log than on them).
+HELD_SHARE = 0.5
+
+
+def held_share(lower: np.ndarray, upper: np.ndarray, groups: int) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds with the held channel's raised to :data:`HELD_SHARE` of the slow one's."""
+    if groups < 5:
+        return lower, upper
+    n = len(upper) // groups
+    slow, still = slice(3 * n, 4 * n), slice(4 * n, 5 * n)
+    upper, lower = upper.copy(), lower.copy()
+    upper[still] = np.maximum(upper[still], HELD_SHARE * upper[slow])
+    lower[still] = np.minimum(lower[still], HELD_SHARE * lower[slow])
+    return lower, upper
+
+
+def unheld(logs: list[np.ndarray], groups: int, step: float) -> None:
+    """The held channel's columns of the calibration statistics (``logs``, in place) emptied
+    (NaN) for the joints held still for less than :data:`HELD_CALIBRATION` in them all."""
+    if groups < 5 or not logs:
+        return
+    n = logs[0].shape[1] // groups
+    cols = slice(4 * n, 5 * n)
+    held = sum(np.isfinite(x[:, cols]).sum(axis=0) for x in logs)
+    short = held * step < HELD_CALIBRATION
+    for x in logs:
+        x[:, cols][:, short] = np.nan
+
+
 def declustering_gaps(
     n: int, T: float, episode: int | None = None, observer: str = "td"
 ) -> np.ndarray:
@@ -597,7 +649,9 @@ def declustering_gaps(
     channels."""
     a, b = slow_lengths(T)
     m = filter_length(T)
-    gap = {"r_pos": 3, "r_tau": 3 if episode is None else episode, "f_tau": 2 * m, "s_tau": a + b}
+    c, d = held_lengths(T)
+    r_tau = 3 if episode is None else episode
+    gap = {"r_pos": 3, "r_tau": r_tau, "f_tau": 2 * m, "s_tau": a + b, "h_tau": c + d}
     return np.concatenate([np.full(n, gap[g]) for g in layout(observer)])
 
 
@@ -751,10 +805,13 @@ def calibrate(
         floor = config.quantisation_floor(resolution, inertia_max, T_log, m, slow_lengths(T_log)[0])
     else:
         floor = quantisation_floor(resolution, inertia_max, T_log, config.velocity, m)
+    floor = held_floor(floor, groups, len(runs[0].log.joints))
+    unheld(res_per_log, groups, T_log)
     episode = config.episode(T_log) if isinstance(config, MomentumConfig) else None
     lower, upper, fits = bounds(
         res_per_log, method, margin, quantile, floor, T_log, groups, episode, config.observer
     )
+    lower, upper = held_share(lower, upper, groups)
 
     names = statistic_names(runs[0].residuals.joints, groups, config.observer)
     th = Thresholds(

@@ -101,8 +101,8 @@ def test_a_streamed_log_with_many_events_is_parsed_once(case, streaming, spies, 
     bias = [f for f in whole.report["faults"] if f["type"] == "sensor" and f["joint"] == "joint3"]
     assert bias and bias[0]["size"] == pytest.approx(3e-4, rel=0.3)
     # the readings 3 PRE periods before that run were kept, 30000 rows back
-    held = np.flatnonzero(streamed.log.position[:2100].any(axis=1))
-    assert held.tolist() == list(range(1984, 2000))
+    kept = set(np.flatnonzero(streamed.log.position[:2100].any(axis=1)).tolist())
+    assert set(range(1984, 2000)) <= kept
 
 
 def test_the_block_path_in_memory_computes_no_window_again(case, spies):

@@ -254,13 +254,13 @@ def test_crossings_block_by_block_equal_the_whole_array():
 
 
 def test_shared_statistics_equal_the_stacked_copy(mismatch_log):
-    from tdofdi_cli.channels import filtered_torque, slow_torque, statistics
+    from tdofdi_cli.channels import filtered_torque, held_torque, slow_torque, statistics
 
     model = NominalModel.load()
     log = _with_gaps(mismatch_log)
     res = compute_residuals_with_prediction(log, model, ObserverConfig())
     values = res.values.copy()
-    general = np.hstack([values, filtered_torque(res), slow_torque(res)])
+    general = np.hstack([values, filtered_torque(res), slow_torque(res), held_torque(res)])
     stats = statistics(res, share=True)
     assert np.array_equal(stats, general, equal_nan=True)
     assert np.array_equal(res.values, values, equal_nan=True)

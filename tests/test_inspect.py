@@ -280,7 +280,7 @@ def test_inspect_thresholds_json(thresholds_file):
     assert [b["component"] for b in rep["bounds"]] == written["components"]
     assert [b["lower"] for b in rep["bounds"]] == written["lower"]
     units = {b["component"].split(".")[0]: b["unit"] for b in rep["bounds"]}
-    assert units == {"r_pos": "rad", "r_tau": "N m", "f_tau": "N m", "s_tau": "N m"}
+    assert units == {"r_pos": "rad", "r_tau": "N m", "f_tau": "N m", "s_tau": "N m", "h_tau": "N m"}
     assert [entry["log"] for entry in rep["calibration_logs"]] == [
         entry["log"] for entry in written["statistics"]["logs"]
     ]

@@ -64,7 +64,7 @@ def test_thresholds_record_the_method_and_its_gain(momentum_th: str, td_th: str)
     assert "k1" not in obs and "dynamics" not in obs  # td's settings do not apply
     # per joint: the position-consistency channel, the momentum residual, the window steps
     groups = [c.split(".")[0] for c in data["components"]]
-    assert groups == ["r_pos"] * 6 + ["r_tau"] * 6 + ["f_tau"] * 6 + ["s_tau"] * 6
+    assert groups == [g for g in ("r_pos", "r_tau", "f_tau", "s_tau", "h_tau") for _ in range(6)]
     assert json.loads(Path(td_th).read_text())["config"]["observer"]["observer"] == "td"
 
 

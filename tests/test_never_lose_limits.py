@@ -230,7 +230,7 @@ def _set(path: str, value):
         (_set("config.model.joints", [1, 2]), "config.model.joints[0] must be a string"),
         (_set("margin", "x"), "margin must be"),
         (_set("statistics", [1]), "statistics must be an object"),
-        (_set("floor", [1, 2, 3]), "floor must be a list of 24 numbers"),
+        (_set("floor", [1, 2, 3]), "floor must be a list of 30 numbers"),
         ("nested", "JSON nested too deep"),
         ("digits", "a number too long to read"),
     ],

@@ -26,13 +26,14 @@ def run(*args):
 
 def test_figure_without_thresholds_has_units_and_joint_names(residuals):
     fig = residual_figure(residuals, title="run.csv")
-    axes = np.array(fig.axes).reshape(6, 5)  # r_pos, r_tau, f_tau, s_tau, level of e
+    axes = np.array(fig.axes).reshape(6, 6)  # r_pos, r_tau, f_tau, s_tau, h_tau, level of e
     assert [ax.get_ylabel() for ax in axes[:, 0]] == list(PUMA_JOINTS)
     assert "µrad" in axes[0, 0].get_title() or "mrad" in axes[0, 0].get_title()
     assert "r_tau [N m]" in axes[0, 1].get_title()
     assert "f_tau [N m]" in axes[0, 2].get_title()
     assert "s_tau [N m]" in axes[0, 3].get_title()
-    assert "prediction error" in axes[0, 4].get_title()
+    assert "h_tau [N m]" in axes[0, 4].get_title()
+    assert "prediction error" in axes[0, 5].get_title()
     assert "since the log's first sample [s]" in axes[-1, 0].get_xlabel()
     assert "run.csv" in fig.texts[0].get_text() or "run.csv" in fig._suptitle.get_text()
 
@@ -134,7 +135,7 @@ def test_a_persistent_fault_stays_visible_in_the_level_and_zoom_panels():
     # the level stays at the step for the whole second half of a 600 s log
     assert np.all(np.abs(after - 5.0) < 1.5) and np.all(np.abs(before) < 1.5)
     fig = residual_figure(res, report=fault_report("joint2", 300.0))
-    cols = 5  # r_pos, r_tau, f_tau, s_tau, level of e
+    cols = 6  # r_pos, r_tau, f_tau, s_tau, h_tau, level of e
     main, zoom = fig.axes[: 6 * cols], fig.axes[6 * cols :]
     assert len(zoom) == cols  # one zoom row for the fault: every column
     for ax in zoom:
@@ -155,4 +156,4 @@ def test_zoom_panels_for_at_most_three_faults():
     report = fault_report("joint2", 2.0)
     report["faults"] = [{**report["faults"][0], "onset_offset": t} for t in (0.5, 1.5, 2.0, 3.0)]
     fig = residual_figure(res, report=report)
-    assert len(fig.axes) == 6 * 5 + 3 * 5  # five columns, three zoom rows
+    assert len(fig.axes) == 6 * 6 + 3 * 6  # six columns, three zoom rows

@@ -98,7 +98,7 @@ def test_thresholds_file_records_configuration_and_round_trips(runs, model, tmp_
     assert [x["log"] for x in data["leave_one_out"]] == ["run0", "run1", "run2"]
     back = load_thresholds(str(path))
     np.testing.assert_array_equal(back.upper, th.upper)
-    assert back.components[:1] == ["r_pos.joint1"] and back.components[-1] == "s_tau.joint6"
+    assert back.components[:1] == ["r_pos.joint1"] and back.components[-1] == "h_tau.joint6"
 
 
 def test_mismatch_says_what_differs(runs, model):

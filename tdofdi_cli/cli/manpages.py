@@ -268,7 +268,8 @@ REPORT_FIELDS: list[tuple[str, str]] = [
     ("rise_time", "A ramp's rise time (s): how long the torque error took to reach its size."),
     (
         "components",
-        "The residual components that crossed (r_pos.<joint>, r_tau.<joint>, f_tau.<joint>).",
+        "The components that crossed: r_pos.<joint>, r_tau.<joint>, and the torque channels "
+        "f_tau.<joint>, s_tau.<joint>, h_tau.<joint> (the slow channel on a joint held still).",
     ),
     (
         "joints[]",
