@@ -14,15 +14,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from click.testing import CliRunner, Result
-
-from tdofdi_cli.cli.main import cli
 
 from .conftest import closed_loop_log, write_csv
-
-
-def run(*args: str, input: bytes | str | None = None) -> Result:
-    return CliRunner().invoke(cli, list(args), input=input, catch_exceptions=False)
+from .helpers import run
 
 
 def digest(path: Path) -> str:

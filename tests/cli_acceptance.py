@@ -26,11 +26,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from click.testing import CliRunner, Result
-
-from tdofdi_cli.cli.main import cli
 
 from .conftest import KINOVA, PANDA_LOG, PANDA_URDF
+from .helpers import run
 
 PUMA = tuple(f"joint{i}" for i in range(1, 7))
 PANDA = tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -45,20 +43,16 @@ KINOVA_CALIBRATION = ("joint_1_trapez", "joint_4_trapez", "opti_traj_testing2", 
 KINOVA_DETECTION = ("joint_2_trapez", "joint_6_trapez", "RunTrajectory1")
 
 
-def tdofdi(*args: str) -> Result:
-    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
-
-
 def calibrate(paths: list[Path], out: Path, *options: str) -> tuple[dict[str, Any], str]:
     """``tdofdi calibrate PATHS -o OUT OPTIONS``: the thresholds file and calibrate's stderr."""
-    result = tdofdi("calibrate", *map(str, paths), "-o", str(out), *options)
+    result = run("calibrate", *map(str, paths), "-o", str(out), *options)
     assert result.exit_code == 0, result.stderr
     return json.loads(out.read_text()), result.stderr
 
 
 def detect(thresholds: Path, paths: list[Path], *options: str) -> list[dict[str, Any]]:
     """``tdofdi detect --thresholds TH --format jsonl PATHS OPTIONS``: one report per log."""
-    result = tdofdi(
+    result = run(
         "detect", "--thresholds", str(thresholds), "--format", "jsonl", *map(str, paths), *options
     )
     assert result.exit_code in (0, 1), result.stderr
@@ -603,7 +597,7 @@ def paper_rule(thresholds: Path, path: Path, *options: str) -> tuple[str, str, f
     th = json.loads(thresholds.read_text())
     opts = [o for o in options]
     # the thresholds' observer (and, with --friction fit, the friction they identified)
-    result = tdofdi("residuals", str(path), "--thresholds", str(thresholds), *opts)
+    result = run("residuals", str(path), "--thresholds", str(thresholds), *opts)
     assert result.exit_code == 0, result.stderr
     frame = pd.read_csv(io.StringIO(result.stdout))
     names = [c for c in frame.columns if c.startswith(("r_pos.", "r_tau."))]

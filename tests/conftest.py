@@ -18,6 +18,8 @@ import pytest
 
 from tdofdi_cli.logs.types import JointLog
 
+from .helpers import run
+
 PUMA_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 # Real recordings vendored in the repository (fixtures/real/*/README.md: provenance, licences).
 REAL = Path(__file__).resolve().parents[1] / "fixtures" / "real"
@@ -182,14 +184,8 @@ def logs(tmp_path_factory):
 @pytest.fixture(scope="session")
 def thresholds(logs, tmp_path_factory):
     """``tdofdi calibrate`` with its defaults on the three fault-free ``logs``."""
-    from click.testing import CliRunner
-
-    from tdofdi_cli.cli.main import cli
-
     path = tmp_path_factory.mktemp("th") / "thresholds.json"
     healthy = [logs[f"healthy{i}"] for i in range(3)]
-    result = CliRunner().invoke(
-        cli, ["calibrate", *healthy, "-o", str(path)], catch_exceptions=False
-    )
+    result = run("calibrate", *healthy, "-o", str(path))
     assert result.exit_code == 0, result.stderr
     return str(path)

@@ -3,9 +3,31 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pytest
+
+if TYPE_CHECKING:
+    from click.testing import Result
+
+
+def run(
+    *args: object,
+    input: str | bytes | None = None,
+    env: dict[str, str | None] | None = None,
+    catch_exceptions: bool = False,
+) -> Result:
+    """``tdofdi ARGS`` in this process, through click's ``CliRunner``: the result's exit
+    code, stdout and stderr. ``input`` is the command's stdin, ``env`` its extra environment;
+    an exception the command does not turn into an exit code is raised here unless
+    ``catch_exceptions`` (then it is the result's ``exception``, exit code 1)."""
+    from click.testing import CliRunner
+
+    from tdofdi_cli.cli.main import cli
+
+    return CliRunner().invoke(
+        cli, [str(a) for a in args], input=input, env=env, catch_exceptions=catch_exceptions
+    )
 
 
 def slow_unless(quick: tuple[str, ...], cases: list[str]) -> list[Any]:

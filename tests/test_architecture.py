@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from tdofdi_cli import settings as table
-from tdofdi_cli.cli.main import cli
+
+from .helpers import run
 
 PACKAGE = Path(__file__).resolve().parents[1] / "tdofdi_cli"
 
@@ -25,7 +25,7 @@ def test_command_line_and_library_calibrate_write_the_same_bounds(logs, tmp_path
 
     healthy = [logs[f"healthy{i}"] for i in range(3)]
     out = tmp_path / "cli.json"
-    result = CliRunner().invoke(cli, ["-q", "calibrate", *healthy, "-o", str(out)])
+    result = run("-q", "calibrate", *healthy, "-o", str(out), catch_exceptions=True)
     assert result.exit_code == 0, result.stderr
     data = json.loads(out.read_text())
     th = Analysis(Settings()).calibrate(healthy)
@@ -43,13 +43,13 @@ def test_every_setting_has_one_option_with_the_tables_check():
         args = [command, "x.csv", "--sample-time", "-1"]
         if command == "simulate":
             args = [command, "-o", "x.csv", "--sample-time", "-1"]
-        result = CliRunner().invoke(cli, args)
+        result = run(*args, catch_exceptions=True)
         assert result.exit_code == 2, (command, result.output)
         assert "--sample-time" in result.stderr and "positive" in result.stderr, result.stderr
     for value in ("nan", "inf"):
-        result = CliRunner().invoke(cli, ["residuals", "x.csv", "--sample-time", value])
+        result = run("residuals", "x.csv", "--sample-time", value, catch_exceptions=True)
         assert result.exit_code == 2 and "positive" in result.stderr and value in result.stderr
-    result = CliRunner().invoke(cli, ["calibrate", "x.csv", "--margin", "nan"])
+    result = run("calibrate", "x.csv", "--margin", "nan", catch_exceptions=True)
     assert result.exit_code == 2 and "--margin" in result.stderr
 
 
@@ -154,13 +154,13 @@ def _imports_all(path: Path) -> set[str]:
 
 @pytest.mark.parametrize("command", ["inspect", "residuals", "calibrate", "detect", "plot"])
 def test_verbosity_options_on_every_subcommand(command):
-    result = CliRunner().invoke(cli, [command, "-q", "-v", "--help"])
+    result = run(command, "-q", "-v", "--help", catch_exceptions=True)
     assert result.exit_code == 0 and "--quiet" in result.output and "--verbose" in result.output
 
 
 def test_verbose_shows_the_core_log(logs):
-    result = CliRunner().invoke(cli, ["residuals", "-v", logs["healthy0"]])
+    result = run("residuals", "-v", logs["healthy0"], catch_exceptions=True)
     assert result.exit_code == 0
     assert "tdofdi: model puma560" in result.stderr
-    quiet = CliRunner().invoke(cli, ["residuals", logs["healthy0"]])
+    quiet = run("residuals", logs["healthy0"], catch_exceptions=True)
     assert "model puma560" not in quiet.stderr

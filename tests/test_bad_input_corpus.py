@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from .badinput import base_logs, changed, corpus, run, snapshot
+from .badinput import base_logs, changed, corpus, snapshot
+from .helpers import run
 
 EXIT = {"inspect": {0, 2}, "residuals": {0, 2}, "plot": {0, 2}, "calibrate": {0, 2}}
 EXIT["detect"] = {0, 1, 2}

@@ -29,7 +29,7 @@ from tdofdi_cli.settings import Settings
 from tdofdi_cli.thresholds import Thresholds
 
 from .conftest import write_csv
-from .helpers import slow_unless
+from .helpers import run, slow_unless
 from .synthetic import kinematic_log
 
 EDGE = ANCHOR  # the smallest block: edges at 8192, 16384, 24576 rows
@@ -202,15 +202,10 @@ def test_detect_and_residuals_commands_with_a_small_block_size(shared, tmp_path)
     """Through the command line: a settings file with ``block_size = 8192`` against the
     default (the whole-log path for this log): the same report on stdout, the same residual
     MCAP and CSV files."""
-    from click.testing import CliRunner
-
-    from tdofdi_cli.cli.main import cli
-
     path, _, _ = shared.written("onsets at edges")
     healthy = shared.folder / "healthy-0.001-1.csv"  # the 1 ms calibration's log, on disk
     th = tmp_path / "th.json"
-    runner = CliRunner()
-    r = runner.invoke(cli, ["-q", "calibrate", str(healthy), "-o", str(th)], catch_exceptions=False)
+    r = run("-q", "calibrate", str(healthy), "-o", str(th))
     assert r.exit_code == 0, r.output
     small = tmp_path / "small.toml"
     small.write_text(f"block_size = {EDGE}\n")
@@ -220,10 +215,10 @@ def test_detect_and_residuals_commands_with_a_small_block_size(shared, tmp_path)
     for name, config in (("small", small), ("plain", plain)):
         mcap, csv = tmp_path / f"{name}.mcap", tmp_path / f"{name}.csv"
         det = [*("detect", "--config", str(config), "--thresholds", str(th), "--format", "json")]
-        r = runner.invoke(cli, [*det, str(path), "--residuals-out", str(mcap)])
+        r = run(*det, str(path), "--residuals-out", str(mcap), catch_exceptions=True)
         assert r.exit_code == 1, r.output  # a fault
         res = ["residuals", "--config", str(config), str(path), "-o", str(csv)]
-        r2 = runner.invoke(cli, res, catch_exceptions=False)
+        r2 = run(*res)
         assert r2.exit_code == 0, r2.output
         out[name] = (r.stdout, mcap.read_bytes(), csv.read_bytes())
     assert out["small"][0] == out["plain"][0]

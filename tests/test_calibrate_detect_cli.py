@@ -15,16 +15,10 @@ import struct
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-
-from tdofdi_cli.cli.main import cli
 
 from .conftest import CLI_ONSET as ONSET  # sample of the injected faults
 from .conftest import PUMA_JOINTS
-
-
-def run(*args, input=None):
-    return CliRunner().invoke(cli, list(args), input=input, catch_exceptions=False)
+from .helpers import run
 
 
 def jsonl(text: str) -> list[dict]:

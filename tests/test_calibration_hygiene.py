@@ -13,8 +13,8 @@ import pytest
 
 from tdofdi_cli.envelope import envelope, outside
 
-from .cli_acceptance import tdofdi
 from .conftest import closed_loop_log, write_csv
+from .helpers import run
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,7 @@ def test_a_faulty_calibration_log_is_named_with_the_advice_to_drop_it(
 ) -> None:
     healthy = sorted(str(p) for p in folder.glob("healthy*.csv"))
     out = folder / f"th-{faulty}.json"
-    result = tdofdi("calibrate", *healthy, str(folder / f"{faulty}.csv"), "-o", str(out))
+    result = run("calibrate", *healthy, str(folder / f"{faulty}.csv"), "-o", str(out))
     assert result.exit_code == 0, result.stderr
     loo = {Path(x["log"]).stem: x for x in json.loads(out.read_text())["leave_one_out"]}
     assert loo[faulty]["outlier"] and loo[faulty]["peak_over_threshold"] > 3
@@ -53,7 +53,7 @@ def test_a_faulty_calibration_log_is_named_with_the_advice_to_drop_it(
 def test_healthy_calibration_logs_are_no_outliers(folder: Path) -> None:
     healthy = sorted(str(p) for p in folder.glob("healthy*.csv"))
     out = folder / "th.json"
-    result = tdofdi("calibrate", *healthy, "-o", str(out), "--force")
+    result = run("calibrate", *healthy, "-o", str(out), "--force")
     assert result.exit_code == 0 and "stands out" not in result.stderr
     data = json.loads(out.read_text())
     assert not any(x["outlier"] for x in data["leave_one_out"])
@@ -62,12 +62,12 @@ def test_healthy_calibration_logs_are_no_outliers(folder: Path) -> None:
 def test_detect_warns_when_a_log_leaves_the_calibrated_envelope(folder: Path) -> None:
     healthy = sorted(str(p) for p in folder.glob("healthy*.csv"))
     th = folder / "th-env.json"
-    assert tdofdi("calibrate", *healthy, "-o", str(th)).exit_code == 0
-    result = tdofdi("detect", "--thresholds", str(th), "--format", "json", str(folder / "fast.csv"))
+    assert run("calibrate", *healthy, "-o", str(th)).exit_code == 0
+    result = run("detect", "--thresholds", str(th), "--format", "json", str(folder / "fast.csv"))
     report = json.loads(result.stdout)[0]
     beyond = [w for w in report["warnings"] if "leaves the calibrated envelope" in w]
     assert beyond and any(w.startswith("joint1 ") and "speed" in w for w in beyond)
-    same = tdofdi("detect", "--thresholds", str(th), "--format", "json", healthy[0])
+    same = run("detect", "--thresholds", str(th), "--format", "json", healthy[0])
     assert not [w for w in json.loads(same.stdout)[0]["warnings"] if "envelope" in w]
 
 

@@ -9,16 +9,11 @@ from pathlib import Path
 
 import distributed
 import pytest
-from click.testing import CliRunner
 
 from tdofdi_cli import cluster as cluster_module
-from tdofdi_cli.cli.main import cli
 
 from .conftest import closed_loop_log, write_csv
-
-
-def run(*args, env=None):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False, env=env)
+from .helpers import run
 
 
 @pytest.fixture(scope="module")
@@ -111,8 +106,8 @@ def test_calibrate_on_a_cluster_gives_the_local_thresholds(sweep, cluster, monke
 def test_calibrate_on_a_cluster_stops_at_an_unreadable_log_as_locally(sweep, cluster):
     _, logs, d = sweep
     for opts in ([], ["--scheduler", cluster.scheduler_address]):
-        result = CliRunner().invoke(
-            cli, ["calibrate", *opts, logs[2], logs[1], "-o", str(d / "none.json")]
+        result = run(
+            "calibrate", *opts, logs[2], logs[1], "-o", str(d / "none.json"), catch_exceptions=True
         )
         assert result.exit_code == 2
         assert f"{logs[1]}: no such file" in result.stderr
@@ -122,9 +117,8 @@ def test_calibrate_on_a_cluster_stops_at_an_unreadable_log_as_locally(sweep, clu
 def test_an_unreachable_scheduler_is_one_line_and_exit_2(sweep, monkeypatch):
     th, logs, _ = sweep
     monkeypatch.setattr("tdofdi_cli.cluster.CONNECT_TIMEOUT", 1.0)
-    result = CliRunner().invoke(
-        cli, ["detect", "--thresholds", th, "--scheduler", "tcp://127.0.0.1:1", logs[2]]
-    )
+    args = ["detect", "--thresholds", th, "--scheduler", "tcp://127.0.0.1:1", logs[2]]
+    result = run(*args, catch_exceptions=True)
     assert result.exit_code == 2
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in result.stderr
     assert "Traceback" not in result.output

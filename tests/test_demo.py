@@ -9,15 +9,11 @@ import shlex
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.demo import TESTS, planned_files, prepare_folder
 from tdofdi_cli.errors import BadOptions
 
-
-def run(*args):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+from .helpers import run
 
 
 def test_demo_runs_and_finds_the_injected_faults(tmp_path):
@@ -39,9 +35,8 @@ def test_demo_runs_and_finds_the_injected_faults(tmp_path):
         png = (out / "figures" / f"{r.name}.png").read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
     # the folder's tdofdi.toml works: detect there, with the demo's thresholds
-    again = CliRunner().invoke(
-        cli, ["detect", "--config", str(out / "tdofdi.toml"), str(out / "logs/healthy.mcap")]
-    )
+    config, log = str(out / "tdofdi.toml"), str(out / "logs/healthy.mcap")
+    again = run("detect", "--config", config, log, catch_exceptions=True)
     assert again.exit_code == 0, again.stdout + again.stderr
     tour_commands_run_as_written(out)
     # a second run into the same folder needs --force
@@ -77,7 +72,7 @@ def tour_commands_run_as_written(folder: Path) -> None:
                 parts = parts[: parts.index(">")]
             for w in parts:
                 words += sorted(glob.glob(w)) if any(c in w for c in "*?[") else [w]
-            result = CliRunner().invoke(cli, words, catch_exceptions=False)
+            result = run(*words)
             allowed = (0, 1) if words[0] == "detect" else (0,)
             assert result.exit_code in allowed, (line, result.stdout, result.stderr)
             if target is not None:

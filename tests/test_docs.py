@@ -14,6 +14,8 @@ import pytest
 from tdofdi_cli.cli.main import COMMANDS, cli
 from tdofdi_cli.cli.manpages import escape, pages, paragraphs, write_pages
 
+from .helpers import run
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -180,19 +182,14 @@ def test_hats_and_micro_have_ascii_fallbacks_and_utf8_glyphs(tmp_path):
 
 
 def test_tdofdi_man_shows_the_installed_pages():
-    from click.testing import CliRunner
-
-    from tdofdi_cli.cli.main import cli
-
-    runner = CliRunner()
     for page, name in (
         (None, "tdofdi.1"),
         ("detect", "tdofdi-detect.1"),
         ("settings", "tdofdi-settings.5"),
     ):
-        result = runner.invoke(cli, ["man", *([page] if page else []), "--roff"])
+        result = run("man", *([page] if page else []), "--roff", catch_exceptions=True)
         assert result.exit_code == 0 and result.stdout == pages()[name]
-    result = runner.invoke(cli, ["man", "detcet"])
+    result = run("man", "detcet", catch_exceptions=True)
     assert result.exit_code == 2 and "detect" in result.stderr and "settings" in result.stderr
 
 

@@ -25,6 +25,8 @@ from tdofdi_cli.settings import Settings
 from tdofdi_cli.simulate import SimConfig, simulate
 from tdofdi_cli.thresholds import check_match
 
+from .helpers import run
+
 
 @pytest.fixture(scope="module")
 def model() -> NominalModel:
@@ -115,9 +117,6 @@ def test_the_commands_say_and_adopt_the_identified_friction(tmp_path: Any) -> No
     it (as detect does), and without thresholds with none; another --friction is refused."""
     import json
 
-    from click.testing import CliRunner
-
-    from tdofdi_cli.cli.main import cli
     from tdofdi_cli.writers import write_log
 
     paths = []
@@ -125,19 +124,19 @@ def test_the_commands_say_and_adopt_the_identified_friction(tmp_path: Any) -> No
         paths.append(str(tmp_path / f"cal-{i}.csv"))
         write_log(log, paths[-1])
     th = str(tmp_path / "th.json")
-    run = CliRunner().invoke(cli, ["calibrate", *paths, "-o", th], catch_exceptions=False)
-    assert run.exit_code == 0, run.stderr
+    calibrated = run("calibrate", *paths, "-o", th)
+    assert calibrated.exit_code == 0, calibrated.stderr
     fit = json.loads(Path(th).read_text())["config"]["observer"]["friction_fit"]
     assert any(fit["identified"])
-    said = next(x for x in run.stderr.splitlines() if "joint friction identified: " in x)
+    said = next(x for x in calibrated.stderr.splitlines() if "joint friction identified: " in x)
     for j, ok in enumerate(fit["identified"]):
         assert (f"joint{j + 1} F_c" if ok else f"joint{j + 1} none") in said, said
-    fitted = CliRunner().invoke(cli, ["residuals", paths[0], "--thresholds", th])
-    plain = CliRunner().invoke(cli, ["residuals", paths[0]])
-    none = CliRunner().invoke(cli, ["residuals", paths[0], "--friction", "none"])
+    fitted = run("residuals", paths[0], "--thresholds", th, catch_exceptions=True)
+    plain = run("residuals", paths[0], catch_exceptions=True)
+    none = run("residuals", paths[0], "--friction", "none", catch_exceptions=True)
     assert fitted.exit_code == plain.exit_code == none.exit_code == 0
     assert plain.stdout == none.stdout != fitted.stdout
-    refused = CliRunner().invoke(
-        cli, ["residuals", paths[0], "--thresholds", th, "--friction", "urdf"]
+    refused = run(
+        "residuals", paths[0], "--thresholds", th, "--friction", "urdf", catch_exceptions=True
     )
     assert refused.exit_code == 2 and "friction fit (thresholds) vs urdf" in refused.stderr

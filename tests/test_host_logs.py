@@ -21,12 +21,11 @@ from typing import Any
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.logs import instants
 from tdofdi_cli.simulate.recorder import Recorder, record
 
+from .helpers import run
 from .workers import in_workers, tdofdi
 
 # The recorder of every log but its rate: receive jitter, a few late deliveries, repeated
@@ -38,10 +37,6 @@ MOVES = [  # (dq, duration, hold): quintic moves with a rest at the end
     ("0.4,-0.5,0.6,0.2,0.7,0.8", "2.5", "1.5"),
     ("-0.6,-0.4,-0.5,0.4,-0.6,-0.9", "3", "2"),
 ]
-
-
-def run(*args: str) -> Any:
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
 def _simulate(out: Path, seed: int, move: int, rate: int, *extra: str) -> tuple[str, ...]:

@@ -7,12 +7,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-
-from tdofdi_cli.cli.main import cli
 
 from .conftest import PANDA_LOG
 from .conftest import PUMA_JOINTS as PUMA
+from .helpers import run
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_logs_formats import JOINTS, T0_NS, N, make, write_mcap  # noqa: E402
@@ -47,7 +45,7 @@ KEYS = {
 
 
 def inspect_json(*args):
-    res = CliRunner().invoke(cli, ["inspect", *args, "--format", "json"], catch_exceptions=False)
+    res = run("inspect", *args, "--format", "json")
     assert res.exit_code == 0, res.output
     return json.loads(res.stdout)
 
@@ -79,7 +77,7 @@ def test_without_model_describes_the_logs_joints_but_agrees_with_residuals(tmp_p
     rep = inspect_json(p)
     assert not rep["usable"] and rep["joints"]["source"] == "log"
     assert sorted(rep["joints"]["used"]) == sorted(JOINTS)
-    res = CliRunner().invoke(cli, ["residuals", p])
+    res = run("residuals", p, catch_exceptions=True)
     assert res.exit_code == 2
 
 
@@ -92,9 +90,7 @@ def test_unknown_joints_reported_not_fatal(tmp_path):
 
 def test_table_and_stderr(tmp_path):
     p = make("bag", tmp_path)
-    res = CliRunner().invoke(
-        cli, ["inspect", str(p), "--joints", ",".join(JOINTS)], catch_exceptions=False
-    )
+    res = run("inspect", str(p), "--joints", ",".join(JOINTS))
     assert res.exit_code == 0
     assert "/effort_controller/commands" in res.stdout and "sample time" in res.stdout
     # an unambiguous pick is in the signals, not a warning (issue 14)
@@ -122,17 +118,13 @@ def test_columns_option_maps_another_csv_layout(tmp_path):
     )
     assert rep["usable"] and rep["format"] == "csv-mapped"
     assert abs(rep["sample_time"] - 1e-3) < 1e-12 and rep["samples"]["kept"] == 200
-    res = CliRunner().invoke(
-        cli, ["inspect", str(p), "--joints", "a,b", "--columns", "pos=x"], catch_exceptions=False
-    )
+    res = run("inspect", str(p), "--joints", "a,b", "--columns", "pos=x")
     assert res.exit_code == 2 and "--columns" in res.stderr
 
 
 def test_stdin_csv_and_signal_options(tmp_path):
     p = make("csv", tmp_path)
-    res = CliRunner().invoke(
-        cli, ["inspect", "-", "--format", "json"], input=p.read_bytes(), catch_exceptions=False
-    )
+    res = run("inspect", "-", "--format", "json", input=p.read_bytes())
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["samples"]["kept"] == N
     rep = inspect_json(
@@ -151,7 +143,7 @@ def test_stdin_csv_and_signal_options(tmp_path):
 def test_text_that_is_no_log_exits_2(tmp_path):
     p = tmp_path / "notes.txt"
     p.write_text("just some notes\nnot a log\n")
-    res = CliRunner().invoke(cli, ["inspect", str(p)], catch_exceptions=False)
+    res = run("inspect", str(p))
     assert res.exit_code == 2 and res.stderr.startswith("tdofdi: error:")
 
 
@@ -160,9 +152,7 @@ def test_each_invocation_reads_its_own_stdin(tmp_path):
     lines = p.read_text().splitlines()
     short = "\n".join(lines[:301]) + "\n"
     for text, rows in ((p.read_text(), N), (short, 300)):
-        res = CliRunner().invoke(
-            cli, ["inspect", "-", "--format", "json"], input=text, catch_exceptions=False
-        )
+        res = run("inspect", "-", "--format", "json", input=text)
         assert json.loads(res.stdout)["samples"]["kept"] == rows
 
 
@@ -186,7 +176,7 @@ def test_mcap_container_like_mcap_info(tmp_path):
     assert c["start_iso"] == START_ISO and c["start_time"] == pytest.approx(T0_NS / 1e9 + 5e-5)
     assert c["duration"] == pytest.approx((N - 1) * 1e-3 + 1.5e-4, abs=1e-6)
     assert rep["start_iso"].startswith("2023-11-14T22:13:20.1")  # the first sample kept
-    res = CliRunner().invoke(cli, ["inspect", str(p)], catch_exceptions=False)
+    res = run("inspect", str(p))
     for line in ("storage      mcap", "compression  lz4", f"start        {START_ISO}"):
         assert line in res.stdout
     assert "KiB (" in res.stdout and f"{N} msgs" in res.stdout
@@ -234,7 +224,7 @@ def test_csv_container_rows_columns_layout_time_unit(tmp_path):
     assert c["columns"] == 1 + 3 * len(JOINTS) and c["column_names"][0] == "time"
     assert c["time_column"] == "time" and c["time_unit"] == "s"
     assert c["start_iso"] == "2023-11-14T22:13:20.123Z"  # the CSV's times are epoch seconds
-    res = CliRunner().invoke(cli, ["inspect", str(make("csv", tmp_path))], catch_exceptions=False)
+    res = run("inspect", str(make("csv", tmp_path)))
     assert f"rows         {N} rows, 10 columns" in res.stdout
 
 
@@ -243,7 +233,7 @@ def test_relative_csv_times_have_no_dates(tmp_path):
     p.write_text("time,pos.a,tau.a\n" + "".join(f"{k * 1e-3},0.1,1.0\n" for k in range(10)))
     rep = inspect_json(str(p))
     assert rep["container"]["start_iso"] is None and rep["start_iso"] is None
-    res = CliRunner().invoke(cli, ["inspect", str(p)])
+    res = run("inspect", str(p), catch_exceptions=True)
     assert "start        0 s (relative clock)" in res.stdout
 
 
@@ -262,14 +252,14 @@ def thresholds_file(tmp_path_factory):
         for seed in (0, 1)
     ]
     path = d / "cell3.thresholds"  # any name: recognised by content
-    res = CliRunner().invoke(cli, ["-q", "calibrate", *logs, "-o", str(path)])
+    res = run("-q", "calibrate", *logs, "-o", str(path), catch_exceptions=True)
     assert res.exit_code == 0, res.output
     return path
 
 
 def test_inspect_thresholds_json(thresholds_file):
     written = json.loads(thresholds_file.read_text())
-    res = CliRunner().invoke(cli, ["inspect", str(thresholds_file), "--format", "json"])
+    res = run("inspect", str(thresholds_file), "--format", "json", catch_exceptions=True)
     assert res.exit_code == 0, res.output
     rep = json.loads(res.stdout)
     assert rep["format"] == "thresholds" and rep["version"] == 1
@@ -293,7 +283,7 @@ def test_inspect_thresholds_json(thresholds_file):
 
 
 def test_inspect_thresholds_table(thresholds_file):
-    res = CliRunner().invoke(cli, ["inspect", str(thresholds_file)])
+    res = run("inspect", str(thresholds_file), catch_exceptions=True)
     assert res.exit_code == 0, res.output
     assert "model        puma560" in res.stdout and "bounds" in res.stdout
     assert "r_pos.joint5" in res.stdout and "f_tau.joint6" in res.stdout
@@ -304,7 +294,7 @@ def test_inspect_thresholds_table(thresholds_file):
 def test_damaged_thresholds_file_is_one_error_line(thresholds_file, tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text(thresholds_file.read_text().replace('"lower"', '"lowr"'))
-    res = CliRunner().invoke(cli, ["inspect", str(bad)])
+    res = run("inspect", str(bad), catch_exceptions=True)
     assert res.exit_code == 2 and res.stderr.count("\n") == 1 and "damaged" in res.stderr
 
 
@@ -315,7 +305,7 @@ def test_singular_counts(tmp_path):
     assert [plural(n, "row") for n in (0, 1, 2)] == ["0 rows", "1 row", "2 rows"]
     one = tmp_path / "one.csv"
     one.write_text("time,pos.a,tau.a\n0.0,0.1,1.0\n")
-    res = CliRunner().invoke(cli, ["inspect", str(one), "--joints", "a"])
+    res = run("inspect", str(one), "--joints", "a", catch_exceptions=True)
     # read, but too short: described with exit 0, as inspect's help says (issue 13)
     assert res.exit_code == 0 and "1 usable sample;" in res.stdout
     nan = tmp_path / "nan.csv"
@@ -324,5 +314,5 @@ def test_singular_counts(tmp_path):
     nan.write_text("time,pos.a,tau.a\n" + "\n".join(rows) + "\n")
     rep = inspect_json(str(nan))
     assert any(w.startswith("1 row with empty, NaN or implausible fields") for w in rep["warnings"])
-    res = CliRunner().invoke(cli, ["inspect", str(nan)])
+    res = run("inspect", str(nan), catch_exceptions=True)
     assert "1 rows" not in res.stdout + res.stderr and "19 samples of 20 rows" in res.stdout

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs import read_log
+
+from .helpers import run
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_logs_formats import JOINTS, N, make  # noqa: E402
@@ -36,9 +36,7 @@ def test_truncated_file_reads_what_is_there(fmt, tmp_path):
     assert 0.3 * N < log.samples < N
     assert log.defects["damage"]["damaged"]
     assert any(w.startswith("file damaged") and "lost" in w for w in log.warnings)
-    res = CliRunner().invoke(
-        cli, ["inspect", str(cut), *ARGS, "--format", "json"], catch_exceptions=False
-    )
+    res = run("inspect", str(cut), *ARGS, "--format", "json")
     assert res.exit_code == 0
     rep = json.loads(res.stdout)
     assert rep["damage"]["damaged"] and rep["usable"]
@@ -84,7 +82,7 @@ def test_nothing_usable_exits_2_without_traceback(what, tmp_path):
         p = tmp_path / "dir"
         p.mkdir()
     for cmd in (["inspect", *ARGS], ["residuals"]):  # residuals: the built-in model
-        res = CliRunner().invoke(cli, [*cmd, str(p)], catch_exceptions=False)
+        res = run(*cmd, str(p))
         assert res.exit_code == 2, (cmd, res.output)
         assert "Traceback" not in res.output
         assert res.stderr.startswith("tdofdi: error:")

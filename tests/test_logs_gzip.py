@@ -14,12 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.logs import read_log
 
 from .conftest import KINOVA, PANDA_LOG, assert_one_line_error
+from .helpers import run
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_logs_formats import JOINTS, N, make  # noqa: E402
@@ -54,7 +53,7 @@ def _same(a, b) -> None:
 
 
 def inspect_json(*args: str) -> dict:
-    res = CliRunner().invoke(cli, ["inspect", *args, "--format", "json"], catch_exceptions=False)
+    res = run("inspect", *args, "--format", "json")
     assert res.exit_code == 0, res.output
     return json.loads(res.stdout)
 
@@ -92,9 +91,7 @@ def test_inspect_on_gz_file_and_gz_stdin(tmp_path):
     assert rep["size_bytes"] == gz.stat().st_size < plain.stat().st_size
     for key in ("samples", "sample_time", "defects", "signals", "joints", "warnings"):
         assert rep[key] == ref[key], key
-    res = CliRunner().invoke(
-        cli, ["inspect", "-", "--format", "json"], input=gz.read_bytes(), catch_exceptions=False
-    )
+    res = run("inspect", "-", "--format", "json", input=gz.read_bytes())
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["samples"] == ref["samples"]
 
@@ -107,7 +104,7 @@ def test_damaged_or_foreign_gz_is_one_line_error(tmp_path):
     binary = tmp_path / "blob.gz"
     binary.write_bytes(gzip.compress(bytes(range(256)) * 64))  # gzip, but no CSV text inside
     for p, fragment in ((cut, "gzip"), (binary, "no CSV text")):
-        res = CliRunner().invoke(cli, ["inspect", str(p)])
+        res = run("inspect", str(p), catch_exceptions=True)
         assert_one_line_error(res, str(p), fragment)
 
 

@@ -19,9 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs import spill, topicstream
 from tdofdi_cli.logs.stream import StreamedLog
@@ -31,7 +29,7 @@ from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
 from tdofdi_cli.writers import write_log
 
-from .helpers import slow_unless
+from .helpers import run, slow_unless
 from .synthetic import kinematic_log
 from .test_blocks import EDGE, _case, _defective
 
@@ -48,7 +46,7 @@ def thresholds(model, tmp_path_factory) -> Path:
     healthy = d / "healthy.mcap"
     write_log(kinematic_log(model, np.arange(20000), seed=11, full=True), healthy)
     th = d / "th.json"
-    r = CliRunner().invoke(cli, ["-q", "calibrate", str(healthy), "-o", str(th)])
+    r = run("-q", "calibrate", str(healthy), "-o", str(th), catch_exceptions=True)
     assert r.exit_code == 0, r.output
     return th
 
@@ -62,7 +60,7 @@ def _configs(tmp: Path) -> tuple[Path, Path]:
 
 def _detect(config: Path, th: Path, path: Path, *opts: str) -> tuple[int, str]:
     args = ["detect", "--config", str(config), "--thresholds", str(th), "--format", "json"]
-    r = CliRunner().invoke(cli, [*args, *opts, str(path)], catch_exceptions=False)
+    r = run(*args, *opts, str(path))
     return r.exit_code, r.stdout
 
 
@@ -257,7 +255,7 @@ def test_residuals_stream_from_an_mcap_log(model, tmp_path, monkeypatch):
         monkeypatch.setattr(topicstream, "STREAMED_BYTES", limit)
         csv = tmp_path / f"{name}.csv"
         args = ["residuals", "--config", str(config), str(path), "-o", str(csv)]
-        r = CliRunner().invoke(cli, args, catch_exceptions=False)
+        r = run(*args)
         assert r.exit_code == 0, r.output
         out[name] = csv.read_bytes()
     assert out["streamed"] == out["whole"]
@@ -309,7 +307,7 @@ def test_logged_velocities_stream(model, tmp_path, monkeypatch):
     write_log(_with_velocity(kinematic_log(model, np.arange(20000), seed=11, full=True)), healthy)
     th = tmp_path / "th.json"
     args = ["-q", "calibrate", "--velocity", "logged", str(healthy), "-o", str(th)]
-    r = CliRunner().invoke(cli, args, catch_exceptions=False)
+    r = run(*args)
     assert r.exit_code == 0, r.output
     log, _, _ = _case(model, "onsets at edges", full=True)
     log = _with_velocity(log)

@@ -14,10 +14,8 @@ import json
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
-
+from .helpers import run
 from .workers import in_workers, tdofdi
 
 DURATION = "3"
@@ -30,10 +28,6 @@ FAULTS = {
     "null": "actuator:5:null@1.5",
 }
 START = 1.7e9  # simulate's default start time of MCAP logs, s since the epoch
-
-
-def run(*args: str) -> object:
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
 @pytest.fixture(scope="module")

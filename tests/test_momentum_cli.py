@@ -14,16 +14,10 @@ import json
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-
-from tdofdi_cli.cli.main import cli
 
 from .conftest import CLI_ONSET as ONSET
 from .conftest import assert_one_line_error
-
-
-def run(*args: str) -> object:
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+from .helpers import run
 
 
 def healthy(logs: dict[str, str]) -> list[str]:

@@ -18,8 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from .badinput import base_logs, digest, run
+from .badinput import base_logs, digest
 from .conftest import assert_one_line_error
+from .helpers import run
 
 TDOFDI = [sys.executable, "-m", "tdofdi_cli"]
 

@@ -11,15 +11,9 @@ import json
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tests.conftest import assert_one_line_error, closed_loop_log, write_csv
-from tests.helpers import processes, repeated_log
-
-
-def run(*args: str) -> object:
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+from tests.helpers import processes, repeated_log, run
 
 
 def assert_no_internal_error(result) -> None:

@@ -11,15 +11,9 @@ import signal
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tests.conftest import assert_one_line_error
-from tests.helpers import repeated_log
-
-
-def run(*args: str) -> object:
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+from tests.helpers import repeated_log, run
 
 
 @pytest.fixture

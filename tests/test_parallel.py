@@ -5,15 +5,9 @@ from __future__ import annotations
 import json
 
 import pytest
-from click.testing import CliRunner
-
-from tdofdi_cli.cli.main import cli
 
 from .conftest import closed_loop_log, write_csv
-
-
-def run(*args):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+from .helpers import run
 
 
 @pytest.fixture(scope="module")

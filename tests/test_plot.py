@@ -4,24 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import ObserverConfig, compute_residuals
 from tdofdi_cli.plot import _envelope, residual_figure
 
 from .conftest import PUMA_JOINTS
+from .helpers import run
 from .test_calibrate_detect_cli import png_size
 
 
 @pytest.fixture(scope="module")
 def residuals(mismatch_log):
     return compute_residuals(mismatch_log, NominalModel.load(), ObserverConfig())
-
-
-def run(*args):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
 def test_figure_without_thresholds_has_units_and_joint_names(residuals):

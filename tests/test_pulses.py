@@ -16,17 +16,12 @@ import json
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.writers import write_log
 
+from .helpers import run
 from .synthetic import synthetic_log, with_torque_pulses
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
 def test_every_pulse_is_one_actuator_offset_with_its_size_and_end(tmp_path: Path) -> None:

@@ -16,6 +16,7 @@ from tdofdi_cli.logs import JointLog, read_log
 
 from .conftest import PANDA_LOG as LOG
 from .conftest import PANDA_URDF as URDF
+from .helpers import run
 
 JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 
@@ -90,9 +91,6 @@ def test_a_drifting_sensor_never_moves_the_time_base(tmp_path):
     import json
 
     import pandas as pd
-    from click.testing import CliRunner
-
-    from tdofdi_cli.cli.main import cli
 
     frame = pd.read_csv(LOG)
     ok = tmp_path / "panda.csv"
@@ -102,9 +100,6 @@ def test_a_drifting_sensor_never_moves_the_time_base(tmp_path):
     bad["pos.panda_joint6"] += 0.2 * np.clip(bad["time"].to_numpy() - 10.0, 0.0, None)
     bad.to_csv(drift, index=False)
     model = ("--urdf", str(URDF), "--joints", ",".join(JOINTS))
-
-    def run(*args: str):
-        return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
     def sample_time(path) -> float:
         res = run("inspect", "--format", "json", *model, str(path))

@@ -14,16 +14,11 @@ from pathlib import Path
 import fsspec
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.logs.remote import is_url
 
 from .conftest import closed_loop_log, write_csv
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+from .helpers import run
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +94,7 @@ def test_file_urls_and_residuals_named_by_the_url(store, tmp_path):
     ],
 )
 def test_an_unreadable_url_is_one_line_and_exit_2(store, url, says):
-    result = CliRunner().invoke(cli, ["inspect", url])
+    result = run("inspect", url, catch_exceptions=True)
     assert result.exit_code == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"tdofdi: error: {url}: {says}")

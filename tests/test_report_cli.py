@@ -9,13 +9,7 @@ import io
 import json
 from pathlib import Path
 
-from click.testing import CliRunner
-
-from tdofdi_cli.cli.main import cli
-
-
-def run(*args: str) -> object:
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+from .helpers import run
 
 
 def test_csv_has_one_row_per_fault_and_alarm_with_every_field(logs, thresholds):

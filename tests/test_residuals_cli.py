@@ -7,23 +7,18 @@ import io
 import numpy as np
 import pandas as pd
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.momentum import compute_residuals as momentum_residuals
 
 from .conftest import PUMA_JOINTS, assert_one_line_error, write_csv
+from .helpers import run
 
 
 @pytest.fixture
 def log_csv(tmp_path, mismatch_log):
     return write_csv(tmp_path / "log.csv", mismatch_log)
-
-
-def run(*args, input=None):
-    return CliRunner().invoke(cli, list(args), input=input, catch_exceptions=False)
 
 
 def test_residual_csv_layout_and_values(log_csv, mismatch_log, tmp_path):

@@ -21,10 +21,10 @@ import math
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.model import NominalModel
+
+from .helpers import run
 
 G0 = 9.81  # Pinocchio's default gravity, m/s^2
 UR_JOINTS = (
@@ -248,10 +248,6 @@ def test_panda_inertia_matches_gaz_published_model():
     np.testing.assert_allclose(diag, PANDA_PUBLISHED_INERTIA_DIAGONAL_READY, rtol=0, atol=0.03)
 
 
-def _run(*args: str):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
-
-
 @pytest.mark.parametrize(
     "robot, q0, dq, fault, joint",
     [
@@ -271,19 +267,18 @@ def test_simulate_calibrate_detect_on_builtin_robot(tmp_path, robot, q0, dq, fau
     logs = []
     for seed in (1, 2):
         path = str(tmp_path / f"healthy{seed}.csv")
-        assert _run("-q", "simulate", "-o", path, "--seed", str(seed), *common).exit_code == 0
+        assert run("-q", "simulate", "-o", path, "--seed", str(seed), *common).exit_code == 0
         logs.append(path)
     faulty = str(tmp_path / "faulty.csv")
     assert (
-        _run("-q", "simulate", "-o", faulty, "--seed", "5", "--fault", fault, *common).exit_code
-        == 0
+        run("-q", "simulate", "-o", faulty, "--seed", "5", "--fault", fault, *common).exit_code == 0
     )
     th = str(tmp_path / "thresholds.json")
-    assert _run("-q", "calibrate", "--robot", robot, *logs, "-o", th).exit_code == 0
+    assert run("-q", "calibrate", "--robot", robot, *logs, "-o", th).exit_code == 0
     assert (
         json.loads((tmp_path / "thresholds.json").read_text())["config"]["model"]["name"] == robot
     )
-    result = _run("-q", "detect", "--thresholds", th, "--format", "jsonl", faulty)
+    result = run("-q", "detect", "--thresholds", th, "--format", "jsonl", faulty)
     assert result.exit_code == 1, result.output
     report = json.loads(result.output)
     assert report["faults"][0]["joint"] == joint
@@ -312,7 +307,7 @@ def test_builtin_panda_explains_the_real_panda_log(tmp_path):
     rms = {}
     for name, model in (("builtin", ["--robot", "panda"]), ("erd", ["--urdf", str(PANDA_URDF)])):
         out = tmp_path / f"{name}.csv"
-        result = _run("-q", "residuals", str(PANDA_LOG), *model, "--joints", joints, "-o", str(out))
+        result = run("-q", "residuals", str(PANDA_LOG), *model, "--joints", joints, "-o", str(out))
         assert result.exit_code == 0, result.output
         frame = pd.read_csv(out)
         tau = frame[[c for c in frame.columns if c.startswith("r_tau.")]].to_numpy()

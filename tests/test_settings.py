@@ -8,17 +8,12 @@ import shutil
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.errors import BadSettings
 from tdofdi_cli.settings import Settings, find_config, read_settings_file, resolve_settings
 
+from .helpers import run
 from .test_calibrate_detect_cli import jsonl
-
-
-def run(*args):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
 def one_line_error(result, *fragments):

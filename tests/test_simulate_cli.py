@@ -6,25 +6,20 @@ import json
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.logs import read_log
 from tdofdi_cli.simulate import SimConfig, simulate
 
 from .conftest import assert_one_line_error
+from .helpers import run
 
 PUMA = tuple(f"joint{i}" for i in range(1, 7))
-
-
-def run(*args):
-    return CliRunner().invoke(cli, ["simulate", *args], catch_exceptions=False)
 
 
 def test_writes_log_and_truth(tmp_path):
     out, truth = tmp_path / "run.csv", tmp_path / "truth.json"
     result = run(
-        "-o", str(out), "--duration", "0.5", "--seed", "3",
+        "simulate", "-o", str(out), "--duration", "0.5", "--seed", "3",
         "--fault", "sensor:joint5:drift=0.1@0.2", "--fault", "actuator:2:offset=5@0.3004",
         "--truth", str(truth),
     )  # fmt: skip
@@ -58,7 +53,7 @@ def test_writes_log_and_truth(tmp_path):
 )
 def test_bag_formats_use_an_epoch_start(tmp_path, args, name):
     out = tmp_path / name
-    result = run("-o", str(out), "--duration", "0.2", "--ideal", *args)
+    result = run("simulate", "-o", str(out), "--duration", "0.2", "--ideal", *args)
     assert result.exit_code == 0, result.stderr
     log = read_log(str(out), PUMA)
     assert log.samples == 200
@@ -68,9 +63,9 @@ def test_bag_formats_use_an_epoch_start(tmp_path, args, name):
 def test_options_reach_the_simulator(tmp_path):
     out = tmp_path / "run.csv"
     result = run(
-        "-o", str(out), "--joints", "joint2,joint3", "--q0", "-1.5,0.5", "--dq", "0.3,-0.2",
-        "--duration", "0.4", "--hold", "0.1", "--sample-time", "0.002", "--log-velocity",
-        "--ideal", "--payload-mass", "2", "--settle", "0",
+        "simulate", "-o", str(out), "--joints", "joint2,joint3", "--q0", "-1.5,0.5",
+        "--dq", "0.3,-0.2", "--duration", "0.4", "--hold", "0.1", "--sample-time", "0.002",
+        "--log-velocity", "--ideal", "--payload-mass", "2", "--settle", "0",
     )  # fmt: skip
     assert result.exit_code == 0, result.stderr
     log = read_log(str(out), ("joint2", "joint3"), want_velocity=True)
@@ -107,7 +102,7 @@ def test_options_reach_the_simulator(tmp_path):
 )
 def test_bad_fault_is_a_one_line_usage_error(tmp_path, spec, fragment):
     out = tmp_path / "run.csv"
-    result = run("-o", str(out), "--duration", "0.2", "--fault", spec)
+    result = run("simulate", "-o", str(out), "--duration", "0.2", "--fault", spec)
     assert_one_line_error(result, fragment)
     assert not out.exists()
 
@@ -115,35 +110,40 @@ def test_bad_fault_is_a_one_line_usage_error(tmp_path, spec, fragment):
 def test_existing_output_is_not_overwritten(tmp_path):
     out = tmp_path / "run.mcap"
     out.write_bytes(b"precious")
-    result = run("-o", str(out), "--duration", "0.1")
+    result = run("simulate", "-o", str(out), "--duration", "0.1")
     assert_one_line_error(result, "exists", "--force")
     assert out.read_bytes() == b"precious"
     truth = tmp_path / "t.json"
     truth.write_text("{}")
-    result = run("-o", str(tmp_path / "new.csv"), "--duration", "0.1", "--truth", str(truth))
+    result = run(
+        "simulate", "-o", str(tmp_path / "new.csv"), "--duration", "0.1", "--truth", str(truth)
+    )
     assert_one_line_error(result, "t.json exists")
     assert not (tmp_path / "new.csv").exists()
-    result = run("-o", str(out), "--duration", "0.1", "--force")
+    result = run("simulate", "-o", str(out), "--duration", "0.1", "--force")
     assert result.exit_code == 0, result.stderr
     assert out.read_bytes().startswith(b"\x89MCAP")
 
 
 def test_unknown_format_and_bad_numbers(tmp_path):
-    assert_one_line_error(run("-o", str(tmp_path / "out"), "--duration", "0.1"), "--format")
     assert_one_line_error(
-        run("-o", str(tmp_path / "a.csv"), "--q0", "1,x"), "not a comma-separated list"
+        run("simulate", "-o", str(tmp_path / "out"), "--duration", "0.1"), "--format"
     )
-    assert_one_line_error(run("-o", str(tmp_path / "a.csv"), "--sample-time", "0"), "positive")
-    assert_one_line_error(run("-o", str(tmp_path / "a.csv"), "--q0", "1,2"), "q0 has 2 values")
+    assert_one_line_error(
+        run("simulate", "-o", str(tmp_path / "a.csv"), "--q0", "1,x"), "not a comma-separated list"
+    )
+    assert_one_line_error(
+        run("simulate", "-o", str(tmp_path / "a.csv"), "--sample-time", "0"), "positive"
+    )
+    assert_one_line_error(
+        run("simulate", "-o", str(tmp_path / "a.csv"), "--q0", "1,2"), "q0 has 2 values"
+    )
 
 
 def test_quiet_and_no_progress_in_a_pipe(tmp_path):
-    result = CliRunner().invoke(
-        cli, ["-q", "simulate", "-o", str(tmp_path / "a.csv"), "--duration", "0.2"],
-        catch_exceptions=False,
-    )  # fmt: skip
+    result = run("-q", "simulate", "-o", str(tmp_path / "a.csv"), "--duration", "0.2")
     assert result.exit_code == 0 and result.stderr == ""
-    result = run("-o", str(tmp_path / "b.csv"), "--duration", "0.2")
+    result = run("simulate", "-o", str(tmp_path / "b.csv"), "--duration", "0.2")
     assert "simulating" not in result.stderr  # no bar when stderr is not a terminal
     assert "wrote" in result.stderr
 
@@ -152,12 +152,12 @@ def test_progress_bar_on_a_terminal(tmp_path, monkeypatch):
     from tdofdi_cli.cli import simulate_cmd
 
     monkeypatch.setattr(simulate_cmd, "show_progress", lambda: True)
-    result = run("-o", str(tmp_path / "a.csv"), "--duration", "0.3")
+    result = run("simulate", "-o", str(tmp_path / "a.csv"), "--duration", "0.3")
     assert result.exit_code == 0
     assert "simulating" in result.stderr
 
 
 def test_help_documents_the_fault_spec():
-    result = CliRunner().invoke(cli, ["simulate", "--help"], catch_exceptions=False)
+    result = run("simulate", "--help")
     assert result.exit_code == 0
     assert "KIND:JOINT:MODE[=VALUE]@START[-END]" in result.stdout

@@ -23,22 +23,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.simulate import SimConfig, simulate
 from tdofdi_cli.writers import write_log
 
 from .conftest import assert_one_line_error
-from .helpers import slow_unless
+from .helpers import run, slow_unless
 from .workers import in_workers, tdofdi
 
 T = 1e-3
 ONSET = 1.5  # s, injected faults
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
 def inspect(path: Path, *extra: str) -> dict:

@@ -20,19 +20,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.history import Point, Series
 from tdofdi_cli.trend import DAY, judge
 
 from .conftest import assert_one_line_error
+from .helpers import run
 
 START = 1.7e9
-
-
-def run(*args: str) -> object:
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
 # A short PUMA 560 program out and back, at 250 Hz: every joint moves both ways.

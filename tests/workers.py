@@ -40,9 +40,7 @@ def _apply(fn: Callable[..., Any], job: tuple[Any, ...]) -> Any:
 
 def tdofdi(*args: str) -> tuple[int, str]:
     """``tdofdi ARGS`` through click's CliRunner, as the tests run it: (exit code, stderr)."""
-    from click.testing import CliRunner
+    from .helpers import run
 
-    from tdofdi_cli.cli.main import cli
-
-    result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
+    result = run(*args)
     return result.exit_code, result.stderr
