@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import struct
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,6 +30,19 @@ def run(
     return CliRunner().invoke(
         cli, [str(a) for a in args], input=input, env=env, catch_exceptions=catch_exceptions
     )
+
+
+def jsonl(text: str) -> list[Any]:
+    """The records of JSON Lines text, one a line."""
+    return [json.loads(line) for line in text.splitlines()]
+
+
+def png_size(path: str | Path) -> tuple[int, int]:
+    """(width, height) of the PNG image at ``path``; fails if the file is no PNG."""
+    with open(path, "rb") as fh:
+        head = fh.read(24)
+    assert head[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG"
+    return struct.unpack(">II", head[16:24])
 
 
 def slow_unless(quick: tuple[str, ...], cases: list[str]) -> list[Any]:

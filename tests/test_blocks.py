@@ -19,32 +19,25 @@ import numpy as np
 import pytest
 
 from tdofdi_cli.blocks import BlockPath
-from tdofdi_cli.channels import ANCHOR, statistics
+from tdofdi_cli.channels import statistics
 from tdofdi_cli.export import write_residuals_csv
 from tdofdi_cli.logs import spill
-from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
 from tdofdi_cli.thresholds import Thresholds
 
+from .blockcases import EDGE, block_case, defective, healthy_thresholds, streaming
 from .conftest import write_csv
 from .helpers import run, slow_unless
 from .synthetic import kinematic_log
 
-EDGE = ANCHOR  # the smallest block: edges at 8192, 16384, 24576 rows
-ROWS = 3 * EDGE + 5000
+__all__ = ["streaming"]  # the fixture, used by name
 
 
 @pytest.fixture(scope="module")
 def model() -> NominalModel:
     return NominalModel.load()
-
-
-def _thresholds(model: NominalModel, tmp: Path, T: float, every: int = 1):
-    healthy = kinematic_log(model, np.arange(20000) * every, T, seed=11)
-    path = write_csv(tmp / f"healthy-{T}-{every}.csv", healthy)
-    return Analysis(Settings()).calibrate([str(path)])
 
 
 class Shared:
@@ -57,7 +50,8 @@ class Shared:
         self.model, self.folder = model, folder
         self._logs: dict[str, tuple[Path, float, int]] = {}
         self._thresholds = {
-            (T, every): _thresholds(model, folder, T, every) for T, every in ((1e-3, 1), (2e-3, 5))
+            (T, every): healthy_thresholds(model, folder, T, every)
+            for T, every in ((1e-3, 1), (2e-3, 5))
         }
 
     def written(self, name: str) -> tuple[Path, float, int]:
@@ -74,47 +68,11 @@ def shared(model: NominalModel, tmp_path_factory: pytest.TempPathFactory) -> Sha
     return Shared(model, tmp_path_factory.mktemp("blocks"))
 
 
-def _gaps_at_edges() -> np.ndarray:
-    """Grid points of a log whose row EDGE is the first after a 40-period gap, whose row
-    2 EDGE - 1 is the last before a 7-period gap, and whose row 3 EDGE follows a skipped
-    sample."""
-    g = list(range(EDGE))
-    g += list(range(EDGE + 40, EDGE + 40 + EDGE - 1))
-    nxt = g[-1] + 8
-    g += list(range(nxt, nxt + EDGE + 1))
-    nxt = g[-1] + 2
-    g += list(range(nxt, nxt + ROWS - len(g)))
-    return np.array(g)
-
-
-def _case(model: NominalModel, name: str, full: bool = False) -> tuple[JointLog, float, int]:
-    """(log, controller period, logged every k periods) of one test case (``full``: the
-    torque of the full model, :func:`kinematic_log`)."""
-    T, every = 1e-3, 1
-    grid = np.arange(ROWS)
-    if name == "sub-sampled":  # a 2 ms controller logged every 5 periods
-        T, every = 2e-3, 5
-        grid = np.arange(ROWS) * 5
-    if name == "gaps at edges":
-        grid = _gaps_at_edges()
-    log = kinematic_log(model, grid, T, start=1.7e9 if name == "jitter" else 0.0, full=full)
-    q, u = log.position, log.torque
-    if name in ("onsets at edges", "gaps at edges", "sub-sampled", "jitter"):
-        u[EDGE:, 1] += 12.0  # an actuator fault from the first row of block 2 to the end
-        q[2 * EDGE - 1 :, 4] += 2e-4  # a sensor bias on the last row of block 2
-        k = 3 * EDGE + 100  # a drift in block 4, lasting to the end
-        q[k:, 2] += 0.05 * (log.time[k:] - log.time[k])
-    if name == "events across edges":
-        for a in (EDGE - 60, 2 * EDGE - 5, 3 * EDGE - 150):  # pulses that straddle edges
-            u[a : a + 200, 1] -= 8.0
-    return log, T, every
-
-
 CASES = ["gaps at edges", "onsets at edges", "events across edges", "jitter", "sub-sampled"]
 
 
 def _written(model: NominalModel, tmp: Path, name: str) -> tuple[Path, float, int]:
-    log, T, every = _case(model, name)
+    log, T, every = block_case(model, name)
     if name == "jitter":  # stamps within ±0.2 periods of their grid points
         rng = np.random.default_rng(5)
         log = replace(log, time=log.time + rng.uniform(-0.2, 0.2, log.samples) * T)
@@ -174,7 +132,7 @@ def test_the_residual_csv_is_the_same_text_block_by_block(shared):
 def test_repeated_samples_at_block_edges(model, shared, tmp_path):
     """Rows logged twice (the same stamp and values) around the edges: the reader drops
     them, and the edges fall on the rows that remain."""
-    log, T, _ = _case(model, "onsets at edges")
+    log, T, _ = block_case(model, "onsets at edges")
     rows = np.arange(log.samples)
     twice = np.sort(np.r_[rows, [EDGE - 1, EDGE, 2 * EDGE - 2, 2 * EDGE + 3, 2 * EDGE + 3]])
     dup = replace(log, time=log.time[twice], position=log.position[twice], torque=log.torque[twice])
@@ -228,51 +186,6 @@ def test_detect_and_residuals_commands_with_a_small_block_size(shared, tmp_path)
 
 
 # -- long CSV files: the time base from one pass, the values block by block -----------------
-@pytest.fixture
-def streaming(monkeypatch):
-    """Every CSV file streams (as one of 64 MB and more does), in chunks of 5000 rows: chunk
-    edges fall everywhere, block edges too; and every array of a log's length is
-    file-backed (as a long log's are), its pages let go as the pieces and blocks pass."""
-    from tdofdi_cli.logs import csvlog, spill
-
-    monkeypatch.setattr(csvlog, "CHUNKED_BYTES", 0)
-    monkeypatch.setattr(csvlog, "CHUNK_ROWS", 5000)
-    monkeypatch.setattr(spill, "PAGED_FROM", 0)
-
-
-def _defective(log: JointLog, name: str) -> JointLog:
-    if name == "nan rows":  # empty fields around the first edge: dropped, gaps
-        q = log.position.copy()
-        q[[EDGE - 3, EDGE + 2, 2 * EDGE], 1] = np.nan
-        return replace(log, position=q)
-    if name == "implausible":
-        u = log.torque.copy()
-        u[[100, 2 * EDGE + 7], 3] = 1e300
-        return replace(log, torque=u)
-    if name == "out of order":  # two stamps swapped: sorted, which needs the values
-        rows = np.arange(log.samples)
-        rows[[EDGE + 10, EDGE + 11]] = rows[[EDGE + 11, EDGE + 10]]
-        return replace(
-            log, time=log.time[rows], position=log.position[rows], torque=log.torque[rows]
-        )
-    if name == "repeated":
-        twice = np.sort(np.r_[np.arange(log.samples), [EDGE - 1, EDGE, 2 * EDGE + 3]])
-        return replace(
-            log, time=log.time[twice], position=log.position[twice], torque=log.torque[twice]
-        )
-    if name == "repeated positions":  # the same readings with a new stamp, on a clean clock
-        q = log.position.copy()
-        q[EDGE + 5] = q[EDGE + 4]
-        return replace(log, position=q)
-    if name == "repeated positions, jittery clock":  # a repeated read or a slow joint?
-        q = log.position.copy()
-        q[EDGE + 5] = q[EDGE + 4]
-        step = float(np.median(np.diff(log.time)))
-        jitter = np.random.default_rng(1).uniform(-0.2, 0.2, log.samples) * step
-        return replace(log, position=q, time=log.time + jitter)
-    return log
-
-
 # (a reading repeated with its own stamp on a clean clock and without logged velocities is a
 # sample: the readings do not decide it, and the log streams)
 STREAMED = [*CASES, "nan rows", "implausible", "gzip", "repeated positions"]
@@ -291,8 +204,8 @@ def test_a_streamed_log_gives_the_whole_logs_report(model, shared, tmp_path, str
     base = name if name in CASES else "onsets at edges"
     path, T, every = shared.written(base)
     if name not in CASES:
-        log, T, every = _case(model, base)
-        path = write_csv(tmp_path / "defective.csv", _defective(log, name))
+        log, T, every = block_case(model, base)
+        path = write_csv(tmp_path / "defective.csv", defective(log, name))
     if name == "gzip":
         import gzip
 
@@ -321,7 +234,7 @@ def test_a_streamed_log_gives_the_whole_logs_report(model, shared, tmp_path, str
 def test_a_frozen_readings_end_is_read_from_the_file_past_the_rows_held(model, tmp_path, streaming):
     """A sensor frozen from block 2 to block 4: the streamed log finds where it moves again
     (modes' freeze end) from the file, as the whole log does from its rows."""
-    log, _, _ = _case(model, "events across edges")
+    log, _, _ = block_case(model, "events across edges")
     q = log.position.copy()
     a, b = EDGE + 500, 3 * EDGE + 40
     q[a:b, 4] = q[a, 4]

@@ -20,14 +20,21 @@ import pytest
 from tdofdi_cli import blocks
 from tdofdi_cli.logs.csvlog import CsvReader
 from tdofdi_cli.logs.stream import StreamedLog
+from tdofdi_cli.model import NominalModel
 from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
 
+from .blockcases import EDGE, healthy_thresholds, streaming
 from .conftest import write_csv
 from .synthetic import kinematic_log
-from .test_blocks import EDGE, _thresholds, model, streaming
 
-__all__ = ["model", "streaming"]  # the fixtures, used by name
+__all__ = ["streaming"]  # the fixture, used by name
+
+
+@pytest.fixture(scope="module")
+def model() -> NominalModel:
+    return NominalModel.load()
+
 
 ROWS = 5 * EDGE + 3000
 
@@ -37,7 +44,7 @@ def case(model, tmp_path_factory):
     """(the many-events log on disk, thresholds from a healthy log on disk), made once."""
     d = tmp_path_factory.mktemp("capture")
     log, _ = _many_events(model)
-    return write_csv(d / "many-events.csv", log), _thresholds(model, d, 1e-3)
+    return write_csv(d / "many-events.csv", log), healthy_thresholds(model, d, 1e-3)
 
 
 @pytest.fixture

@@ -11,25 +11,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import struct
 from pathlib import Path
 
 import pytest
 
 from .conftest import CLI_ONSET as ONSET  # sample of the injected faults
 from .conftest import PUMA_JOINTS
-from .helpers import run
-
-
-def jsonl(text: str) -> list[dict]:
-    return [json.loads(line) for line in text.splitlines()]
-
-
-def png_size(path) -> tuple[int, int]:
-    with open(path, "rb") as fh:
-        head = fh.read(24)
-    assert head[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG"
-    return struct.unpack(">II", head[16:24])
+from .helpers import jsonl, png_size, run
 
 
 # -- calibrate ------------------------------------------------------------------------------

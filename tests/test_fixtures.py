@@ -11,7 +11,7 @@ import pytest
 
 from tdofdi_cli.writers import format_for
 
-from .test_writers import decode_samples
+from .readback import decode_samples
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 

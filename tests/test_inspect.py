@@ -3,17 +3,13 @@
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
 from .conftest import PANDA_LOG
 from .conftest import PUMA_JOINTS as PUMA
 from .helpers import run
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_logs_formats import JOINTS, T0_NS, N, make, write_mcap  # noqa: E402
+from .logfiles import JOINTS, T0_NS, N, make, write_bag1, write_mcap
 
 KEYS = {
     "steps",
@@ -183,19 +179,8 @@ def test_mcap_container_like_mcap_info(tmp_path):
 
 
 def test_ros1_bag_container_with_compressed_chunks(tmp_path):
-    from rosbags.rosbag1 import Writer
-    from test_logs_formats import _messages, _ros_msg, _typestore
-
-    ts = _typestore(1)
     p = tmp_path / "lz4.bag"
-    w = Writer(p)
-    w.set_compression(Writer.CompressionFormat.LZ4)
-    with w:
-        conns = {}
-        for log_ns, topic, msgtype, f in _messages(1):
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
-            w.write(conns[topic], log_ns, ts.serialize_ros1(_ros_msg(ts, msgtype, f, 1), msgtype))
+    write_bag1(p, compression="lz4")
     c = inspect_json(str(p))["container"]
     assert c["storage"] == "ros1" and c["version"] == "2.0"
     assert c["compression"] == "lz4" and c["chunks"] >= 1

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,9 +14,7 @@ from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs import read_log
 
 from .helpers import run
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_logs_formats import JOINTS, N, make  # noqa: E402
+from .logfiles import JOINTS, N, _fixed_order_messages, make, write_bag1, write_mcap
 
 ARGS = ["--joints", ",".join(JOINTS)]
 
@@ -134,7 +131,6 @@ def test_mangled_files_never_raise_anything_but_badlog(fmt, tmp_path):
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
 def test_mcap_cut_inside_its_only_chunk_keeps_the_messages_before_the_cut(compression, tmp_path):
     from mcap.writer import CompressionType
-    from test_logs_formats import _fixed_order_messages, write_mcap
 
     p = tmp_path / "one-chunk.mcap"
     kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[
@@ -151,19 +147,8 @@ def test_mcap_cut_inside_its_only_chunk_keeps_the_messages_before_the_cut(compre
 def test_compressed_bag_cut_off_keeps_the_start_of_its_last_chunk(compression, tmp_path):
     """lz4 frames decode block by block (64 KB): the start of a cut chunk is kept. bz2 decodes
     only whole 900 KB blocks: a one-chunk bag cut off leaves nothing, said as such."""
-    from rosbags.rosbag1 import Writer
-    from test_logs_formats import _messages, _ros_msg, _typestore
-
-    ts = _typestore(1)
     p = tmp_path / "c.bag"
-    w = Writer(p)
-    w.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
-    with w:
-        conns = {}
-        for log_ns, topic, msgtype, f in _messages(1):
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
-            w.write(conns[topic], log_ns, ts.serialize_ros1(_ros_msg(ts, msgtype, f, 1), msgtype))
+    write_bag1(p, compression=compression)
     cut = _cut(p, tmp_path / "cut.bag", 0.7)
     if compression == "lz4":
         log = read_log(str(cut), JOINTS)

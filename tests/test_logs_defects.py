@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 import pytest
@@ -13,8 +10,7 @@ from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs import read_log
 from tdofdi_cli.logs.defects import RawSamples, condition
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_logs_formats import JOINTS, _messages, write_mcap  # noqa: E402
+from .logfiles import JOINTS, _messages, write_mcap
 
 T = 0.001
 N = 2000

@@ -9,7 +9,6 @@ from __future__ import annotations
 import gzip
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +18,7 @@ from tdofdi_cli.logs import read_log
 
 from .conftest import KINOVA, PANDA_LOG, assert_one_line_error
 from .helpers import run
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_logs_formats import JOINTS, N, make  # noqa: E402
+from .logfiles import JOINTS, N, make
 
 PANDA = tuple(f"panda_joint{i}" for i in range(1, 8))
 GEN3 = tuple(f"joint_{i}" for i in range(1, 8))

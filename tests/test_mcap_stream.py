@@ -29,9 +29,9 @@ from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
 from tdofdi_cli.writers import write_log
 
+from .blockcases import EDGE, block_case, defective
 from .helpers import run, slow_unless
 from .synthetic import kinematic_log
-from .test_blocks import EDGE, _case, _defective
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,8 @@ def _both(monkeypatch, tmp: Path, th: Path, path: Path, *opts: str, settings=Non
 
 
 def _written(model, tmp: Path, name: str) -> Path:
-    log, _, _ = _case(model, name if name != "fault to the end" else "onsets at edges", full=True)
+    case = name if name != "fault to the end" else "onsets at edges"
+    log, _, _ = block_case(model, case, full=True)
     if name == "jitter":  # stamps within ±0.2 periods of their grid points
         rng = np.random.default_rng(5)
         log = replace(log, time=log.time + rng.uniform(-0.2, 0.2, log.samples) * 1e-3)
@@ -129,9 +130,9 @@ WHOLE = ["out of order"]  # read whole: sorting moves rows
 def test_defects_stream_or_are_read_whole_with_the_same_report(
     model, thresholds, tmp_path, monkeypatch, name
 ):
-    log, _, _ = _case(model, "onsets at edges", full=True)
+    log, _, _ = block_case(model, "onsets at edges", full=True)
     path = tmp_path / "defective.mcap"
-    write_log(_defective(log, name), path)
+    write_log(defective(log, name), path)
     streamed, whole, did = _both(monkeypatch, tmp_path, thresholds, path)
     assert did == (name in DEFECTS)
     assert streamed == whole
@@ -194,7 +195,7 @@ def _commands_as_joint_states(path: Path, log: JointLog, missing: list[int]) -> 
 def test_a_stamped_command_topic_paired_on_header_stamps(model, thresholds, tmp_path, monkeypatch):
     """Commands on a JointState topic whose name says so, paired on header stamps; samples
     whose command is missing are gaps (one at a block edge)."""
-    log, _, _ = _case(model, "onsets at edges", full=True)
+    log, _, _ = block_case(model, "onsets at edges", full=True)
     path = tmp_path / "commands.mcap"
     _commands_as_joint_states(path, log, missing=[EDGE - 1, EDGE + 700, 3 * EDGE])
     streamed, whole, did = _both(monkeypatch, tmp_path, thresholds, path)
@@ -238,7 +239,7 @@ def test_an_empty_remainder_is_the_same_error_streamed(model, thresholds, tmp_pa
 
 @pytest.mark.parametrize("fmt", ["bag", "rosbag2-sqlite3"])
 def test_bags_stream_too(model, thresholds, tmp_path, monkeypatch, fmt):
-    log, _, _ = _case(model, "gaps at edges", full=True)
+    log, _, _ = block_case(model, "gaps at edges", full=True)
     path = tmp_path / ("log.bag" if fmt == "bag" else "log-bag2")
     write_log(log, path, format=fmt)
     streamed, whole, did = _both(monkeypatch, tmp_path, thresholds, path)
@@ -268,8 +269,8 @@ def test_a_streamed_mcap_logs_values_are_the_whole_logs(model, tmp_path, monkeyp
     the file decoded again."""
     from tdofdi_cli.logs.spill import Spill
 
-    log, _, _ = _case(model, "gaps at edges", full=True)
-    log = _defective(log, "nan rows")
+    log, _, _ = block_case(model, "gaps at edges", full=True)
+    log = defective(log, "nan rows")
     path = tmp_path / "log.mcap"
     write_log(log, path)
     monkeypatch.setattr(topicstream, "CHUNK_MESSAGES", 3000)
@@ -309,7 +310,7 @@ def test_logged_velocities_stream(model, tmp_path, monkeypatch):
     args = ["-q", "calibrate", "--velocity", "logged", str(healthy), "-o", str(th)]
     r = run(*args)
     assert r.exit_code == 0, r.output
-    log, _, _ = _case(model, "onsets at edges", full=True)
+    log, _, _ = block_case(model, "onsets at edges", full=True)
     log = _with_velocity(log)
     log.velocity[[EDGE - 2, 2 * EDGE + 5], 3] = np.nan
     log.velocity[3 * EDGE + 11, 0] = 1e300

@@ -10,8 +10,7 @@ from tdofdi_cli.observer import ObserverConfig, compute_residuals
 from tdofdi_cli.plot import _envelope, residual_figure
 
 from .conftest import PUMA_JOINTS
-from .helpers import run
-from .test_calibrate_detect_cli import png_size
+from .helpers import png_size, run
 
 
 @pytest.fixture(scope="module")

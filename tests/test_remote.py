@@ -110,8 +110,8 @@ def test_a_long_csv_log_named_by_url_is_read_block_by_block(tmp_path, monkeypatc
     from tdofdi_cli.logs.stream import StreamedLog
     from tdofdi_cli.model import NominalModel
 
+    from .blockcases import EDGE
     from .synthetic import kinematic_log
-    from .test_blocks import EDGE
 
     monkeypatch.setattr(csvlog, "CHUNKED_BYTES", 0)  # every CSV file is "long"
     monkeypatch.setattr(csvlog, "CHUNK_ROWS", 5000)

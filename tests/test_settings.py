@@ -12,8 +12,7 @@ import pytest
 from tdofdi_cli.errors import BadSettings
 from tdofdi_cli.settings import Settings, find_config, read_settings_file, resolve_settings
 
-from .helpers import run
-from .test_calibrate_detect_cli import jsonl
+from .helpers import jsonl, run
 
 
 def one_line_error(result, *fragments):
