@@ -29,7 +29,7 @@ def run_data(n: int = N):
     return t, q, v, tau
 
 
-def _messages(ros: int, n: int = N, skip=(), dup=(), swap=()):
+def run_messages(ros: int, n: int = N, skip=(), dup=(), swap=()):
     """(log_ns, topic, msgtype, fields) in log-time order; fields as plain python."""
     t, q, v, tau = run_data(n)
     rng = np.random.default_rng(7)
@@ -74,13 +74,15 @@ def _messages(ros: int, n: int = N, skip=(), dup=(), swap=()):
     return out
 
 
-def _typestore(ros: int):
+def rosbags_typestore(ros: int):
+    """rosbags' message types of ROS ``ros`` (1: Noetic, 2: Humble)."""
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_HUMBLE if ros == 2 else Stores.ROS1_NOETIC)
 
 
-def _ros_msg(ts, msgtype: str, f: dict, ros: int):
+def ros_message(ts, msgtype: str, f: dict, ros: int):
+    """The rosbags message of ``msgtype`` with the fields ``f`` of :func:`run_messages`."""
     if msgtype.endswith("JointState"):
         Header = ts.types["std_msgs/msg/Header"]
         Time = ts.types["builtin_interfaces/msg/Time"]
@@ -106,8 +108,8 @@ def write_mcap(path, encoding: str = "cdr", messages=None, **writer_options) -> 
     from mcap.writer import Writer
 
     ros = 1 if encoding == "ros1" else 2
-    ts = _typestore(ros)
-    msgs = messages if messages is not None else _messages(ros)
+    ts = rosbags_typestore(ros)
+    msgs = messages if messages is not None else run_messages(ros)
     with open(path, "wb") as fh:
         # small chunks: truncation loses little
         w = Writer(fh, **{"chunk_size": 4096, **writer_options})
@@ -133,9 +135,9 @@ def write_mcap(path, encoding: str = "cdr", messages=None, **writer_options) -> 
                     d["header"] = {"stamp": {"sec": s // 10**9, "nanosec": s % 10**9}}
                 data = json.dumps(d).encode()
             elif encoding == "ros1":
-                data = ts.serialize_ros1(_ros_msg(ts, msgtype, f, 1), msgtype)
+                data = ts.serialize_ros1(ros_message(ts, msgtype, f, 1), msgtype)
             else:
-                data = ts.serialize_cdr(_ros_msg(ts, msgtype, f, 2), msgtype)
+                data = ts.serialize_cdr(ros_message(ts, msgtype, f, 2), msgtype)
             w.add_message(
                 chans[topic], log_time=log_ns, publish_time=log_ns, data=bytes(data), sequence=seq
             )
@@ -146,8 +148,8 @@ def write_bag1(path, messages=None, compression: str | None = None) -> None:
     """A ROS 1 bag; ``compression`` (``"lz4"``, ``"bz2"``): its chunks compressed."""
     from rosbags.rosbag1 import Writer
 
-    ts = _typestore(1)
-    msgs = messages if messages is not None else _messages(1)
+    ts = rosbags_typestore(1)
+    msgs = messages if messages is not None else run_messages(1)
     w = Writer(path)
     if compression is not None:
         w.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
@@ -156,21 +158,23 @@ def write_bag1(path, messages=None, compression: str | None = None) -> None:
         for log_ns, topic, msgtype, f in msgs:
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
-            w.write(conns[topic], log_ns, ts.serialize_ros1(_ros_msg(ts, msgtype, f, 1), msgtype))
+            w.write(
+                conns[topic], log_ns, ts.serialize_ros1(ros_message(ts, msgtype, f, 1), msgtype)
+            )
 
 
 def write_rosbag2(path, storage: str = "sqlite3", messages=None) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    ts = _typestore(2)
-    msgs = messages if messages is not None else _messages(2)
+    ts = rosbags_typestore(2)
+    msgs = messages if messages is not None else run_messages(2)
     plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
     with Writer(path, version=8, storage_plugin=plugin) as w:
         conns = {}
         for log_ns, topic, msgtype, f in msgs:
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
-            w.write(conns[topic], log_ns, ts.serialize_cdr(_ros_msg(ts, msgtype, f, 2), msgtype))
+            w.write(conns[topic], log_ns, ts.serialize_cdr(ros_message(ts, msgtype, f, 2), msgtype))
 
 
 def write_csv(path, n: int = N) -> None:
@@ -236,10 +240,10 @@ TOPIC_FORMATS = [
 ]
 
 
-def _fixed_order_messages():
+def fixed_order_messages():
     """The run with the same name order in every message: the batch (fixed-layout) path."""
     out = []
-    for ln, tp, mt, f in _messages(2):
+    for ln, tp, mt, f in run_messages(2):
         if tp == "/joint_states":
             order = np.argsort([JOINTS.index(nm) for nm in f["name"]])
             order = order[[1, 2, 0]]  # one fixed order, not the model's

@@ -14,7 +14,7 @@ from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs import read_log
 
 from .helpers import run
-from .logfiles import JOINTS, N, _fixed_order_messages, make, write_bag1, write_mcap
+from .logfiles import JOINTS, N, fixed_order_messages, make, write_bag1, write_mcap
 
 ARGS = ["--joints", ",".join(JOINTS)]
 
@@ -136,7 +136,7 @@ def test_mcap_cut_inside_its_only_chunk_keeps_the_messages_before_the_cut(compre
     kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[
         compression
     ]
-    write_mcap(p, messages=_fixed_order_messages(), chunk_size=1 << 24, compression=kind)
+    write_mcap(p, messages=fixed_order_messages(), chunk_size=1 << 24, compression=kind)
     cut = _cut(p, tmp_path / "cut.mcap", 0.7)
     log = read_log(str(cut), JOINTS)
     assert log.defects["damage"]["damaged"]

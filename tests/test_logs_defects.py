@@ -10,7 +10,7 @@ from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs import read_log
 from tdofdi_cli.logs.defects import RawSamples, condition
 
-from .logfiles import JOINTS, _messages, write_mcap
+from .logfiles import JOINTS, run_messages, write_mcap
 
 T = 0.001
 N = 2000
@@ -185,7 +185,7 @@ def test_csv_defects_end_to_end(tmp_path):
 
 def test_topic_log_with_defects(tmp_path):
     """MCAP: a dropped message (skip), a duplicate (repeat), a swapped pair (out of order)."""
-    msgs = _messages(2, skip={100, 300, 301}, dup={200})
+    msgs = run_messages(2, skip={100, 300, 301}, dup={200})
     js = [i for i, m in enumerate(msgs) if m[1] == "/joint_states"]
     a, b = js[400], js[401]
     msgs[a], msgs[b] = msgs[b], msgs[a]  # recorded out of order

@@ -20,12 +20,12 @@ from .logfiles import (
     TOPIC_FORMATS,
     N,
     T,
-    _fixed_order_messages,
-    _messages,
-    _ros_msg,
-    _typestore,
+    fixed_order_messages,
     make,
+    ros_message,
+    rosbags_typestore,
     run_data,
+    run_messages,
     write_mcap,
 )
 
@@ -83,7 +83,7 @@ def test_time_source_log_uses_receive_times(tmp_path):
 
 def test_measured_effort_only_when_named(tmp_path):
     t, q, v, tau = run_data()
-    msgs = [m for m in _messages(2) if m[1] != "/effort_controller/commands"]
+    msgs = [m for m in run_messages(2) if m[1] != "/effort_controller/commands"]
     p = tmp_path / "no-command.mcap"
     write_mcap(p, messages=msgs)
     with pytest.raises(BadLog, match="measured effort of /joint_states is not used"):
@@ -94,7 +94,7 @@ def test_measured_effort_only_when_named(tmp_path):
 
 
 def test_ambiguous_positions_list_candidates(tmp_path):
-    msgs = _messages(2)
+    msgs = run_messages(2)
     extra = [
         (ln + 10, "/robot2/joint_states", mt, f) for ln, tp, mt, f in msgs if tp == "/joint_states"
     ]
@@ -120,7 +120,7 @@ def test_named_topics_decode_only_those(tmp_path):
 
 def test_desired_joint_state_and_controller_state_commands(tmp_path):
     t, q, v, tau = run_data()
-    base = [m for m in _messages(2) if m[1] != "/effort_controller/commands"]
+    base = [m for m in run_messages(2) if m[1] != "/effort_controller/commands"]
     desired = [
         (ln + 100_000, "/desired_joint_states", mt, {**f, "effort": f["effort"] - 3.0})
         for ln, tp, mt, f in base
@@ -160,7 +160,7 @@ def test_desired_joint_state_and_controller_state_commands(tmp_path):
         for ln, tp, mt, f in base:
             if tp != "/joint_states":
                 continue
-            w.write(cj, ln, ts.serialize_cdr(_ros_msg(ts, mt, f, 2), mt))
+            w.write(cj, ln, ts.serialize_cdr(ros_message(ts, mt, f, 2), mt))
             k = round((f["stamp"] - T0_NS) / 1e6)
             sec, nsec = divmod(f["stamp"], 10**9)
             msg = St(
@@ -183,10 +183,10 @@ def test_desired_joint_state_and_controller_state_commands(tmp_path):
 @pytest.mark.parametrize("encoding", ["cdr", "ros1"])
 def test_fast_path_equals_rosbags_deserialiser(encoding):
     ros = 2 if encoding == "cdr" else 1
-    ts = _typestore(ros)
-    for _, _, msgtype, f in _messages(ros, n=30):
+    ts = rosbags_typestore(ros)
+    for _, _, msgtype, f in run_messages(ros, n=30):
         data = (ts.serialize_cdr if ros == 2 else ts.serialize_ros1)(
-            _ros_msg(ts, msgtype, f, ros), msgtype
+            ros_message(ts, msgtype, f, ros), msgtype
         )
         dec = Decoder(msgtype, encoding)
         fast, slow = dec.decode(data), dec.decode_slow(data)
@@ -270,7 +270,7 @@ def test_mcap_batch_and_per_message_paths_agree(options, tmp_path, reference):
             opts["compression"]
         ]
     p = tmp_path / "fixed.mcap"
-    write_mcap(p, messages=_fixed_order_messages(), **opts)
+    write_mcap(p, messages=fixed_order_messages(), **opts)
     log = read_log(str(p), JOINTS, want_velocity=True)
     np.testing.assert_array_equal(log.position, q)
     np.testing.assert_array_equal(log.torque, tau)
@@ -280,7 +280,7 @@ def test_mcap_batch_and_per_message_paths_agree(options, tmp_path, reference):
 
 def test_mcap_damaged_chunk_is_skipped_and_later_chunks_read(tmp_path):
     p = tmp_path / "fixed.mcap"
-    write_mcap(p, messages=_fixed_order_messages())
+    write_mcap(p, messages=fixed_order_messages())
     data = bytearray(p.read_bytes())
     i = len(data) // 3
     j = data.index(b"zstd", i)  # inside the next chunk's header: damage its compressed data
@@ -300,11 +300,11 @@ def test_mcap_damaged_chunk_is_skipped_and_later_chunks_read(tmp_path):
 def test_batch_decode_equals_one_by_one(encoding):
     """Fixed-layout messages (ROS 1: header.seq counting up) decoded as one batch."""
     ros = 2 if encoding == "cdr" else 1
-    ts = _typestore(ros)
-    msgs = [m for m in _fixed_order_messages()[:200] if m[1] == "/joint_states"]
+    ts = rosbags_typestore(ros)
+    msgs = [m for m in fixed_order_messages()[:200] if m[1] == "/joint_states"]
     rows = []
     for seq, (_, _, msgtype, f) in enumerate(msgs):
-        msg = _ros_msg(ts, msgtype, f, ros)
+        msg = ros_message(ts, msgtype, f, ros)
         if ros == 1:
             msg.header.seq = seq
         rows.append(bytes((ts.serialize_cdr if ros == 2 else ts.serialize_ros1)(msg, msgtype)))
