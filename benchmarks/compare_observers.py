@@ -53,7 +53,8 @@ from tdofdi_cli.pipeline import Analysis  # noqa: E402
 from tdofdi_cli.settings import Settings  # noqa: E402
 from tdofdi_cli.simulate import SimConfig, simulate  # noqa: E402
 from tdofdi_cli.thresholds import Thresholds  # noqa: E402
-from tests.acceptance import matrix, random_trajectory  # noqa: E402
+from tests.acceptance import matrix  # noqa: E402
+from tests.helpers import random_trajectory  # noqa: E402
 
 SECTIONS = ("matrix-1ms", "smallest", "matrix-5ms", "noise", "gains", "real")
 PERIODS = (1e-3, 5e-3)

@@ -14,8 +14,10 @@ import numpy as np
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.pipeline import Analysis
 from tdofdi_cli.settings import Settings
-from tdofdi_cli.simulate import PAPER_DQ, PAPER_Q0, SimConfig, SimResult, simulate
+from tdofdi_cli.simulate import SimConfig, SimResult, simulate
 from tdofdi_cli.thresholds import Thresholds
+
+from .helpers import random_trajectory
 
 JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 
@@ -23,14 +25,6 @@ JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 @lru_cache(maxsize=1)
 def model() -> NominalModel:
     return NominalModel.load()
-
-
-def random_trajectory(rng: np.random.Generator, duration=(1.2, 4.0)) -> dict:
-    """A quintic move around the paper's start: other start, amplitudes, signs, durations."""
-    q0 = np.array(PAPER_Q0) + rng.uniform(-0.4, 0.4, 6)
-    dq = np.array(PAPER_DQ) * rng.uniform(0.4, 1.2, 6) * rng.choice([-1.0, 1.0], 6)
-    dq[3] = rng.uniform(-0.6, 0.6)  # the paper leaves joint 4 still; these runs move it
-    return {"q0": tuple(q0), "dq": tuple(dq), "duration": float(rng.uniform(*duration))}
 
 
 _RUNS: dict[SimConfig, SimResult] = {}

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from .conftest import KINOVA, PANDA_LOG, PANDA_URDF
-from .helpers import run
+from .helpers import random_trajectory, run
 
 PUMA = tuple(f"joint{i}" for i in range(1, 7))
 PANDA = tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -313,15 +313,6 @@ SIM_MODES: dict[str, tuple[str, str]] = {
     "ramp": ("actuator", "ramp={o}/0.3"),
     "push at rest": ("actuator", "push={p}/0.3"),
 }
-
-
-def random_trajectory(rng: np.random.Generator, duration: tuple[float, float]) -> dict[str, Any]:
-    from tdofdi_cli.simulate import PAPER_DQ, PAPER_Q0
-
-    q0 = np.array(PAPER_Q0) + rng.uniform(-0.4, 0.4, 6)
-    dq = np.array(PAPER_DQ) * rng.uniform(0.4, 1.2, 6) * rng.choice([-1.0, 1.0], 6)
-    dq[3] = rng.uniform(-0.6, 0.6)
-    return {"q0": tuple(q0), "dq": tuple(dq), "duration": float(rng.uniform(*duration))}
 
 
 def _sim(path: Path, T: float, seed: int, faults: tuple[str, ...], traj: dict[str, Any]) -> Any:

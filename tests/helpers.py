@@ -7,6 +7,7 @@ import struct
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import pytest
 
 if TYPE_CHECKING:
@@ -43,6 +44,20 @@ def png_size(path: str | Path) -> tuple[int, int]:
         head = fh.read(24)
     assert head[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG"
     return struct.unpack(">II", head[16:24])
+
+
+def random_trajectory(
+    rng: np.random.Generator, duration: tuple[float, float] = (1.2, 4.0)
+) -> dict[str, Any]:
+    """A quintic move of the PUMA 560 around the paper's start: other start, amplitudes,
+    signs, durations (s, drawn from ``duration``); the simulator's ``q0``, ``dq`` and
+    ``duration``."""
+    from tdofdi_cli.simulate import PAPER_DQ, PAPER_Q0
+
+    q0 = np.array(PAPER_Q0) + rng.uniform(-0.4, 0.4, 6)
+    dq = np.array(PAPER_DQ) * rng.uniform(0.4, 1.2, 6) * rng.choice([-1.0, 1.0], 6)
+    dq[3] = rng.uniform(-0.6, 0.6)  # the paper leaves joint 4 still; these runs move it
+    return {"q0": tuple(q0), "dq": tuple(dq), "duration": float(rng.uniform(*duration))}
 
 
 def slow_unless(quick: tuple[str, ...], cases: list[str]) -> list[Any]:
