@@ -53,12 +53,33 @@ def test_every_setting_has_one_option_with_the_tables_check():
     assert result.exit_code == 2 and "--margin" in result.stderr
 
 
-def test_defaults_live_in_the_table():
+def test_the_observer_settings_take_their_defaults_from_the_table():
+    """Every field of ``ObserverConfig`` is declared ``= default("<its own name>")``, with the
+    settings table's ``default``: no field has a default of its own."""
+    from dataclasses import fields
+
+    from tdofdi_cli import observer
     from tdofdi_cli.observer import ObserverConfig
 
-    c = ObserverConfig()
-    for name in ("dynamics", "inertia", "k1", "k2", "delay_compensation", "velocity"):
-        assert getattr(c, name) == table.default(name)
+    assert observer.default is table.default
+    tree = ast.parse((PACKAGE / "observer.py").read_text(encoding="utf-8"))
+    (cls,) = [n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "ObserverConfig"]
+    declared = {
+        n.target.id: n.value
+        for n in cls.body
+        if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name)
+    }
+    names = [f.name for f in fields(ObserverConfig)]
+    assert "k1" in names and "friction" in names
+    for name in names:
+        value = declared[name]
+        assert (
+            isinstance(value, ast.Call)
+            and isinstance(value.func, ast.Name)
+            and value.func.id == "default"
+            and [ast.literal_eval(a) for a in value.args] == [name]
+            and not value.keywords
+        ), f"ObserverConfig.{name} = {ast.unparse(value) if value else None}"
 
 
 def _imports(path: Path) -> set[str]:

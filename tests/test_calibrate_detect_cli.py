@@ -199,8 +199,13 @@ def test_formats_json_jsonl_csv_table(thresholds, logs):
 
 
 def test_stdout_carries_only_the_report(thresholds, logs):
+    """With ``-v`` the core's log lines go to stderr; stdout is the log's report, one JSON
+    line, and nothing else."""
     result = run("-v", "detect", "--thresholds", thresholds, logs["sensor"])
-    jsonl(result.stdout)  # every line is JSON
+    assert result.exit_code == 1, result.stderr
+    (report,) = jsonl(result.stdout)
+    assert report["log"] == logs["sensor"] and report["status"] == "fault"
+    assert "tdofdi: model puma560" in result.stderr and "tdofdi:" not in result.stdout
 
 
 # -- detect: residual export and plot --------------------------------------------------------
