@@ -1,4 +1,4 @@
-"""Bad inputs, generated at test time (issue 13): nothing here is checked-in data.
+"""Bad inputs, generated at test time: nothing here is checked-in data.
 
 :func:`base_logs` writes a few small good logs (CSV, MCAP, ROS 2 bag folder) and thresholds
 calibrated on them; :func:`corpus` derives every bad variant the corpus test runs each

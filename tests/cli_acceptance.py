@@ -455,7 +455,7 @@ def sim_matrix(
     return out
 
 
-# -- the issue-12 class: no friction in the URDF, Coulomb friction in the robot ------------------
+# -- the friction class: no friction in the URDF, Coulomb friction in the robot ---------------
 UR5E = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
         "wrist_2_joint", "wrist_3_joint")  # fmt: skip
 CLASS_Q0 = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
@@ -473,7 +473,7 @@ def class_trajectory(rng: np.random.Generator, duration: tuple[float, float]) ->
 
 @dataclass
 class ClassPlant:
-    """The issue-12 class of robot: a nominal URDF with no friction (the built-in UR5e), a
+    """The friction class of robot: a nominal URDF with no friction (the built-in UR5e), a
     true robot with Coulomb friction ``coulomb`` (N m; 10-20 on the big joints) and viscous
     ``viscous``, smoothed over ``friction_velocity`` rad/s; a controller at ``T`` logged every
     ``every`` periods (5 or 6 at 2 ms: ~94 Hz), positions quantised to ``quantum`` rad (4

@@ -13,7 +13,7 @@ cases with the paper's rule beside ours, delays and the calibrate summary:
   recorded and with a sensor bias, a sensor drift and a torque offset written into it;
 - the real Kinova Gen3 recordings: four calibrate, three are detected as recorded and with
   faults written into them;
-- issue 12's class: a URDF without friction (UR5e), a robot with 12-20 N m of Coulomb
+- the friction class: a URDF without friction (UR5e), a robot with 12-20 N m of Coulomb
   friction on the big joints, a sub-sampled ~94 Hz logger, 4-decimal positions: calibrate
   identifies the friction, unseen runs stay healthy, pushes at rest are found.
 """
@@ -149,7 +149,7 @@ def test_the_matrix_finds_and_isolates_the_faults(sim: Any) -> None:
 
 
 def test_pushes_at_rest_and_ramps_are_caught_with_the_defaults(sim: Any) -> None:
-    """Issue 12: a push on the arm at rest (4x the joint's load over 0.3 s) on every joint
+    """A push on the arm at rest (4x the joint's load over 0.3 s) on every joint
     (at 5 ms: every joint of :data:`AT_5MS`), and the 0.3 s ramps on the base joint (10 N m)
     and joint 6, found with the command-line defaults, on the slow or filtered channel, onset
     at the start of the change."""
@@ -207,7 +207,9 @@ def test_panda_second_half_is_healthy(panda: Any) -> None:
 
 
 def test_panda_bias_and_offset_are_told_apart(panda: Any) -> None:
-    """The issue's case: both were reported as the same false joint-5 actuator fault."""
+    """A sensor bias (joint 3) and a torque offset (joint 5) written into the real Panda log:
+    each reported as its own kind of fault, with its size, within 10 ms, and no false
+    alarm."""
     _, by = panda
     bias = by["sensor bias 5 mrad joint 3"]
     assert bias.correct and not bias.false_alarm, bias.report["faults"]
@@ -262,7 +264,7 @@ def test_kinova_injected_faults(kinova: Any) -> None:
     assert len(bias) == 3 and sum(o.correct for o in bias) >= 2, [o.report["faults"] for o in bias]
 
 
-# -- the issue-12 class: a URDF without friction, a robot with 10-20 N m of Coulomb friction ---
+# -- the friction class: a URDF without friction, a robot with 10-20 N m of Coulomb friction ---
 # A class sweep of 14 simulated runs: ``-m slow``. The quick suite's friction identification
 # through the command line: test_friction_fit.py.
 @pytest.fixture(scope="module")

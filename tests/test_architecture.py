@@ -1,5 +1,5 @@
-"""The structure issue 10 asked for: one default per setting, one pipeline, no import cycles,
-the command line and the library agreeing."""
+"""The package's structure: one default per setting, one pipeline, no import cycles, the
+command line and the library agreeing."""
 
 from __future__ import annotations
 

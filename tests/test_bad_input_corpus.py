@@ -1,4 +1,4 @@
-"""Every command over a corpus of bad inputs generated here (issue 13).
+"""Every command over a corpus of bad inputs generated here.
 
 For each input and command: no traceback, no "internal error", the documented exit code
 (detect 0/1/2, the others 0/2), messages of one bounded printable line each, and every

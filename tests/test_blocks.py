@@ -1,4 +1,4 @@
-"""Block-wise detection (issue 15, item 2): a log longer than ``block_size`` rows is observed,
+"""Block-wise detection: a log longer than ``block_size`` rows is observed,
 monitored and detected block by block (``tdofdi_cli.blocks``), and gives what the whole-log
 path gives: the same statistics bit for bit, the same report, the same residual files.
 

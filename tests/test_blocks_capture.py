@@ -1,4 +1,4 @@
-"""Event windows captured during the block pass (issue 15, items 1 and 2): a long CSV file
+"""Event windows captured during the block pass: a long CSV file
 with many events is parsed once (its time base; the values it parsed are spilled to a
 temporary file for the block pass, ``logs/spill.py``), or twice when the temporary folder
 has no room, never again for the events' windows, and nothing of an event is computed

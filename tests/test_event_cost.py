@@ -1,4 +1,4 @@
-"""Per-event work bounded by the event's window (issue 15): the bounded-window helpers of
+"""Per-event work bounded by the event's window: the bounded-window helpers of
 detection against the whole-log computations they replace (timing is benchmarks/'s job:
 ``python benchmarks/end_to_end.py --only events``)."""
 

@@ -12,7 +12,7 @@ from tdofdi_cli.observer import Residuals
 
 
 def pandas_text(res: Residuals) -> str:
-    """The general path: what the writer was before it was made fast."""
+    """The same frame through pandas' general ``to_csv``: the text the writer must match."""
     frame = pd.DataFrame(res.values, columns=res.names)
     frame.insert(0, "time", np.char.mod("%.6f", res.start_time + res.time))
     buf = io.StringIO()

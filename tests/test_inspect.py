@@ -68,7 +68,7 @@ def test_json_report(fmt, tmp_path):
 def test_without_model_describes_the_logs_joints_but_agrees_with_residuals(tmp_path):
     # No model named: the default model's joints, as residuals/calibrate/detect would use.
     # A log with other joints is described with its own (source "log") and is not usable,
-    # which is what residuals then finds (issue 13: inspect said "usable yes").
+    # which is what residuals then finds: inspect does not say "usable yes".
     p = str(make("mcap-cdr", tmp_path))
     rep = inspect_json(p)
     assert not rep["usable"] and rep["joints"]["source"] == "log"
@@ -89,7 +89,7 @@ def test_table_and_stderr(tmp_path):
     res = run("inspect", str(p), "--joints", ",".join(JOINTS))
     assert res.exit_code == 0
     assert "/effort_controller/commands" in res.stdout and "sample time" in res.stdout
-    # an unambiguous pick is in the signals, not a warning (issue 14)
+    # an unambiguous pick is in the signals, not a warning
     assert "picked" in res.stdout and "picked" not in res.stderr
 
 
@@ -291,7 +291,7 @@ def test_singular_counts(tmp_path):
     one = tmp_path / "one.csv"
     one.write_text("time,pos.a,tau.a\n0.0,0.1,1.0\n")
     res = run("inspect", str(one), "--joints", "a", catch_exceptions=True)
-    # read, but too short: described with exit 0, as inspect's help says (issue 13)
+    # read, but too short: described with exit 0, as inspect's help says
     assert res.exit_code == 0 and "1 usable sample;" in res.stdout
     nan = tmp_path / "nan.csv"
     rows = [f"{k * 1e-3},{0.1 + k * 1e-4},1.0" for k in range(20)]

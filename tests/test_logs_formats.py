@@ -51,7 +51,7 @@ def test_every_format_gives_the_same_samples(fmt, tmp_path, reference):
     if fmt in TOPIC_FORMATS:
         assert log.signals["position"]["topic"] == "/joint_states"
         assert log.signals["torque"]["topic"] == "/effort_controller/commands"
-        assert not any("picked" in w for w in log.warnings)  # not a warning (issue 14)
+        assert not any("picked" in w for w in log.warnings)  # not a warning
         assert any("picked" in p for p in log.signals["picked"])
 
 

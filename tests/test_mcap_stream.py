@@ -1,4 +1,4 @@
-"""Long MCAP files and bags stream (issue 15, item 2; ``tdofdi_cli.logs.topicstream``): the
+"""Long MCAP files and bags stream (``tdofdi_cli.logs.topicstream``): the
 time base from the topics' times, the samples' usability from a second reading, the values
 block by block; ``tdofdi detect`` then reports what the whole-log path reports.
 

@@ -1,4 +1,4 @@
-"""Never damage, never lose (issue 13): one test per defect class, through the command line.
+"""Never damage, never lose: one test per defect class, through the command line.
 
 Where a class is about inputs, the test asserts the input's bytes are unchanged. Logs are
 generated here (``badinput.base_logs``), never read from outside the repository.

@@ -68,7 +68,7 @@ def test_plot_command_without_thresholds_and_errors(logs, tmp_path):
     assert result.exit_code == 2 and "-o" in result.stderr
 
 
-# -- the level of the prediction error, zoom panels, long logs (issue 14) -------------------
+# -- the level of the prediction error, zoom panels, long logs ------------------------------
 def long_residuals(seconds: float = 600.0, onset: float = 300.0, step: float = 5.0):
     """Residuals of a 1 kHz log of ``seconds`` with white noise everywhere and an actuator
     step of ``step`` N m on joint2's prediction error from ``onset`` on (f_tau, r_tau see it

@@ -86,8 +86,8 @@ def test_naive_reading_is_not_healthy(handled, model):
 
 def test_a_drifting_sensor_never_moves_the_time_base(tmp_path):
     """Joint 6 reading drifts at 0.2 rad/s from 10 s: the velocity-based placement follows
-    the majority of the joints, so T stays 1 ms (it was 0.968 ms, and detect refused the log
-    as "thresholds do not match: sample time"), and the drift is reported."""
+    the majority of the joints, so T stays 1 ms (not 0.968 ms, which detect would refuse as
+    "thresholds do not match: sample time"), and the drift is reported."""
     import json
 
     import pandas as pd

@@ -1,4 +1,4 @@
-"""Logs named by URL (issue 15, item 3): every command reads ``memory://`` and ``file://`` URLs
+"""Logs named by URL: every command reads ``memory://`` and ``file://`` URLs
 through fsspec as it reads local files, names the log by its URL, and gives an unreadable URL
 its own one-line error report without costing the other logs. (``s3://`` and the other
 object stores go through the same ``fsspec.open``; they need their own packages, s3fs and

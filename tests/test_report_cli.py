@@ -1,6 +1,6 @@
 """The report through ``tdofdi detect``: the CSV carries every field of every fault and alarm,
 stderr carries each log's real warnings (prefixed by the log, silenced by -q), and
-unambiguous signal picks are not warnings (issue 14)."""
+unambiguous signal picks are not warnings."""
 
 from __future__ import annotations
 

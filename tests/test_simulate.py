@@ -152,7 +152,7 @@ def test_ideal_closed_loop_tracks_the_trajectory(nominal):
 def test_paper_run_tracks_within_bound(paper_run):
     """The tracking bound with the default mismatch: a 1 kg payload and the URDF's friction,
     |q - q_d| < 0.03 rad (measured 0.016 rad, on joint 1 with its 26 N m of Coulomb
-    friction). Its speed (the issue's budget: 5 s at 1 kHz under 10 s) is measured by
+    friction). Its speed (the budget: 5 s at 1 kHz in under 10 s) is measured by
     ``benchmarks/simulate.py`` beside its floor, not here."""
     result = paper_run
     assert result.samples == 5000 and result.substeps >= 10

@@ -92,7 +92,7 @@ def test_thresholds_file_records_configuration_and_round_trips(runs, model, tmp_
     assert data["config"]["model"]["hash"] == model.digest
     assert data["config"]["model"]["joints"] == list(model.joints)
     assert data["config"]["sample_time"] == pytest.approx(1e-3)
-    # the method (issue 16: td or momentum), then its settings
+    # the method (td or momentum), then its settings
     assert data["config"]["observer"] == {"observer": "td", **ObserverConfig().describe()}
     assert len(data["statistics"]["logs"]) == 3 and data["statistics"]["samples"] > 2900
     assert [x["log"] for x in data["leave_one_out"]] == ["run0", "run1", "run2"]
@@ -150,7 +150,7 @@ def test_damaged_thresholds_file(tmp_path):
 
 def test_leave_one_out_counts_a_spike_below_a_lower_bound_as_an_alarm(runs, model):
     """Leave-one-out uses detection's crossing rule, |ν| > 1: one residual sample far below
-    its lower bound is an alarm (the signed ν > 1 of an earlier rule counted it as none)."""
+    its lower bound is an alarm (a signed rule, ν > 1, would count it as none)."""
     import copy
 
     spiky = copy.copy(runs[2])

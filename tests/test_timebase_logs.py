@@ -1,5 +1,5 @@
-"""Issue 11, the time base on real logs, the user's way: logs written to disk, commands run
-with their defaults (CliRunner).
+"""The time base on real logs, the user's way: logs written to disk, commands run with their
+defaults (CliRunner).
 
 - timestamp jitter (uniform ±0.1 T and ±0.25 T, Gaussian σ 0.05 T and 0.1 T, and σ 0.125 T
   clipped at ±0.25 T): no invented skips, T and the duration right, fault onsets within one
