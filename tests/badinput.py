@@ -1,4 +1,4 @@
-"""Bad inputs, generated at test time (issue 13): nothing here is checked-in data.
+"""Bad inputs, generated at test time: nothing here is checked-in data.
 
 :func:`base_logs` writes a few small good logs (CSV, MCAP, ROS 2 bag folder) and thresholds
 calibrated on them; :func:`corpus` derives every bad variant the corpus test runs each
@@ -14,15 +14,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from click.testing import CliRunner, Result
-
-from tdofdi_cli.cli.main import cli
 
 from .conftest import closed_loop_log, write_csv
-
-
-def run(*args: str, input: bytes | str | None = None) -> Result:
-    return CliRunner().invoke(cli, list(args), input=input, catch_exceptions=False)
+from .helpers import run
 
 
 def digest(path: Path) -> str:

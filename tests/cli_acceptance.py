@@ -26,11 +26,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from click.testing import CliRunner, Result
-
-from tdofdi_cli.cli.main import cli
 
 from .conftest import KINOVA, PANDA_LOG, PANDA_URDF
+from .helpers import random_trajectory, run
 
 PUMA = tuple(f"joint{i}" for i in range(1, 7))
 PANDA = tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -45,20 +43,16 @@ KINOVA_CALIBRATION = ("joint_1_trapez", "joint_4_trapez", "opti_traj_testing2", 
 KINOVA_DETECTION = ("joint_2_trapez", "joint_6_trapez", "RunTrajectory1")
 
 
-def tdofdi(*args: str) -> Result:
-    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
-
-
 def calibrate(paths: list[Path], out: Path, *options: str) -> tuple[dict[str, Any], str]:
     """``tdofdi calibrate PATHS -o OUT OPTIONS``: the thresholds file and calibrate's stderr."""
-    result = tdofdi("calibrate", *map(str, paths), "-o", str(out), *options)
+    result = run("calibrate", *map(str, paths), "-o", str(out), *options)
     assert result.exit_code == 0, result.stderr
     return json.loads(out.read_text()), result.stderr
 
 
 def detect(thresholds: Path, paths: list[Path], *options: str) -> list[dict[str, Any]]:
     """``tdofdi detect --thresholds TH --format jsonl PATHS OPTIONS``: one report per log."""
-    result = tdofdi(
+    result = run(
         "detect", "--thresholds", str(thresholds), "--format", "jsonl", *map(str, paths), *options
     )
     assert result.exit_code in (0, 1), result.stderr
@@ -321,15 +315,6 @@ SIM_MODES: dict[str, tuple[str, str]] = {
 }
 
 
-def random_trajectory(rng: np.random.Generator, duration: tuple[float, float]) -> dict[str, Any]:
-    from tdofdi_cli.simulate import PAPER_DQ, PAPER_Q0
-
-    q0 = np.array(PAPER_Q0) + rng.uniform(-0.4, 0.4, 6)
-    dq = np.array(PAPER_DQ) * rng.uniform(0.4, 1.2, 6) * rng.choice([-1.0, 1.0], 6)
-    dq[3] = rng.uniform(-0.6, 0.6)
-    return {"q0": tuple(q0), "dq": tuple(dq), "duration": float(rng.uniform(*duration))}
-
-
 def _sim(path: Path, T: float, seed: int, faults: tuple[str, ...], traj: dict[str, Any]) -> Any:
     from tdofdi_cli.simulate import simulate
     from tdofdi_cli.writers import write_log
@@ -470,7 +455,7 @@ def sim_matrix(
     return out
 
 
-# -- the issue-12 class: no friction in the URDF, Coulomb friction in the robot ------------------
+# -- the friction class: no friction in the URDF, Coulomb friction in the robot ---------------
 UR5E = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
         "wrist_2_joint", "wrist_3_joint")  # fmt: skip
 CLASS_Q0 = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
@@ -488,7 +473,7 @@ def class_trajectory(rng: np.random.Generator, duration: tuple[float, float]) ->
 
 @dataclass
 class ClassPlant:
-    """The issue-12 class of robot: a nominal URDF with no friction (the built-in UR5e), a
+    """The friction class of robot: a nominal URDF with no friction (the built-in UR5e), a
     true robot with Coulomb friction ``coulomb`` (N m; 10-20 on the big joints) and viscous
     ``viscous``, smoothed over ``friction_velocity`` rad/s; a controller at ``T`` logged every
     ``every`` periods (5 or 6 at 2 ms: ~94 Hz), positions quantised to ``quantum`` rad (4
@@ -603,7 +588,7 @@ def paper_rule(thresholds: Path, path: Path, *options: str) -> tuple[str, str, f
     th = json.loads(thresholds.read_text())
     opts = [o for o in options]
     # the thresholds' observer (and, with --friction fit, the friction they identified)
-    result = tdofdi("residuals", str(path), "--thresholds", str(thresholds), *opts)
+    result = run("residuals", str(path), "--thresholds", str(thresholds), *opts)
     assert result.exit_code == 0, result.stderr
     frame = pd.read_csv(io.StringIO(result.stdout))
     names = [c for c in frame.columns if c.startswith(("r_pos.", "r_tau."))]

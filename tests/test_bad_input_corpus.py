@@ -1,4 +1,4 @@
-"""Every command over a corpus of bad inputs generated here (issue 13).
+"""Every command over a corpus of bad inputs generated here.
 
 For each input and command: no traceback, no "internal error", the documented exit code
 (detect 0/1/2, the others 0/2), messages of one bounded printable line each, and every
@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from .badinput import base_logs, changed, corpus, run, snapshot
+from .badinput import base_logs, changed, corpus, snapshot
+from .helpers import run
 
 EXIT = {"inspect": {0, 2}, "residuals": {0, 2}, "plot": {0, 2}, "calibrate": {0, 2}}
 EXIT["detect"] = {0, 1, 2}

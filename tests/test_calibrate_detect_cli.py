@@ -11,31 +11,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import struct
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-
-from tdofdi_cli.cli.main import cli
 
 from .conftest import CLI_ONSET as ONSET  # sample of the injected faults
 from .conftest import PUMA_JOINTS
-
-
-def run(*args, input=None):
-    return CliRunner().invoke(cli, list(args), input=input, catch_exceptions=False)
-
-
-def jsonl(text: str) -> list[dict]:
-    return [json.loads(line) for line in text.splitlines()]
-
-
-def png_size(path) -> tuple[int, int]:
-    with open(path, "rb") as fh:
-        head = fh.read(24)
-    assert head[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG"
-    return struct.unpack(">II", head[16:24])
+from .helpers import jsonl, png_size, run
 
 
 # -- calibrate ------------------------------------------------------------------------------
@@ -217,8 +199,13 @@ def test_formats_json_jsonl_csv_table(thresholds, logs):
 
 
 def test_stdout_carries_only_the_report(thresholds, logs):
+    """With ``-v`` the core's log lines go to stderr; stdout is the log's report, one JSON
+    line, and nothing else."""
     result = run("-v", "detect", "--thresholds", thresholds, logs["sensor"])
-    jsonl(result.stdout)  # every line is JSON
+    assert result.exit_code == 1, result.stderr
+    (report,) = jsonl(result.stdout)
+    assert report["log"] == logs["sensor"] and report["status"] == "fault"
+    assert "tdofdi: model puma560" in result.stderr and "tdofdi:" not in result.stdout
 
 
 # -- detect: residual export and plot --------------------------------------------------------

@@ -4,24 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import ObserverConfig, compute_residuals
 from tdofdi_cli.plot import _envelope, residual_figure
 
 from .conftest import PUMA_JOINTS
-from .test_calibrate_detect_cli import png_size
+from .helpers import png_size, run
 
 
 @pytest.fixture(scope="module")
 def residuals(mismatch_log):
     return compute_residuals(mismatch_log, NominalModel.load(), ObserverConfig())
-
-
-def run(*args):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
 def test_figure_without_thresholds_has_units_and_joint_names(residuals):
@@ -75,7 +69,7 @@ def test_plot_command_without_thresholds_and_errors(logs, tmp_path):
     assert result.exit_code == 2 and "-o" in result.stderr
 
 
-# -- the level of the prediction error, zoom panels, long logs (issue 14) -------------------
+# -- the level of the prediction error, zoom panels, long logs ------------------------------
 def long_residuals(seconds: float = 600.0, onset: float = 300.0, step: float = 5.0):
     """Residuals of a 1 kHz log of ``seconds`` with white noise everywhere and an actuator
     step of ``step`` N m on joint2's prediction error from ``onset`` on (f_tau, r_tau see it

@@ -1,4 +1,4 @@
-"""Logs named by URL (issue 15, item 3): every command reads ``memory://`` and ``file://`` URLs
+"""Logs named by URL: every command reads ``memory://`` and ``file://`` URLs
 through fsspec as it reads local files, names the log by its URL, and gives an unreadable URL
 its own one-line error report without costing the other logs. (``s3://`` and the other
 object stores go through the same ``fsspec.open``; they need their own packages, s3fs and
@@ -14,16 +14,11 @@ from pathlib import Path
 import fsspec
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from tdofdi_cli.cli.main import cli
 from tdofdi_cli.logs.remote import is_url
 
 from .conftest import closed_loop_log, write_csv
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+from .helpers import run
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +94,7 @@ def test_file_urls_and_residuals_named_by_the_url(store, tmp_path):
     ],
 )
 def test_an_unreadable_url_is_one_line_and_exit_2(store, url, says):
-    result = CliRunner().invoke(cli, ["inspect", url])
+    result = run("inspect", url, catch_exceptions=True)
     assert result.exit_code == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"tdofdi: error: {url}: {says}")
@@ -115,8 +110,8 @@ def test_a_long_csv_log_named_by_url_is_read_block_by_block(tmp_path, monkeypatc
     from tdofdi_cli.logs.stream import StreamedLog
     from tdofdi_cli.model import NominalModel
 
+    from .blockcases import EDGE
     from .synthetic import kinematic_log
-    from .test_blocks import EDGE
 
     monkeypatch.setattr(csvlog, "CHUNKED_BYTES", 0)  # every CSV file is "long"
     monkeypatch.setattr(csvlog, "CHUNK_ROWS", 5000)

@@ -1,6 +1,6 @@
 """The report through ``tdofdi detect``: the CSV carries every field of every fault and alarm,
 stderr carries each log's real warnings (prefixed by the log, silenced by -q), and
-unambiguous signal picks are not warnings (issue 14)."""
+unambiguous signal picks are not warnings."""
 
 from __future__ import annotations
 
@@ -9,13 +9,7 @@ import io
 import json
 from pathlib import Path
 
-from click.testing import CliRunner
-
-from tdofdi_cli.cli.main import cli
-
-
-def run(*args: str) -> object:
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+from .helpers import run
 
 
 def test_csv_has_one_row_per_fault_and_alarm_with_every_field(logs, thresholds):
