@@ -8,16 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from tdofdi_cli.channels import HELD_RANGE, held, held_rows, running_range
-from tdofdi_cli.cli.main import cli
 
+from .helpers import run
 from .hostclass import draw
-
-
-def run(*args: str):  # type: ignore[no-untyped-def]
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
 @pytest.mark.parametrize("rows", [1, 2, 3, 7, 8, 50])
