@@ -123,3 +123,26 @@ def test_log_sized_arrays_are_file_backed_and_tidied(monkeypatch):
     g[:, 1] = np.arange(50_000)
     tidy()
     assert paged(g) and g.shape == (50_000, 2) and np.array_equal(g[:, 1], np.arange(50_000))
+
+
+def test_file_backed_maps_stay_within_half_the_free_space_together(monkeypatch):
+    import gc
+    from collections import namedtuple
+
+    Usage = namedtuple("Usage", "total used free")
+    monkeypatch.setattr(spill_module.shutil, "disk_usage", lambda _: Usage(0, 0, 100 << 20))
+    gc.collect()
+    before = spill_module.mapped_bytes()
+    a = spill_module.paged_zeros((4 << 20,))  # 32 MiB of 50: file-backed
+    assert spill_module.mapped_bytes() - before == 32 << 20
+    # another 32 MiB would take the maps past half the free space, where a page written to
+    # a full disk ends the process: in memory instead
+    b = spill_module.paged_zeros((4 << 20,))
+    assert spill_module.mapped_bytes() - before == 32 << 20
+    b[-1] = 1.0
+    assert b.sum() == 1.0 and a.sum() == 0.0
+    del a
+    gc.collect()
+    c = spill_module.paged_zeros((4 << 20,))  # room again
+    assert spill_module.mapped_bytes() - before == 32 << 20
+    del b, c

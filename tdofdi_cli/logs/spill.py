@@ -39,11 +39,16 @@ READ_ROWS = 32768
 
 
 def spill_budget() -> int:
-    """Bytes a spill may take: half the temporary folder's free space."""
+    """Bytes a spill or a file-backed map may take: half the temporary folder's free space,
+    less what the maps alive may come to take (:func:`mapped_bytes`). A page written to a
+    map whose disk is full ends the process (SIGBUS): what the maps may take is held within
+    half the folder's free space before any is written, and a second run sharing the folder
+    has the other half."""
     try:
-        return shutil.disk_usage(tempfile.gettempdir()).free // 2
+        free = shutil.disk_usage(tempfile.gettempdir()).free
     except OSError:
         return 0
+    return max(0, free // 2 - mapped_bytes())
 
 
 # The file-backed maps alive (:func:`paged_zeros`, :class:`Column`), whose pages
@@ -51,12 +56,17 @@ def spill_budget() -> int:
 _MAPS: weakref.WeakSet[mmap.mmap] = weakref.WeakSet()
 
 
+def mapped_bytes() -> int:
+    """Bytes of the file-backed maps alive: what their files may come to take on disk."""
+    return sum(len(m) for m in list(_MAPS) if not m.closed)
+
+
 def paged_zeros(shape: tuple[int, ...], dtype: DTypeLike = float) -> np.ndarray:
     """Zeros of ``shape`` mapped from a sparse anonymous temporary file: rows of a long log
     written here take disk only where written, and their pages are the page cache's once
     :func:`release` (or :func:`tidy`) lets the process's copies go. :func:`lazy_zeros`
-    when the array would take more than :func:`spill_budget` (written pages on a disk that
-    fills would end the process) or the temporary folder fails."""
+    when the array would take more than :func:`spill_budget` or the temporary folder
+    fails."""
     dt = np.dtype(dtype)
     count = int(np.prod(shape))
     size = max(count * dt.itemsize, 1)
