@@ -123,3 +123,22 @@ def test_all_seven_kinova_recordings_are_vendored():
     assert len(list(KINOVA.glob("*.csv.gz"))) == 7
     assert (KINOVA / "LICENSE").is_file() and (KINOVA / "gen3.urdf").is_file()
     assert (PANDA_LOG.parent / "COPYING").is_file()
+
+
+def test_the_text_size_of_a_gz_file_is_its_decompressed_size(tmp_path):
+    from tdofdi_cli.logs.csvlog import text_size
+
+    text = b"time,pos.joint1,tau.joint1\n" + b"".join(
+        b"%.3f,1.570805,-7.815646\n" % (k * 1e-3) for k in range(150_000)
+    )
+    one = tmp_path / "one.csv.gz"
+    one.write_bytes(gzip.compress(text))
+    # two members, the last one short: its trailer alone records a few bytes of text
+    two = tmp_path / "two.csv.gz"
+    two.write_bytes(gzip.compress(text) + gzip.compress(b"150.000,1.5,0.1\n"))
+    for path in (one, two):
+        assert path.stat().st_size < len(text) / 5
+        assert text_size(str(path)) == pytest.approx(len(text), rel=0.1)
+    plain = tmp_path / "plain.csv"
+    plain.write_bytes(text)
+    assert text_size(str(plain)) == len(text)

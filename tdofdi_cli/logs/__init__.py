@@ -157,7 +157,8 @@ def read_log(
 ) -> JointLog:
     """Read the log at ``path`` (``-``: a CSV log on stdin) for ``joints`` (model order).
 
-    ``stream``: a CSV file of ``csvlog.CHUNKED_BYTES`` or more, an MCAP file or bag of
+    ``stream``: a CSV file whose text (gzip: decompressed, :func:`.csvlog.text_size`) is
+    ``csvlog.CHUNKED_BYTES`` or more, an MCAP file or bag of
     ``topicstream.STREAMED_BYTES`` or more, is read for its time base only, its values then
     block by block (:class:`.stream.StreamedLog`, :mod:`tdofdi_cli.blocks`), where its time
     base allows (:mod:`.stream`, :mod:`.topicstream`); otherwise, and for every other log
@@ -175,11 +176,11 @@ def read_log(
     joints = tuple(joints)
     fmt = sniff(path)
     if fmt == "csv":
-        from tdofdi_cli.logs.csvlog import CHUNKED_BYTES, read_csv_samples
+        from tdofdi_cli.logs.csvlog import CHUNKED_BYTES, read_csv_samples, text_size
         from tdofdi_cli.logs.defects import condition
         from tdofdi_cli.logs.plausible import screen
 
-        if stream and not is_stream(path) and os.path.getsize(path) >= CHUNKED_BYTES:
+        if stream and not is_stream(path) and text_size(path) >= CHUNKED_BYTES:
             from tdofdi_cli.logs.stream import read_streamed
 
             streamed = read_streamed(path, joints, sample_time, want_velocity, columns, time_unit)

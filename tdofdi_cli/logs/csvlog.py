@@ -164,20 +164,49 @@ def _head(source: str | io.BytesIO, size: int = HEAD_BYTES) -> bytes:
             return out
 
 
+# Compressed bytes from the start of a gzip file whose ratio estimates the text's size.
+RATIO_BYTES = 1 << 20
+
+
+def text_size(source: str | io.BytesIO) -> int:
+    """The size of a CSV source's text in bytes (decompressed, for gzip: :func:`_text_size`)."""
+    return _text_size(source, _is_gzip(source))
+
+
 def _text_size(source: str | io.BytesIO, compressed: bool) -> int:
-    """The size of the CSV text in bytes; for gzip, the size the trailer records (modulo 4 GiB,
-    so a larger text may be under-estimated: only the parse strategy depends on it)."""
+    """The size of the CSV text in bytes; for gzip, the larger of the size the trailer
+    records (modulo 4 GiB, and the last member's only) and the file's size times the ratio of
+    its first :data:`RATIO_BYTES` (a text of a few GB in a file of a few MB: either alone may
+    under-estimate it, and the parse strategy, whole or in chunks, depends on it)."""
     if isinstance(source, io.BytesIO):
-        data = source.getbuffer()
-        if not compressed or data.nbytes < 18:
-            return data.nbytes
-        return max(data.nbytes, int.from_bytes(bytes(data[-4:]), "little"))
-    size = os.path.getsize(source)
-    if not compressed or size < 18:
-        return size
-    with open(source, "rb") as fh:
-        fh.seek(-4, os.SEEK_END)
-        return max(size, int.from_bytes(fh.read(4), "little"))
+        data = bytes(source.getbuffer())
+    else:
+        size = os.path.getsize(source)
+        if not compressed or size < 18:
+            return size
+        with open(source, "rb") as fh:
+            head = fh.read(RATIO_BYTES)
+            fh.seek(-4, os.SEEK_END)
+            trailer = fh.read(4)
+        return max(size, int.from_bytes(trailer, "little"), _ratio_size(head, size))
+    if not compressed or len(data) < 18:
+        return len(data)
+    trailer_size = int.from_bytes(data[-4:], "little")
+    return max(len(data), trailer_size, _ratio_size(data[:RATIO_BYTES], len(data)))
+
+
+def _ratio_size(head: bytes, size: int) -> int:
+    """``size`` compressed bytes times the ratio of ``head``, their start (0 when it does not
+    decompress)."""
+    import zlib
+
+    out = zlib.decompressobj(wbits=31)
+    try:
+        text = out.decompress(head, CHUNKED_BYTES)
+    except zlib.error:
+        return 0
+    used = len(head) - len(out.unconsumed_tail)
+    return int(len(text) * size / used) if used else 0
 
 
 def header_names(source: str | io.BytesIO) -> tuple[list[str], str]:
