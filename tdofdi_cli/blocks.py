@@ -174,6 +174,9 @@ class BlockPath:
         self.log_step = log.log_step
         self.history = history(config, log.sample_time, self.log_step)
         self.inertia = pose_inertia(log, model)
+        from tdofdi_cli.detect import Readings
+
+        self.readings = Readings(model.n)  # every row's, as the blocks are computed
         self.envelope: Envelope | None = None  # gathered while the blocks are computed
 
     def compute(self, start: int, stop: int) -> Block:
@@ -200,6 +203,7 @@ class BlockPath:
         with_held(res, part.position, self.inertia, lo)
         stats = statistics(res, share=True, groups=self.groups) if self.groups >= 3 else res.values
         k = start - lo
+        self.readings.add(part.position[k:], part.torque[k:])
         if self.envelope is not None:  # the envelope's pieces of these rows
             for p in range(start, stop, ANCHOR):
                 self.envelope.piece(p, part.position, part.torque, lo)

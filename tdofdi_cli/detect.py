@@ -751,34 +751,55 @@ def _seconds(t: float) -> float:
 _SCAN_ROWS = 1 << 16
 
 
+class Readings:
+    """What a log's readings showed, piece by piece (:meth:`add`): each joint's smallest
+    and largest position, and whether its commanded torque was ever other than zero."""
+
+    def __init__(self, n: int) -> None:
+        self.lo = np.full(n, np.inf)
+        self.hi = np.full(n, -np.inf)
+        self.torqued = np.zeros(n, dtype=bool)
+        self.rows = 0
+
+    def add(self, q: np.ndarray, u: np.ndarray) -> None:
+        if not len(q):
+            return
+        np.minimum(self.lo, q.min(axis=0), out=self.lo)
+        np.maximum(self.hi, q.max(axis=0), out=self.hi)
+        self.torqued |= np.any(u != 0, axis=0)
+        self.rows += len(q)
+
+    def unobservable(self, joints: tuple[str, ...]) -> list[dict[str, str]]:
+        """The joints whose readings cannot show a fault, one entry per joint and reading
+        (the report's ``unobservable``): a position that never changes over the whole log
+        (a joint held still, or a frozen reading), a commanded torque that is zero
+        throughout (no command logged)."""
+        if not self.rows:
+            return []
+        out = [
+            {"joint": j, "reading": "position", "why": "never changes over the log"}
+            for j, still in zip(joints, self.lo == self.hi)
+            if still
+        ]
+        out += [
+            {"joint": j, "reading": "torque", "why": "zero throughout the log"}
+            for j, t in zip(joints, self.torqued)
+            if not t
+        ]
+        return out
+
+
 def unobservable(log: JointLog) -> list[dict[str, str]]:
-    """The joints of ``log`` whose readings cannot show a fault, one entry per joint and
-    reading (the report's ``unobservable``): a position that never changes over the whole
-    log (a joint held still, or a frozen reading), a commanded torque that is zero
-    throughout (no command logged). Scanned a piece at a time: memory stays bounded for
-    any length of log."""
-    N, n = log.position.shape
-    if N == 0:
-        return []
-    lo = np.full(n, np.inf)
-    hi = np.full(n, -np.inf)
-    torqued = np.zeros(n, dtype=bool)
-    for a in range(0, N, _SCAN_ROWS):
-        q = np.asarray(log.position[a : a + _SCAN_ROWS])
-        np.minimum(lo, q.min(axis=0), out=lo)
-        np.maximum(hi, q.max(axis=0), out=hi)
-        torqued |= np.any(np.asarray(log.torque[a : a + _SCAN_ROWS]) != 0, axis=0)
-    out = [
-        {"joint": j, "reading": "position", "why": "never changes over the log"}
-        for j, still in zip(log.joints, lo == hi)
-        if still
-    ]
-    out += [
-        {"joint": j, "reading": "torque", "why": "zero throughout the log"}
-        for j, t in zip(log.joints, torqued)
-        if not t
-    ]
-    return out
+    """:meth:`Readings.unobservable` of a log whose readings are all in memory, scanned a
+    piece at a time (memory stays bounded for any length of log). A streamed log's are
+    gathered as its blocks pass (:attr:`tdofdi_cli.blocks.BlockPath.readings`)."""
+    seen = Readings(log.position.shape[1])
+    for a in range(0, log.samples, _SCAN_ROWS):
+        seen.add(
+            np.asarray(log.position[a : a + _SCAN_ROWS]),
+            np.asarray(log.torque[a : a + _SCAN_ROWS]),
+        )
+    return seen.unobservable(log.joints)
 
 
 def unobservable_warnings(entries: list[dict[str, str]]) -> list[str]:

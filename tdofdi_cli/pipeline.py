@@ -420,7 +420,7 @@ class Analysis:
                 raise
             log.debug("%s: %s", path, type(err).__name__, exc_info=True)
             return LogResult(path, error_report(path, failure(err)))
-        blind = unobservable(jlog)
+        blind = unobservable(jlog) if blocks is None else blocks.readings.unobservable(jlog.joints)
         if blind:  # a reading that never moves, or no torque: said, never a silent verdict
             report["unobservable"] = blind
             report["warnings"] += unobservable_warnings(blind)

@@ -157,3 +157,16 @@ def test_windows_are_joined_where_they_overlap_or_touch():
         assert np.array_equal(back, rows)
         assert all(b1 < a2 for (_, b1), (a2, _) in zip(got, got[1:]))  # apart, in order
     assert _merged([]) == [] and _merged([(5, 5)]) == [(5, 5)]
+
+
+def test_a_streamed_log_without_events_says_what_its_readings_showed(model, tmp_path, streaming):
+    # no event: the readings are never held in memory, yet they moved and carried torque
+    log = kinematic_log(model, np.arange(ROWS), 1e-3, seed=11)
+    path = write_csv(tmp_path / "healthy.csv", log)
+    th = healthy_thresholds(model, tmp_path, 1e-3)
+    small = replace(Settings(), block_size=EDGE)
+    streamed = Analysis(small, thresholds=th).detect(str(path), raise_errors=True)
+    assert isinstance(streamed.log, StreamedLog) and not streamed.report["faults"]
+    assert "unobservable" not in streamed.report
+    whole = Analysis(Settings(), thresholds=th).detect(str(path), whole=True, raise_errors=True)
+    assert json.dumps(streamed.report, sort_keys=True) == json.dumps(whole.report, sort_keys=True)
