@@ -68,6 +68,7 @@ What detection watches (:class:`~tdofdi_cli.observer.Residuals` with the same la
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -194,8 +195,20 @@ def momentum_terms(
 ) -> tuple[np.ndarray, np.ndarray]:
     """p = M̂(q) v and n̂_p = g(q) − C(q, v)ᵀ v + τ̂_f(v) at every sample, (N, n) each, log
     order; two ``rneaInParallel`` passes (module docstring: Cᵀ v = Ṁ v − C v)."""
-    q = np.asarray(q, dtype=float)
     v = np.asarray(v, dtype=float)
+    p, n_p = _rigid_terms(model, np.asarray(q, dtype=float), v)
+    tf = friction_torque(model, v, friction)
+    if tf is not None:
+        n_p += tf
+    return p, n_p
+
+
+def _rigid_terms(
+    model: NominalModel, q: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`momentum_terms` without τ̂_f. Each row's numbers are its own row's alone (the
+    same operations on it wherever it lies in the batch): rows computed in another call, at
+    another offset, are the very same (:func:`_block_terms` reuses them)."""
     N, n = q.shape
     p = np.empty((N, n))
     n_p = np.empty((N, n))
@@ -211,9 +224,84 @@ def momentum_terms(
         minus = model.rnea(np.asfortranarray(model.configuration(q[s:e] - step)), vc, a)
         p[s:e] = model.to_log(((minus - plus) * (eps / 2.0)).T)
         n_p[s:e] = model.to_log(((plus + minus) / 2.0).T)
-    tf = friction_torque(model, v, friction)
-    if tf is not None:
-        n_p += tf
+    return p, n_p
+
+
+@dataclass
+class _Kept:
+    """The last rows of a block's rigid terms and of the q and v they were computed from."""
+
+    model: Any  # the Pinocchio model they are of
+    row0: int  # log row of the first kept row
+    q: np.ndarray
+    v: np.ndarray
+    p: np.ndarray
+    n_p: np.ndarray
+
+
+# Per thread: the tail of the last block's terms (block-wise detection, tdofdi_cli.blocks,
+# computes each block from rows of the block before, its history).
+_KEPT = threading.local()
+
+
+def _bits(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float).view(np.int64)
+
+
+def _block_terms(
+    model: NominalModel, q: np.ndarray, v: np.ndarray, row0: int, keep: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_rigid_terms` of rows ``row0`` .. of a log, with the rows the call before (in
+    this thread) computed from bit for bit the same q and v (and the same model object)
+    taken from it, not computed again: a block's history rows are the block before's last
+    rows. Only a call from a row past the first reuses (a block after the first: a whole
+    log, row 0, is computed whole, whatever came before). The last ``keep`` rows are kept
+    for the next call (bounded memory: a block's history)."""
+    q = np.asarray(q, dtype=float)
+    v = np.asarray(v, dtype=float)
+    N = len(q)
+    kept: _Kept | None = getattr(_KEPT, "last", None)
+    _KEPT.last = None
+    same = np.zeros(N, dtype=bool)
+    if (
+        row0 > 0
+        and kept is not None
+        and kept.model is model.model
+        and q.shape[1:] == kept.q.shape[1:]
+    ):
+        lo = max(row0, kept.row0)
+        hi = min(row0 + N, kept.row0 + len(kept.q))
+        if hi > lo:
+            a, b = lo - row0, hi - row0  # rows here
+            c, d = lo - kept.row0, hi - kept.row0  # rows kept
+            same[a:b] = np.all(_bits(q[a:b]) == _bits(kept.q[c:d]), axis=1) & np.all(
+                _bits(v[a:b]) == _bits(kept.v[c:d]), axis=1
+            )
+    if not same.any():
+        p, n_p = _rigid_terms(model, q, v)
+    else:
+        assert kept is not None
+        p = np.empty(q.shape)
+        n_p = np.empty(q.shape)
+        rows = np.flatnonzero(same)
+        p[rows] = kept.p[rows + (row0 - kept.row0)]
+        n_p[rows] = kept.n_p[rows + (row0 - kept.row0)]
+        # The rows to compute, run by run (a block: its first row, whose velocity the block
+        # before had from the row before it, and the rows after the history).
+        edges = np.flatnonzero(np.diff(np.concatenate([[1], same.view(np.int8), [1]])))
+        runs = edges.reshape(-1, 2)  # [start, stop) of each run of rows not kept
+        if len(runs) <= 8:
+            for s, e in runs:
+                p[s:e], n_p[s:e] = _rigid_terms(model, q[s:e], v[s:e])
+        else:
+            rest = np.flatnonzero(~same)
+            p[rest], n_p[rest] = _rigid_terms(model, q[rest], v[rest])
+    k = min(N, max(0, keep))
+    if k:
+        _KEPT.last = _Kept(
+            model.model, row0 + N - k, q[N - k :].copy(), v[N - k :].copy(),
+            p[N - k :].copy(), n_p[N - k :].copy(),
+        )  # fmt: skip
     return p, n_p
 
 
@@ -524,8 +612,18 @@ def compute_residuals(
     v_all = observer_velocity(log, config)
     if method == "batch":
         # The terms are per sample: one pass over the whole log, however many segments
-        # (a real log with skipped samples has thousands).
-        terms = momentum_terms(model, log.position, np.nan_to_num(v_all, nan=0.0), config.friction)
+        # (a real log with skipped samples has thousands); a block's history rows come from
+        # the block before (_block_terms). Kept for the next block: its history
+        # (tdofdi_cli.blocks.history), an anchor chunk, r's memory and the channels' windows
+        # (within a chunk at the usual rates; a shorter tail is only reused less).
+        from tdofdi_cli.channels import ANCHOR
+
+        v0 = np.nan_to_num(v_all, nan=0.0)
+        keep = 2 * ANCHOR + memory_rows(config, log.log_step)
+        terms = _block_terms(model, log.position, v0, row0, keep)
+        tf = friction_torque(model, v0, config.friction)
+        if tf is not None:
+            terms[1][...] += tf
     for a, b in segments:
         q, u, v = log.position[a:b], log.torque[a:b], v_all[a:b]
         if method == "batch":

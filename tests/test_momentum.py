@@ -54,6 +54,40 @@ def test_terms_match_pinocchio_coriolis_matrix(robot: str) -> None:
         assert np.allclose(n_p[k], nr, rtol=0, atol=1e-9 * (1 + np.abs(nr).max()))
 
 
+def test_block_terms_reuse_the_block_before_bit_for_bit(
+    model: NominalModel, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A block's history rows are taken from the block before (the same q and v bit for bit),
+    and all its rows are the whole log's terms bit for bit; a row whose v differs (a block's
+    first row has no velocity of its own) is computed again, and a whole log is computed
+    whole."""
+    from tdofdi_cli import momentum
+
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-np.pi, np.pi, (3000, 6))
+    v = rng.uniform(-3, 3, (3000, 6))
+    v[::7] = 0.0
+    whole = momentum._rigid_terms(model, q, v)
+    computed: list[int] = []
+    rigid = momentum._rigid_terms
+
+    def counted(m: NominalModel, qq: np.ndarray, vv: np.ndarray) -> tuple[np.ndarray, ...]:
+        computed.append(len(qq))
+        return rigid(m, qq, vv)
+
+    monkeypatch.setattr(momentum, "_rigid_terms", counted)
+    momentum._block_terms(model, q[:2000], v[:2000], 0, 700)
+    v2 = v[1500:].copy()
+    v2[0] = 0.0
+    p, n_p = momentum._block_terms(model, q[1500:], v2, 1500, 700)
+    assert computed == [2000, 1, 1000]
+    assert np.array_equal(p[1:].view(np.int64), whole[0][1501:].view(np.int64))
+    assert np.array_equal(n_p[1:].view(np.int64), whole[1][1501:].view(np.int64))
+    computed.clear()
+    momentum._block_terms(model, q[2300:], v[2300:], 0, 700)  # row 0: a whole log
+    assert computed == [700]
+
+
 def test_the_coriolis_matrix_the_reference_uses(model: NominalModel) -> None:
     import pinocchio as pin
 
