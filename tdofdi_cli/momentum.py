@@ -87,7 +87,7 @@ if TYPE_CHECKING:
 # that r passes through at any gain, and by the velocity's noise (quantisation, up to
 # 2 K_O M̂ Δ / h, and on host stamps the instants' error), which grows with K_O, while the
 # lag 1/K_O (the detection delay) grows as K_O falls.
-# Samples per batch of the rnea passes (two of them): bounds memory, amortises overhead.
+# Samples per batch of the rnea passes (both in one call): bounds memory, amortises overhead.
 _CHUNK = 16384
 # The largest step ε |v| (rad) of the central differences that give p and n̂_p: their
 # truncation grows as (ε |v|)², their round-off as 1e-16 / (ε |v|); at this step both are
@@ -214,14 +214,26 @@ def _rigid_terms(
     n_p = np.empty((N, n))
     for s in range(0, N, _CHUNK):
         e = min(N, s + _CHUNK)
+        B = e - s
         vc = model.columns(v[s:e])  # (n, B), model order
         # rnea(q ± ε v, v, ∓ v / ε), ε |v| at most STEP rad (module docstring): their mean
         # is n̂_p, their difference times ε / 2 is p.
         eps = STEP / np.sqrt(1.0 + (v[s:e] ** 2).sum(axis=1))  # smooth in v: so is the error
         step = eps[:, None] * v[s:e]
-        a = np.asfortranarray(vc / eps)
-        plus = model.rnea(np.asfortranarray(model.configuration(q[s:e] + step)), vc, -a)
-        minus = model.rnea(np.asfortranarray(model.configuration(q[s:e] - step)), vc, a)
+        # Both in one batch, columns [0, B) at q + ε v and [B, 2B) at q − ε v: one parallel
+        # region a chunk, each thread a pass (the threads' barriers cost where the cores are
+        # shared: 200 ms against 270 at 131 000 samples, two threads, the other core busy).
+        qs = np.empty((2 * B, n))
+        np.add(q[s:e], step, out=qs[:B])
+        np.subtract(q[s:e], step, out=qs[B:])
+        vv = np.empty((n, 2 * B), order="F")
+        vv[:, :B] = vc
+        vv[:, B:] = vc
+        aa = np.empty((n, 2 * B), order="F")
+        np.divide(vc, eps, out=aa[:, B:])  # v / ε
+        np.negative(aa[:, B:], out=aa[:, :B])
+        both = model.rnea(np.asfortranarray(model.configuration(qs)), vv, aa)
+        plus, minus = both[:, :B], both[:, B:]
         p[s:e] = model.to_log(((minus - plus) * (eps / 2.0)).T)
         n_p[s:e] = model.to_log(((plus + minus) / 2.0).T)
     return p, n_p
