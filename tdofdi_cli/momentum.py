@@ -374,25 +374,32 @@ def first_order(x: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 # -- one segment ----------------------------------------------------------------------------------
 def _position_channel(
-    q: np.ndarray, v: np.ndarray, h: np.ndarray, z0: int, logged: bool
+    q: np.ndarray,
+    v: np.ndarray,
+    h: np.ndarray,
+    z0: int,
+    logged: bool,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """r_pos (L, n), NaN before sample z0 + 2 (module docstring): with backward-difference
     velocities 6 h̄³ q[t_(k−3), .., t_k] (h[k] = t_k − t_(k−1)); with logged velocities
-    η_q(k) − η_q(k−1), η_q(k) = q(k) − q(k−1) − h_k v(k−1)."""
+    η_q(k) − η_q(k−1), η_q(k) = q(k) − q(k−1) − h_k v(k−1). Written into ``out`` (L, n),
+    NaN, when given (its rows before z0 + 2 left so, and before 3 with differences)."""
     L, n = q.shape
-    out = np.full((L, n), np.nan)
+    if out is None:
+        out = np.full((L, n), np.nan)
     if L <= z0 + 2:
         return out
     if logged:
         eta = q[z0 + 1 :] - q[z0:-1] - h[z0 + 1 :, None] * v[z0:-1]  # k = z0+1 .. L-1
-        out[z0 + 2 :] = eta[1:] - eta[:-1]
+        np.subtract(eta[1:], eta[:-1], out=out[z0 + 2 :])
         return out
     d1 = np.diff(q, axis=0) / h[1:, None]  # q[t_(k-1), t_k], k = 1 .. L-1
     span2 = (h[1:-1] + h[2:])[:, None]
     d2 = (d1[1:] - d1[:-1]) / span2  # q[t_(k-2), t_(k-1), t_k], k = 2 ..
     span3 = (h[1:-2] + h[2:-1] + h[3:])[:, None]
     d3 = (d2[1:] - d2[:-1]) / span3  # k = 3 ..
-    out[3:] = 6.0 * (span3 / 3.0) ** 3 * d3
+    np.multiply(6.0 * (span3 / 3.0) ** 3, d3, out=out[3:])
     return out
 
 
@@ -412,15 +419,20 @@ def batch_segment(
     config: MomentumConfig,
     terms: tuple[np.ndarray, np.ndarray] | None = None,
     filtered: bool = True,
+    into: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """[r_pos, r] (L, 2n) and the momentum balance e (L, n) of one segment, NaN in warm-up
     (e is defined from z0 + 1, one sample after the first state). ``h``: the sample time, or
     the (L,) steps (``h[k]`` = t_k − t_(k−1)). ``terms``: p and n̂_p of the segment's rows
     (:func:`momentum_terms`; rows before the first state are not read), computed here when
-    not given. Without ``filtered`` r is left NaN (the caller low-passes e itself)."""
+    not given. Without ``filtered`` r is left NaN (the caller low-passes e itself).
+    ``into``: the two arrays to write them into, NaN (the caller's rows, no copies)."""
     L, n = q.shape
-    out = np.full((L, 2 * n), np.nan)
-    e = np.full((L, n), np.nan)
+    if into is None:
+        out = np.full((L, 2 * n), np.nan)
+        e = np.full((L, n), np.nan)
+    else:
+        out, e = into
     z0 = 1 if config.velocity == "difference" else 0
     if L < z0 + 2:  # e needs two states
         return out, e
@@ -433,13 +445,12 @@ def batch_segment(
     hk = hs[z0 + 1 :, None]  # the step into k = z0+1 .. L-1
     ds = p[1:] - p[:-1]  # Δs(k)
     ds -= hk * (u[z0:-1] - n_p[:-1])
-    ek = ds / hk
-    e[z0 + 1 :] = ek
+    ek = np.divide(ds, hk, out=e[z0 + 1 :])
     if L <= config.warmup:  # e only: the residuals need more history
         return out, e
     first = config.warmup
     logged = config.velocity == "logged"
-    out[first:, :n] = _position_channel(q, v, hs, z0, logged)[first:]
+    _position_channel(q, v, hs, z0, logged, out[:, :n])  # NaN before first
     if filtered:
         a = np.exp(-K * hk)
         out[first:, n:] = first_order((1.0 - a) * ek, a)[first - z0 - 1 :]
@@ -508,6 +519,7 @@ def anchored_low_pass(
     runs: list[tuple[int, int]],
     row0: int,
     memory: int,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """r(k) = a_k r(k−1) + (1 − a_k) e(k), a_k = exp(−K h_k), over the rows ``runs`` of e
     ([first row with e, stop) of each segment), computed anchor chunk by anchor chunk: the
@@ -515,10 +527,12 @@ def anchored_low_pass(
     in log rows, ``row0`` the log row of the first row here) are the filter started from
     rest ``memory`` rows before A (or at its run's first row). The same numbers as one pass,
     to e^-MEMORY, and for a block of rows computed from ``memory`` rows before it the very
-    same numbers: the block-wise path (:mod:`tdofdi_cli.blocks`) gives the whole log's."""
+    same numbers: the block-wise path (:mod:`tdofdi_cli.blocks`) gives the whole log's.
+    Written into ``out`` (NaN outside the runs) when given."""
     from tdofdi_cli.channels import ANCHOR
 
-    out = np.full(e.shape, np.nan)
+    if out is None:
+        out = np.full(e.shape, np.nan)
     for a, b in runs:
         if b <= a:
             continue
@@ -549,15 +563,21 @@ def observer_velocity(log: JointLog, config: MomentumConfig) -> np.ndarray:
     return v
 
 
-def _low_passed(pred: np.ndarray, log: JointLog, config: MomentumConfig, row0: int) -> np.ndarray:
+def _low_passed(
+    pred: np.ndarray,
+    log: JointLog,
+    config: MomentumConfig,
+    row0: int,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
     """r from the momentum balance e of every row (:func:`anchored_low_pass` over the log's
-    segments), NaN in each segment's warm-up."""
+    segments), NaN in each segment's warm-up; written into ``out`` (NaN) when given."""
     z0 = 1 if config.velocity == "difference" else 0
     h = log.steps if log.variable_step else np.full(log.samples, log.sample_time)
     segments = log.segments()
     runs = [(a + z0 + 1, b) for a, b in segments]
     memory = memory_rows(config, log.log_step)
-    r = anchored_low_pass(pred, h, config.gains(pred.shape[1]), runs, row0, memory)
+    r = anchored_low_pass(pred, h, config.gains(pred.shape[1]), runs, row0, memory, out)
     for a, b in segments:  # the warm-up rows have no residual
         r[a : min(b, a + config.warmup)] = np.nan
     return r
@@ -640,13 +660,12 @@ def compute_residuals(
         q, u, v = log.position[a:b], log.torque[a:b], v_all[a:b]
         if method == "batch":
             seg = (terms[0][a:b], terms[1][a:b])
-            values[a:b], pred[a:b] = batch_segment(
-                q, v, u, step(a, b), model, config, seg, filtered=False
-            )
+            into = (values[a:b], pred[a:b])
+            batch_segment(q, v, u, step(a, b), model, config, seg, filtered=False, into=into)
         else:
             values[a:b], pred[a:b] = reference_segment(q, v, u, step(a, b), model, config)
     if method == "batch" and log.samples:
-        values[:, n:] = _low_passed(pred, log, config, row0)
+        _low_passed(pred, log, config, row0, out=values[:, n:])  # r's columns, NaN
     return Residuals(
         joints=model.joints,
         time=log.time,
