@@ -339,16 +339,26 @@ def momentum_terms_reference(
 
 
 # -- the first-order recursion, batch ----------------------------------------------------------
-def first_order(x: np.ndarray, a: np.ndarray) -> np.ndarray:
+def first_order(
+    x: np.ndarray, a: np.ndarray, powers: dict[Any, tuple[np.ndarray, np.ndarray]] | None = None
+) -> np.ndarray:
     """y(k) = a(k) y(k−1) + x(k), y(−1) = 0, per column: x (L, n), a (L, n) or (n,) in (0, 1).
 
     Blocked geometric cumulative sum: with A(i) = a(s+1) .. a(s+i) the product over a block
     starting at s with carry c = y(s−1), y(s+i) = A(i) [a(s) c + Σ_{j<=i} x(s+j) / A(j)]; a
     block is short enough that 1/A stays finite (``_GEOMETRIC_RANGE``). Rounding: about
     B eps max|x| / (1 − a), B the block length.
+
+    With one a for every row (a (n,)), A and 1/A of a block depend on its length alone:
+    they are computed once per length, and kept in ``powers`` for the next call with the
+    same a (the same numbers as computed again).
     """
     x = np.asarray(x, dtype=float)
     L, n = x.shape
+    if np.ndim(a) == 1:
+        return _first_order_constant(
+            x, np.asarray(a, dtype=float), {} if powers is None else powers
+        )
     a = np.broadcast_to(np.asarray(a, dtype=float), (L, n))
     y = np.empty_like(x)
     if L == 0:
@@ -365,6 +375,38 @@ def first_order(x: np.ndarray, a: np.ndarray) -> np.ndarray:
         blk = np.cumsum(x[s:e] * np.exp(-cum), axis=0)
         blk += a[s] * carry
         blk *= np.exp(cum)
+        y[s:e] = blk
+        carry = blk[-1]
+    if zero.any():
+        y[:, zero] = x[:, zero]
+    return y
+
+
+def _first_order_constant(
+    x: np.ndarray, a: np.ndarray, powers: dict[Any, tuple[np.ndarray, np.ndarray]]
+) -> np.ndarray:
+    """:func:`first_order` with one a (n,) for every row: the same operations on the same
+    numbers, A(i) and 1/A(i) of a block of length l once for each l (``powers``)."""
+    L, n = x.shape
+    y = np.empty_like(x)
+    if L == 0:
+        return y
+    zero = a == 0.0  # y = x
+    la = np.log(np.where(zero, 1.0, np.maximum(a, 1e-300)))  # < 0
+    worst = float(-la.min()) if la.size else 0.0
+    B = int(min(_BLOCK, L, max(1, np.floor(_GEOMETRIC_RANGE / max(worst, 1e-300)))))
+    carry = np.zeros(n)
+    for s in range(0, L, B):
+        e = min(L, s + B)
+        key = (e - s, la.tobytes())
+        if key not in powers:
+            cum = np.cumsum(np.broadcast_to(la, (e - s, n)), axis=0)  # log of a(s) .. a(s+i)
+            cum -= la  # log A(i), A(0) = 1
+            powers[key] = (np.exp(-cum), np.exp(cum))
+        inverse, forward = powers[key]
+        blk = np.cumsum(x[s:e] * inverse, axis=0)
+        blk += a * carry
+        blk *= forward
         y[s:e] = blk
         carry = blk[-1]
     if zero.any():
@@ -533,6 +575,7 @@ def anchored_low_pass(
 
     if out is None:
         out = np.full(e.shape, np.nan)
+    powers: dict[Any, tuple[np.ndarray, np.ndarray]] = {}  # of a constant a_k (first_order)
     for a, b in runs:
         if b <= a:
             continue
@@ -541,8 +584,13 @@ def anchored_low_pass(
             lo, keep, hi = max(a, A - memory), max(a, A), min(b, A + ANCHOR)
             if hi <= keep:
                 continue
-            ak = np.exp(-K * h[lo:hi, None])
-            y = first_order((1.0 - ak) * e[lo:hi], ak)
+            hc = h[lo:hi]
+            if hc[0] == hc[-1] and hc.min() == hc.max():  # one step: a_k the same every row
+                ak = np.exp(-K * hc[0])
+                y = first_order((1.0 - ak) * e[lo:hi], ak, powers)
+            else:
+                ak = np.exp(-K * hc[:, None])
+                y = first_order((1.0 - ak) * e[lo:hi], ak)
             out[keep:hi] = y[keep - lo :]
     return out
 

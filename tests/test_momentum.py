@@ -120,6 +120,21 @@ def test_first_order_matches_the_loop() -> None:
     assert np.allclose(y, ref, rtol=0, atol=1e-9 / (1 - a))
 
 
+def test_first_order_with_one_a_is_the_rows_a_bit_for_bit() -> None:
+    """One a (n,) for every row (its block powers computed once per block length and kept)
+    gives the numbers of that a repeated on every row."""
+    rng = np.random.default_rng(1)
+    a = np.exp(-np.array([0.0, 0.05, 0.02, 1e-3, 5e-5]))  # blocks of 4096
+    a[0] = 0.0
+    powers: dict = {}
+    for L in (1, 4096, 10859, 30000, 10859):
+        x = rng.normal(size=(L, 5))
+        y = first_order(x, a, powers)
+        ref = first_order(x, np.tile(a, (L, 1)))
+        assert np.array_equal(y.view(np.int64), ref.view(np.int64))
+    assert len(powers) == 4  # block lengths 1, 4096, 2667, 1328 (30000 = 7 * 4096 + 1328)
+
+
 def test_batch_matches_reference_on_a_faulty_log_with_a_gap(model: NominalModel) -> None:
     sim = simulate(
         SimConfig(
