@@ -68,6 +68,7 @@ What detection watches (:class:`~tdofdi_cli.observer.Residuals` with the same la
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -86,7 +87,7 @@ if TYPE_CHECKING:
 # that r passes through at any gain, and by the velocity's noise (quantisation, up to
 # 2 K_O M̂ Δ / h, and on host stamps the instants' error), which grows with K_O, while the
 # lag 1/K_O (the detection delay) grows as K_O falls.
-# Samples per batch of the rnea passes (two of them): bounds memory, amortises overhead.
+# Samples per batch of the rnea passes (both in one call): bounds memory, amortises overhead.
 _CHUNK = 16384
 # The largest step ε |v| (rad) of the central differences that give p and n̂_p: their
 # truncation grows as (ε |v|)², their round-off as 1e-16 / (ε |v|); at this step both are
@@ -194,26 +195,125 @@ def momentum_terms(
 ) -> tuple[np.ndarray, np.ndarray]:
     """p = M̂(q) v and n̂_p = g(q) − C(q, v)ᵀ v + τ̂_f(v) at every sample, (N, n) each, log
     order; two ``rneaInParallel`` passes (module docstring: Cᵀ v = Ṁ v − C v)."""
-    q = np.asarray(q, dtype=float)
     v = np.asarray(v, dtype=float)
+    p, n_p = _rigid_terms(model, np.asarray(q, dtype=float), v)
+    tf = friction_torque(model, v, friction)
+    if tf is not None:
+        n_p += tf
+    return p, n_p
+
+
+def _rigid_terms(
+    model: NominalModel, q: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`momentum_terms` without τ̂_f. Each row's numbers are its own row's alone (the
+    same operations on it wherever it lies in the batch): rows computed in another call, at
+    another offset, are the very same (:func:`_block_terms` reuses them)."""
     N, n = q.shape
     p = np.empty((N, n))
     n_p = np.empty((N, n))
     for s in range(0, N, _CHUNK):
         e = min(N, s + _CHUNK)
+        B = e - s
         vc = model.columns(v[s:e])  # (n, B), model order
         # rnea(q ± ε v, v, ∓ v / ε), ε |v| at most STEP rad (module docstring): their mean
         # is n̂_p, their difference times ε / 2 is p.
         eps = STEP / np.sqrt(1.0 + (v[s:e] ** 2).sum(axis=1))  # smooth in v: so is the error
         step = eps[:, None] * v[s:e]
-        a = np.asfortranarray(vc / eps)
-        plus = model.rnea(np.asfortranarray(model.configuration(q[s:e] + step)), vc, -a)
-        minus = model.rnea(np.asfortranarray(model.configuration(q[s:e] - step)), vc, a)
+        # Both in one batch, columns [0, B) at q + ε v and [B, 2B) at q − ε v: one parallel
+        # region a chunk, each thread a pass (the threads' barriers cost where the cores are
+        # shared: 200 ms against 270 at 131 000 samples, two threads, the other core busy).
+        qs = np.empty((2 * B, n))
+        np.add(q[s:e], step, out=qs[:B])
+        np.subtract(q[s:e], step, out=qs[B:])
+        vv = np.empty((n, 2 * B), order="F")
+        vv[:, :B] = vc
+        vv[:, B:] = vc
+        aa = np.empty((n, 2 * B), order="F")
+        np.divide(vc, eps, out=aa[:, B:])  # v / ε
+        np.negative(aa[:, B:], out=aa[:, :B])
+        both = model.rnea(np.asfortranarray(model.configuration(qs)), vv, aa)
+        plus, minus = both[:, :B], both[:, B:]
         p[s:e] = model.to_log(((minus - plus) * (eps / 2.0)).T)
         n_p[s:e] = model.to_log(((plus + minus) / 2.0).T)
-    tf = friction_torque(model, v, friction)
-    if tf is not None:
-        n_p += tf
+    return p, n_p
+
+
+@dataclass
+class _Kept:
+    """The last rows of a block's rigid terms and of the q and v they were computed from."""
+
+    model: Any  # the Pinocchio model they are of
+    row0: int  # log row of the first kept row
+    q: np.ndarray
+    v: np.ndarray
+    p: np.ndarray
+    n_p: np.ndarray
+
+
+# Per thread: the tail of the last block's terms (block-wise detection, tdofdi_cli.blocks,
+# computes each block from rows of the block before, its history).
+_KEPT = threading.local()
+
+
+def _bits(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float).view(np.int64)
+
+
+def _block_terms(
+    model: NominalModel, q: np.ndarray, v: np.ndarray, row0: int, keep: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_rigid_terms` of rows ``row0`` .. of a log, with the rows the call before (in
+    this thread) computed from bit for bit the same q and v (and the same model object)
+    taken from it, not computed again: a block's history rows are the block before's last
+    rows. Only a call from a row past the first reuses (a block after the first: a whole
+    log, row 0, is computed whole, whatever came before). The last ``keep`` rows are kept
+    for the next call (bounded memory: a block's history)."""
+    q = np.asarray(q, dtype=float)
+    v = np.asarray(v, dtype=float)
+    N = len(q)
+    kept: _Kept | None = getattr(_KEPT, "last", None)
+    _KEPT.last = None
+    same = np.zeros(N, dtype=bool)
+    if (
+        row0 > 0
+        and kept is not None
+        and kept.model is model.model
+        and q.shape[1:] == kept.q.shape[1:]
+    ):
+        lo = max(row0, kept.row0)
+        hi = min(row0 + N, kept.row0 + len(kept.q))
+        if hi > lo:
+            a, b = lo - row0, hi - row0  # rows here
+            c, d = lo - kept.row0, hi - kept.row0  # rows kept
+            same[a:b] = np.all(_bits(q[a:b]) == _bits(kept.q[c:d]), axis=1) & np.all(
+                _bits(v[a:b]) == _bits(kept.v[c:d]), axis=1
+            )
+    if not same.any():
+        p, n_p = _rigid_terms(model, q, v)
+    else:
+        assert kept is not None
+        p = np.empty(q.shape)
+        n_p = np.empty(q.shape)
+        rows = np.flatnonzero(same)
+        p[rows] = kept.p[rows + (row0 - kept.row0)]
+        n_p[rows] = kept.n_p[rows + (row0 - kept.row0)]
+        # The rows to compute, run by run (a block: its first row, whose velocity the block
+        # before had from the row before it, and the rows after the history).
+        edges = np.flatnonzero(np.diff(np.concatenate([[1], same.view(np.int8), [1]])))
+        runs = edges.reshape(-1, 2)  # [start, stop) of each run of rows not kept
+        if len(runs) <= 8:
+            for s, e in runs:
+                p[s:e], n_p[s:e] = _rigid_terms(model, q[s:e], v[s:e])
+        else:
+            rest = np.flatnonzero(~same)
+            p[rest], n_p[rest] = _rigid_terms(model, q[rest], v[rest])
+    k = min(N, max(0, keep))
+    if k:
+        _KEPT.last = _Kept(
+            model.model, row0 + N - k, q[N - k :].copy(), v[N - k :].copy(),
+            p[N - k :].copy(), n_p[N - k :].copy(),
+        )  # fmt: skip
     return p, n_p
 
 
@@ -239,16 +339,26 @@ def momentum_terms_reference(
 
 
 # -- the first-order recursion, batch ----------------------------------------------------------
-def first_order(x: np.ndarray, a: np.ndarray) -> np.ndarray:
+def first_order(
+    x: np.ndarray, a: np.ndarray, powers: dict[Any, tuple[np.ndarray, np.ndarray]] | None = None
+) -> np.ndarray:
     """y(k) = a(k) y(k−1) + x(k), y(−1) = 0, per column: x (L, n), a (L, n) or (n,) in (0, 1).
 
     Blocked geometric cumulative sum: with A(i) = a(s+1) .. a(s+i) the product over a block
     starting at s with carry c = y(s−1), y(s+i) = A(i) [a(s) c + Σ_{j<=i} x(s+j) / A(j)]; a
     block is short enough that 1/A stays finite (``_GEOMETRIC_RANGE``). Rounding: about
     B eps max|x| / (1 − a), B the block length.
+
+    With one a for every row (a (n,)), A and 1/A of a block depend on its length alone:
+    they are computed once per length, and kept in ``powers`` for the next call with the
+    same a (the same numbers as computed again).
     """
     x = np.asarray(x, dtype=float)
     L, n = x.shape
+    if np.ndim(a) == 1:
+        return _first_order_constant(
+            x, np.asarray(a, dtype=float), {} if powers is None else powers
+        )
     a = np.broadcast_to(np.asarray(a, dtype=float), (L, n))
     y = np.empty_like(x)
     if L == 0:
@@ -272,27 +382,66 @@ def first_order(x: np.ndarray, a: np.ndarray) -> np.ndarray:
     return y
 
 
+def _first_order_constant(
+    x: np.ndarray, a: np.ndarray, powers: dict[Any, tuple[np.ndarray, np.ndarray]]
+) -> np.ndarray:
+    """:func:`first_order` with one a (n,) for every row: the same operations on the same
+    numbers, A(i) and 1/A(i) of a block of length l once for each l (``powers``)."""
+    L, n = x.shape
+    y = np.empty_like(x)
+    if L == 0:
+        return y
+    zero = a == 0.0  # y = x
+    la = np.log(np.where(zero, 1.0, np.maximum(a, 1e-300)))  # < 0
+    worst = float(-la.min()) if la.size else 0.0
+    B = int(min(_BLOCK, L, max(1, np.floor(_GEOMETRIC_RANGE / max(worst, 1e-300)))))
+    carry = np.zeros(n)
+    for s in range(0, L, B):
+        e = min(L, s + B)
+        key = (e - s, la.tobytes())
+        if key not in powers:
+            cum = np.cumsum(np.broadcast_to(la, (e - s, n)), axis=0)  # log of a(s) .. a(s+i)
+            cum -= la  # log A(i), A(0) = 1
+            powers[key] = (np.exp(-cum), np.exp(cum))
+        inverse, forward = powers[key]
+        blk = np.cumsum(x[s:e] * inverse, axis=0)
+        blk += a * carry
+        blk *= forward
+        y[s:e] = blk
+        carry = blk[-1]
+    if zero.any():
+        y[:, zero] = x[:, zero]
+    return y
+
+
 # -- one segment ----------------------------------------------------------------------------------
 def _position_channel(
-    q: np.ndarray, v: np.ndarray, h: np.ndarray, z0: int, logged: bool
+    q: np.ndarray,
+    v: np.ndarray,
+    h: np.ndarray,
+    z0: int,
+    logged: bool,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """r_pos (L, n), NaN before sample z0 + 2 (module docstring): with backward-difference
     velocities 6 h̄³ q[t_(k−3), .., t_k] (h[k] = t_k − t_(k−1)); with logged velocities
-    η_q(k) − η_q(k−1), η_q(k) = q(k) − q(k−1) − h_k v(k−1)."""
+    η_q(k) − η_q(k−1), η_q(k) = q(k) − q(k−1) − h_k v(k−1). Written into ``out`` (L, n),
+    NaN, when given (its rows before z0 + 2 left so, and before 3 with differences)."""
     L, n = q.shape
-    out = np.full((L, n), np.nan)
+    if out is None:
+        out = np.full((L, n), np.nan)
     if L <= z0 + 2:
         return out
     if logged:
         eta = q[z0 + 1 :] - q[z0:-1] - h[z0 + 1 :, None] * v[z0:-1]  # k = z0+1 .. L-1
-        out[z0 + 2 :] = eta[1:] - eta[:-1]
+        np.subtract(eta[1:], eta[:-1], out=out[z0 + 2 :])
         return out
     d1 = np.diff(q, axis=0) / h[1:, None]  # q[t_(k-1), t_k], k = 1 .. L-1
     span2 = (h[1:-1] + h[2:])[:, None]
     d2 = (d1[1:] - d1[:-1]) / span2  # q[t_(k-2), t_(k-1), t_k], k = 2 ..
     span3 = (h[1:-2] + h[2:-1] + h[3:])[:, None]
     d3 = (d2[1:] - d2[:-1]) / span3  # k = 3 ..
-    out[3:] = 6.0 * (span3 / 3.0) ** 3 * d3
+    np.multiply(6.0 * (span3 / 3.0) ** 3, d3, out=out[3:])
     return out
 
 
@@ -312,15 +461,20 @@ def batch_segment(
     config: MomentumConfig,
     terms: tuple[np.ndarray, np.ndarray] | None = None,
     filtered: bool = True,
+    into: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """[r_pos, r] (L, 2n) and the momentum balance e (L, n) of one segment, NaN in warm-up
     (e is defined from z0 + 1, one sample after the first state). ``h``: the sample time, or
     the (L,) steps (``h[k]`` = t_k − t_(k−1)). ``terms``: p and n̂_p of the segment's rows
     (:func:`momentum_terms`; rows before the first state are not read), computed here when
-    not given. Without ``filtered`` r is left NaN (the caller low-passes e itself)."""
+    not given. Without ``filtered`` r is left NaN (the caller low-passes e itself).
+    ``into``: the two arrays to write them into, NaN (the caller's rows, no copies)."""
     L, n = q.shape
-    out = np.full((L, 2 * n), np.nan)
-    e = np.full((L, n), np.nan)
+    if into is None:
+        out = np.full((L, 2 * n), np.nan)
+        e = np.full((L, n), np.nan)
+    else:
+        out, e = into
     z0 = 1 if config.velocity == "difference" else 0
     if L < z0 + 2:  # e needs two states
         return out, e
@@ -333,13 +487,12 @@ def batch_segment(
     hk = hs[z0 + 1 :, None]  # the step into k = z0+1 .. L-1
     ds = p[1:] - p[:-1]  # Δs(k)
     ds -= hk * (u[z0:-1] - n_p[:-1])
-    ek = ds / hk
-    e[z0 + 1 :] = ek
+    ek = np.divide(ds, hk, out=e[z0 + 1 :])
     if L <= config.warmup:  # e only: the residuals need more history
         return out, e
     first = config.warmup
     logged = config.velocity == "logged"
-    out[first:, :n] = _position_channel(q, v, hs, z0, logged)[first:]
+    _position_channel(q, v, hs, z0, logged, out[:, :n])  # NaN before first
     if filtered:
         a = np.exp(-K * hk)
         out[first:, n:] = first_order((1.0 - a) * ek, a)[first - z0 - 1 :]
@@ -408,6 +561,7 @@ def anchored_low_pass(
     runs: list[tuple[int, int]],
     row0: int,
     memory: int,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """r(k) = a_k r(k−1) + (1 − a_k) e(k), a_k = exp(−K h_k), over the rows ``runs`` of e
     ([first row with e, stop) of each segment), computed anchor chunk by anchor chunk: the
@@ -415,10 +569,13 @@ def anchored_low_pass(
     in log rows, ``row0`` the log row of the first row here) are the filter started from
     rest ``memory`` rows before A (or at its run's first row). The same numbers as one pass,
     to e^-MEMORY, and for a block of rows computed from ``memory`` rows before it the very
-    same numbers: the block-wise path (:mod:`tdofdi_cli.blocks`) gives the whole log's."""
+    same numbers: the block-wise path (:mod:`tdofdi_cli.blocks`) gives the whole log's.
+    Written into ``out`` (NaN outside the runs) when given."""
     from tdofdi_cli.channels import ANCHOR
 
-    out = np.full(e.shape, np.nan)
+    if out is None:
+        out = np.full(e.shape, np.nan)
+    powers: dict[Any, tuple[np.ndarray, np.ndarray]] = {}  # of a constant a_k (first_order)
     for a, b in runs:
         if b <= a:
             continue
@@ -427,8 +584,13 @@ def anchored_low_pass(
             lo, keep, hi = max(a, A - memory), max(a, A), min(b, A + ANCHOR)
             if hi <= keep:
                 continue
-            ak = np.exp(-K * h[lo:hi, None])
-            y = first_order((1.0 - ak) * e[lo:hi], ak)
+            hc = h[lo:hi]
+            if hc[0] == hc[-1] and hc.min() == hc.max():  # one step: a_k the same every row
+                ak = np.exp(-K * hc[0])
+                y = first_order((1.0 - ak) * e[lo:hi], ak, powers)
+            else:
+                ak = np.exp(-K * hc[:, None])
+                y = first_order((1.0 - ak) * e[lo:hi], ak)
             out[keep:hi] = y[keep - lo :]
     return out
 
@@ -449,15 +611,21 @@ def observer_velocity(log: JointLog, config: MomentumConfig) -> np.ndarray:
     return v
 
 
-def _low_passed(pred: np.ndarray, log: JointLog, config: MomentumConfig, row0: int) -> np.ndarray:
+def _low_passed(
+    pred: np.ndarray,
+    log: JointLog,
+    config: MomentumConfig,
+    row0: int,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
     """r from the momentum balance e of every row (:func:`anchored_low_pass` over the log's
-    segments), NaN in each segment's warm-up."""
+    segments), NaN in each segment's warm-up; written into ``out`` (NaN) when given."""
     z0 = 1 if config.velocity == "difference" else 0
     h = log.steps if log.variable_step else np.full(log.samples, log.sample_time)
     segments = log.segments()
     runs = [(a + z0 + 1, b) for a, b in segments]
     memory = memory_rows(config, log.log_step)
-    r = anchored_low_pass(pred, h, config.gains(pred.shape[1]), runs, row0, memory)
+    r = anchored_low_pass(pred, h, config.gains(pred.shape[1]), runs, row0, memory, out)
     for a, b in segments:  # the warm-up rows have no residual
         r[a : min(b, a + config.warmup)] = np.nan
     return r
@@ -524,19 +692,28 @@ def compute_residuals(
     v_all = observer_velocity(log, config)
     if method == "batch":
         # The terms are per sample: one pass over the whole log, however many segments
-        # (a real log with skipped samples has thousands).
-        terms = momentum_terms(model, log.position, np.nan_to_num(v_all, nan=0.0), config.friction)
+        # (a real log with skipped samples has thousands); a block's history rows come from
+        # the block before (_block_terms). Kept for the next block: its history
+        # (tdofdi_cli.blocks.history), an anchor chunk, r's memory and the channels' windows
+        # (within a chunk at the usual rates; a shorter tail is only reused less).
+        from tdofdi_cli.channels import ANCHOR
+
+        v0 = np.nan_to_num(v_all, nan=0.0)
+        keep = 2 * ANCHOR + memory_rows(config, log.log_step)
+        terms = _block_terms(model, log.position, v0, row0, keep)
+        tf = friction_torque(model, v0, config.friction)
+        if tf is not None:
+            terms[1][...] += tf
     for a, b in segments:
         q, u, v = log.position[a:b], log.torque[a:b], v_all[a:b]
         if method == "batch":
             seg = (terms[0][a:b], terms[1][a:b])
-            values[a:b], pred[a:b] = batch_segment(
-                q, v, u, step(a, b), model, config, seg, filtered=False
-            )
+            into = (values[a:b], pred[a:b])
+            batch_segment(q, v, u, step(a, b), model, config, seg, filtered=False, into=into)
         else:
             values[a:b], pred[a:b] = reference_segment(q, v, u, step(a, b), model, config)
     if method == "batch" and log.samples:
-        values[:, n:] = _low_passed(pred, log, config, row0)
+        _low_passed(pred, log, config, row0, out=values[:, n:])  # r's columns, NaN
     return Residuals(
         joints=model.joints,
         time=log.time,

@@ -54,6 +54,40 @@ def test_terms_match_pinocchio_coriolis_matrix(robot: str) -> None:
         assert np.allclose(n_p[k], nr, rtol=0, atol=1e-9 * (1 + np.abs(nr).max()))
 
 
+def test_block_terms_reuse_the_block_before_bit_for_bit(
+    model: NominalModel, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A block's history rows are taken from the block before (the same q and v bit for bit),
+    and all its rows are the whole log's terms bit for bit; a row whose v differs (a block's
+    first row has no velocity of its own) is computed again, and a whole log is computed
+    whole."""
+    from tdofdi_cli import momentum
+
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-np.pi, np.pi, (3000, 6))
+    v = rng.uniform(-3, 3, (3000, 6))
+    v[::7] = 0.0
+    whole = momentum._rigid_terms(model, q, v)
+    computed: list[int] = []
+    rigid = momentum._rigid_terms
+
+    def counted(m: NominalModel, qq: np.ndarray, vv: np.ndarray) -> tuple[np.ndarray, ...]:
+        computed.append(len(qq))
+        return rigid(m, qq, vv)
+
+    monkeypatch.setattr(momentum, "_rigid_terms", counted)
+    momentum._block_terms(model, q[:2000], v[:2000], 0, 700)
+    v2 = v[1500:].copy()
+    v2[0] = 0.0
+    p, n_p = momentum._block_terms(model, q[1500:], v2, 1500, 700)
+    assert computed == [2000, 1, 1000]
+    assert np.array_equal(p[1:].view(np.int64), whole[0][1501:].view(np.int64))
+    assert np.array_equal(n_p[1:].view(np.int64), whole[1][1501:].view(np.int64))
+    computed.clear()
+    momentum._block_terms(model, q[2300:], v[2300:], 0, 700)  # row 0: a whole log
+    assert computed == [700]
+
+
 def test_the_coriolis_matrix_the_reference_uses(model: NominalModel) -> None:
     import pinocchio as pin
 
@@ -84,6 +118,21 @@ def test_first_order_matches_the_loop() -> None:
         ref[k] = c
     # rounding grows like eps / (1 - a): 1e-9 of the steady-state scale 1/(1-a)
     assert np.allclose(y, ref, rtol=0, atol=1e-9 / (1 - a))
+
+
+def test_first_order_with_one_a_is_the_rows_a_bit_for_bit() -> None:
+    """One a (n,) for every row (its block powers computed once per block length and kept)
+    gives the numbers of that a repeated on every row."""
+    rng = np.random.default_rng(1)
+    a = np.exp(-np.array([0.0, 0.05, 0.02, 1e-3, 5e-5]))  # blocks of 4096
+    a[0] = 0.0
+    powers: dict = {}
+    for L in (1, 4096, 10859, 30000, 10859):
+        x = rng.normal(size=(L, 5))
+        y = first_order(x, a, powers)
+        ref = first_order(x, np.tile(a, (L, 1)))
+        assert np.array_equal(y.view(np.int64), ref.view(np.int64))
+    assert len(powers) == 4  # block lengths 1, 4096, 2667, 1328 (30000 = 7 * 4096 + 1328)
 
 
 def test_batch_matches_reference_on_a_faulty_log_with_a_gap(model: NominalModel) -> None:
