@@ -176,10 +176,7 @@ def isolate(
     Mfull = model.inertia(log.position[k0])
     Mdiag = np.diag(Mfull)
     q_j = log.position[max(0, k0 - 1) : hi, j]
-    # A reading that stopped: identical from the onset on, after it moved just before (a
-    # joint at rest reads the same too, and is no sensor fault).
-    q_pre = log.position[pre, j] if pre.size else q_j[:0]
-    frozen = len(q_j) > 3 and bool(np.all(q_j == q_j[0])) and bool(np.any(q_pre != q_j[0]))
+    frozen = len(q_j) > 3 and bool(np.all(q_j == q_j[0])) and _was_moving(log, res, pre, hi, j)
     if frozen or persistence <= PERSISTENCE:
         seg_start = segment_start(res.grid, k0)
         clean_start = k0 > seg_start + config.warmup  # a quiet residual just before onset
@@ -225,6 +222,26 @@ def isolate(
         rate=None,
         persistence=persistence,
     )
+
+
+def _was_moving(log: JointLog, res: Residuals, pre: np.ndarray, hi: int, j: int) -> bool:
+    """Whether joint j's reading, at the pace it kept over the rows ``pre`` before an onset,
+    would have moved by more than two of its steps by row ``hi``: a reading identical from
+    the onset on has then stopped (a frozen reading). A joint at rest reads the same too,
+    and one that crept a count or two before (a coarse encoder's flicker, a joint coming to
+    rest) is no frozen reading: its sameness says nothing."""
+    if pre.size < 2:
+        return False
+    q = log.position[pre, j]
+    steps = np.abs(np.diff(q))
+    steps = steps[steps > 0]
+    if not steps.size:
+        return False
+    span = float(res.time[pre[-1]] - res.time[pre[0]])
+    if span <= 0:
+        return False
+    pace = abs(float(q[-1] - q[0])) / span
+    return pace * float(res.time[hi - 1] - res.time[pre[-1]]) > 2 * float(steps.min())
 
 
 def rise_start(r: np.ndarray, k: int, fraction: float = 0.1) -> int:
