@@ -55,10 +55,10 @@ from tdofdi_cli.channels import (
     held,
     held_lengths,
     held_rows,
+    monitored_values,
     quiet_seconds,
     reach,
     slow_lengths,
-    statistics,
 )
 from tdofdi_cli.envelope import Envelope
 from tdofdi_cli.logs.spill import paged_zeros, release
@@ -156,7 +156,9 @@ class Block:
 
 
 class BlockPath:
-    """One log's block-wise processing: the log, the observer, the block size and history."""
+    """One log's block-wise processing: the log, the observer, the block size and history;
+    ``groups`` (2 or more, :func:`~tdofdi_cli.channels.monitored_groups`): the statistics
+    monitored."""
 
     def __init__(
         self,
@@ -185,7 +187,7 @@ class BlockPath:
         assert start % ANCHOR == 0
         lo = max(0, start - self.history)
         n = self.model.n
-        spare = (self.groups - 2) * n if self.groups >= 3 else 0
+        spare = (self.groups - 2) * n
         rows = self.log.rows(lo, stop) if isinstance(self.log, StreamedLog) else None
         part = rows_of(self.log, lo, stop) if rows is None else rows
         if isinstance(self.config, MomentumConfig):
@@ -201,7 +203,7 @@ class BlockPath:
         res.log_step = self.log_step
         res.row0 = lo
         with_held(res, part.position, self.inertia, lo)
-        stats = statistics(res, share=True, groups=self.groups) if self.groups >= 3 else res.values
+        stats = monitored_values(res, self.groups, share=True)
         k = start - lo
         self.readings.add(part.position[k:], part.torque[k:])
         if self.envelope is not None:  # the envelope's pieces of these rows
@@ -255,7 +257,7 @@ def detect_blocks(
     from tdofdi_cli.detect import envelope_warnings, report_events
 
     log, n, groups = path.log, path.model.n, path.groups
-    width = groups * n if groups >= 3 else 2 * n
+    width = groups * n
     peak = np.zeros(width)
     hits: list[np.ndarray] = []
     window = filter_length(log.log_step)

@@ -201,6 +201,18 @@ def channel_groups(res: Residuals) -> int:
     return len(layout(res.observer))
 
 
+def monitored_groups(components: int, n: int) -> int:
+    """How many statistics per joint ``components`` bounds (or columns) of n joints cover,
+    in :func:`layout` order: the residual (31)'s two (r_pos, r_tau) at least."""
+    return max(2, components // n)
+
+
+def with_channels(groups: int) -> bool:
+    """Whether the first ``groups`` statistics reach past the residual (31) to the window
+    channels (f_tau, ...), which read the prediction error."""
+    return groups > 2
+
+
 def prediction_error(res: Residuals) -> np.ndarray:
     """The residuals' torque prediction error e(k) = T⁻¹ M̂(q(k-1)) η̂_d,v(k), N m:
     ``res.prediction`` (``compute_residuals(..., prediction=True)``: defined right after a gap,
@@ -416,10 +428,16 @@ def monitored(res: Residuals, groups: int) -> tuple[list[str], np.ndarray]:
     """Names and values (N, groups n) of the first ``groups`` statistics (2: the residual
     (31) alone; 3: with the filtered channel; 4: with the slow one too, where the method has
     them)."""
-    groups = min(groups, channel_groups(res))
-    if groups <= 2:
-        return statistic_names(res.joints, 2, res.observer), res.values
-    return statistic_names(res.joints, groups, res.observer), statistics(res, groups=groups)
+    groups = max(2, min(groups, channel_groups(res)))
+    return statistic_names(res.joints, groups, res.observer), monitored_values(res, groups)
+
+
+def monitored_values(res: Residuals, groups: int, share: bool = False) -> np.ndarray:
+    """Values (N, groups n) of the first ``groups`` statistics: the residuals' own values
+    for 2, else :func:`statistics` (``share`` as there)."""
+    if not with_channels(min(groups, channel_groups(res))):
+        return res.values
+    return statistics(res, share=share, groups=groups)
 
 
 def normalised(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

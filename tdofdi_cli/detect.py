@@ -74,12 +74,14 @@ from tdofdi_cli.channels import (
     group_slice,
     held_lengths,
     layout,
+    monitored_groups,
+    monitored_values,
     prediction_error,
     quiet_seconds,
     slow_lengths,
     statistic_names,
-    statistics,
     windowed,
+    with_channels,
 )
 from tdofdi_cli.envelope import log_envelope, outside
 from tdofdi_cli.logs.pieces import spans
@@ -355,7 +357,7 @@ def _position_jump(log: JointLog, seg_start: int, k0: int, j: int) -> float:
 def _crossed(crossed: np.ndarray, names: list[str], joint: int, n: int) -> list[str]:
     """Names of the joint's components (r_pos, r_tau, f_tau) that crossed (``crossed``: per
     column, :func:`_any` of the event's rows)."""
-    cols = [joint + g * n for g in range(len(crossed) // n)]
+    cols = [joint + g * n for g in range(monitored_groups(len(crossed), n))]
     return [names[c] for c in cols if crossed[c]]
 
 
@@ -429,8 +431,8 @@ def detect(
 ) -> dict[str, Any]:
     """The detection report of one log (INTERFACE.md, "Detection report")."""
     n = len(res.joints)
-    groups = len(th.components) // n
-    stats = statistics(res, share=True, groups=groups) if groups >= 3 else res.values
+    groups = monitored_groups(len(th.components), n)
+    stats = monitored_values(res, groups, share=True)
     th, widened = th.for_log(stats)
     over, peak = crossings(stats, th.lower, th.upper)
     events = find_events(np.asarray(over.any(axis=1)), res.time, quiet_seconds(res.step))
@@ -463,7 +465,7 @@ def report_events(
     mode windows around its onset: :func:`tdofdi_cli.blocks.event_margins`), so the block-wise path
     (:mod:`tdofdi_cli.blocks`) passes arrays whose other rows were never computed."""
     n = len(res.joints)
-    groups = stats.shape[1] // n
+    groups = monitored_groups(stats.shape[1], n)
     names = statistic_names(res.joints, groups, res.observer)
     channel_names = list(layout(res.observer, groups))
     m = filter_length(res.step)
@@ -473,7 +475,7 @@ def report_events(
     # Momentum: an event first seen on r (it lags, up to 3/K_O after the fault) has its onset
     # at e's change point within 2 m_onset samples; r_pos is prompt (as td's first 2n).
     momentum = isinstance(config, MomentumConfig)
-    e = prediction_error(res) if groups >= 3 or momentum else None
+    e = prediction_error(res) if with_channels(groups) or momentum else None
     m_onset = config.onset_window(res.step) if isinstance(config, MomentumConfig) else m
     a_slow, b_slow = slow_lengths(res.step)
     last_fault: tuple[float, str] | None = None  # end of the last event and its fault's joint

@@ -100,15 +100,13 @@ def monitored(
     res: Residuals, thresholds: Any | None = None, filtered: bool | None = None
 ) -> tuple[list[str], np.ndarray]:
     """Names and values (N, g n) of what the thresholds bound: the residuals, plus the
-    filtered and slow torque channels (:mod:`tdofdi_cli.channels`) when the thresholds cover
-    them (or, without thresholds, all channels when ``filtered`` is true)."""
-    n = len(res.joints)
-    if filtered is None:
-        filtered = thresholds is not None and len(thresholds.components) > 2 * n
-    if not filtered:
-        return channels.monitored(res, 2)
-    count = len(channels.GROUPS) if thresholds is None else len(thresholds.components) // n
-    return channels.monitored(res, max(3, count))
+    window channels (:mod:`tdofdi_cli.channels`) the thresholds cover (or, without
+    thresholds, all channels when ``filtered`` is true)."""
+    if thresholds is not None:
+        count = channels.monitored_groups(len(thresholds.components), len(res.joints))
+    else:
+        count = len(channels.GROUPS) if filtered else 2
+    return channels.monitored(res, count)
 
 
 def groups(names: list[str]) -> list[str]:
@@ -236,8 +234,8 @@ def write_residuals_mcap(
         assert joints is not None and sample_time is not None
         pieces = res
         count = 2
-        if thresholds is not None and len(thresholds.components) > 2 * len(joints):
-            count = max(3, len(thresholds.components) // len(joints))
+        if thresholds is not None:
+            count = channels.monitored_groups(len(thresholds.components), len(joints))
         names = channels.statistic_names(joints, count)
     prefixes = groups(names)
     writer = Writer(out)

@@ -512,7 +512,7 @@ def compute_residuals(
 
     ``spare_columns``: ``values`` is then the left part of an (N, 2n + spare_columns) array
     whose other columns (NaN) a caller may fill, so that residuals and what is derived from
-    them are held in one log-sized array (detection's statistics, ``detect.statistics``).
+    them are held in one log-sized array (detection's statistics, ``channels.statistics``).
     """
     if tuple(log.joints) != tuple(model.joints):
         raise BadLog(

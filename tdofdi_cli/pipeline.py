@@ -24,7 +24,7 @@ import numpy as np
 
 from tdofdi_cli import momentum
 from tdofdi_cli.blocks import Block, BlockPath, pose_inertia, with_held
-from tdofdi_cli.channels import GROUPS, layout, prediction_error
+from tdofdi_cli.channels import GROUPS, layout, monitored_groups, prediction_error
 from tdofdi_cli.condition import ConditionMeter
 from tdofdi_cli.errors import BadOptions, TdofdiError, ThresholdsMismatch
 from tdofdi_cli.logs import JointLog, read_log
@@ -396,7 +396,7 @@ class Analysis:
                 raise ThresholdsMismatch(self._mismatch)
             jlog = self.read(source, stream=not whole) if isinstance(source, str) else source
             check_match(th, self.model, self.config)
-            groups = len(th.components) // self.model.n
+            groups = monitored_groups(len(th.components), self.model.n)
             blocks = None if whole else self.block_path(jlog, groups)
             res: Residuals | None = None
             meter = self.condition_meter()

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tdofdi_cli.detect import statistics
+from tdofdi_cli.channels import statistics
 from tdofdi_cli.errors import BadOptions, ThresholdsMismatch
 from tdofdi_cli.friction import FRICTION_VELOCITY, joint_friction
 from tdofdi_cli.model import NominalModel
