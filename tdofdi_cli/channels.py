@@ -64,6 +64,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from tdofdi_cli.anchor import ANCHOR as ANCHOR  # window sums restart at its rows
 from tdofdi_cli.observer import Residuals
 
 # The statistics, in column order; their units.
@@ -269,15 +270,6 @@ def filtered_torque(
         f /= m
 
     return _window_statistic(e, res.grid, width, per_sample, res.row0, step, out)
-
-
-# Window sums restart at every ANCHOR-th row of the log (counted from its first row): the
-# running sum a window statistic is the difference of starts at the anchor before the
-# window's last row, less the window's reach. So a statistic at row k is the same sequence of
-# operations on the same numbers however the log is cut into blocks (blocks start at
-# anchors: :mod:`tdofdi_cli.blocks`), and a long log's running sums stay short (no
-# accumulated rounding over hours).
-ANCHOR = 8192
 
 
 def reach(width: int, per_sample: float) -> int:

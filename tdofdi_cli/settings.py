@@ -38,6 +38,7 @@ from dataclasses import MISSING, Field, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from tdofdi_cli.anchor import ANCHOR
 from tdofdi_cli.errors import BadOptions, BadSettings
 
 DEFAULT_CONFIG = "tdofdi.toml"
@@ -224,12 +225,12 @@ def _bool(value: Any) -> bool:
 
 
 def _block_size(value: Any) -> int:
-    """Rows per block: a whole number >= 8192 (the window statistics' anchor,
-    tdofdi_cli.channels.ANCHOR), rounded up to a multiple of it."""
+    """Rows per block: a whole number >= ANCHOR (the window statistics' anchor), rounded up
+    to a multiple of it."""
     x = _number(value)
-    if not (math.isfinite(x) and x == int(x) and x >= 8192):
-        raise ValueError(f"must be a whole number of rows >= 8192, not {value!r}")
-    return -(-int(x) // 8192) * 8192
+    if not (math.isfinite(x) and x == int(x) and x >= ANCHOR):
+        raise ValueError(f"must be a whole number of rows >= {ANCHOR}, not {value!r}")
+    return -(-int(x) // ANCHOR) * ANCHOR
 
 
 def _quantile(value: Any) -> float | None:
@@ -357,11 +358,11 @@ class Settings:
         scope=OBSERVER,
         coerce=_block_size,
         metavar="ROWS",
-        what="a whole number of rows >= 8192",
+        what=f"a whole number of rows >= {ANCHOR}",
         help="Samples per block (detect, residuals): a log longer than this is observed and "
         "detected block by block, with the observer's and the channels' state carried across "
         "block edges, so that memory depends on the block, not on the log's length; the "
-        "results are those of the whole log. Rounded up to a multiple of 8192.",
+        f"results are those of the whole log. Rounded up to a multiple of {ANCHOR}.",
     )
     sample_time: float | None = setting(
         None,

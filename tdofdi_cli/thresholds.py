@@ -61,6 +61,7 @@ import numpy as np
 
 from tdofdi_cli import __version__
 from tdofdi_cli.channels import (
+    ANCHOR,
     GROUPS,
     channel_groups,
     crossings,
@@ -735,7 +736,7 @@ UNMONITORED = float(np.finfo(float).max)
 WIDENED = 1.5
 # Rows of a log's statistics its spread is taken on: the first anchor chunk (the whole-log
 # and the block-wise paths see the same rows; a block is at least that long).
-SPREAD_ROWS = 8192
+SPREAD_ROWS = ANCHOR
 
 
 def spread(stats: np.ndarray, rows: int = SPREAD_ROWS) -> np.ndarray:

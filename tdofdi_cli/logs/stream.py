@@ -43,6 +43,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from tdofdi_cli.anchor import ANCHOR
 from tdofdi_cli.logs.csvlog import CsvReader, MixedTime
 from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, faulty_joints
 from tdofdi_cli.logs.pieces import repeats, spans
@@ -164,7 +165,7 @@ def replace_rows(
 
 
 # Rows a cursor keeps before the rows last asked for: an anchor and a block's history.
-RETAIN = 8192 + 4096
+RETAIN = ANCHOR + 4096
 
 
 class _Cursor:
