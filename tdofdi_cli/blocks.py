@@ -51,11 +51,13 @@ from tdofdi_cli.channels import (
     ANCHOR,
     SIGNATURE_SAMPLES,
     crossings,
+    events_of,
     filter_length,
     held,
     held_lengths,
     held_rows,
     monitored_values,
+    quiet_limit,
     quiet_seconds,
     reach,
     slow_lengths,
@@ -296,7 +298,7 @@ def detect_blocks(
     envelope = envelope_warnings(log, th, path.envelope.result())
     path.envelope = None
     idx = np.concatenate(hits) if hits else np.zeros(0, dtype=np.int64)
-    events = _events(idx, log.time, quiet)
+    events = events_of(idx, log.time, quiet)
     values, pred, over_all = capture.finish(path, th, events)
     res = Residuals(
         joints=path.model.joints,
@@ -401,7 +403,7 @@ class WindowCapture:
         self.back, self.fwd = margins
         self.ref = 3 * PRE  # grid periods of readings before a run (detect._position_jump)
         self.before = self.back + self.ref
-        self.quiet = quiet * (1 + 1e-9)  # channels.find_events' rule
+        self.quiet = quiet_limit(quiet)  # channels.find_events' rule
         # rows a quiet time can span: rows are about log_step apart, and never closer than a
         # period less the stamps' jitter
         per_quiet = int(np.ceil(quiet / (0.5 * min(log.sample_time, log.log_step))))
@@ -594,15 +596,6 @@ def _missing(windows: list[tuple[int, int]], have: list[tuple[int, int]]) -> lis
         if at < hi:
             out.append((at, hi))
     return out
-
-
-def _events(idx: np.ndarray, time: np.ndarray, quiet: float) -> list[tuple[int, int]]:
-    """:func:`channels.find_events` on the rows that cross (the same numbers, the same
-    operations)."""
-    if idx.size == 0:
-        return []
-    splits = np.flatnonzero(np.diff(time[idx]) > quiet * (1 + 1e-9)) + 1
-    return [(int(g[0]), int(g[-1])) for g in np.split(idx, splits)]
 
 
 def _union(lo: np.ndarray, hi: np.ndarray) -> list[tuple[int, int]]:

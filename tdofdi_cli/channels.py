@@ -469,13 +469,22 @@ def crossings(
 def find_events(over: np.ndarray, time: np.ndarray, quiet: float) -> list[tuple[int, int]]:
     """Clusters of True in ``over`` (N,) whose crossings are less than ``quiet`` seconds of
     ``time`` (N,) apart; [first, last] sample index of each."""
-    idx = np.flatnonzero(over)
+    return events_of(np.flatnonzero(over), time, quiet)
+
+
+def events_of(idx: np.ndarray, time: np.ndarray, quiet: float) -> list[tuple[int, int]]:
+    """:func:`find_events` of the rows ``idx`` (sorted) that cross."""
     if idx.size == 0:
         return []
-    # A small tolerance: quiet is a multiple of the period, and k T sums carry float noise.
-    splits = np.flatnonzero(np.diff(time[idx]) > quiet * (1 + 1e-9)) + 1
+    splits = np.flatnonzero(np.diff(time[idx]) > quiet_limit(quiet)) + 1
     groups = np.split(idx, splits)
     return [(int(g[0]), int(g[-1])) for g in groups]
+
+
+def quiet_limit(quiet: float) -> float:
+    """The largest time between two crossings of one event, s: ``quiet`` with a small
+    tolerance (quiet is a multiple of the period, and k T sums carry float noise)."""
+    return quiet * (1 + 1e-9)
 
 
 def change_point(e: np.ndarray, k_end: int, m: int) -> int:
