@@ -96,7 +96,8 @@ def event_margins(
     """Rows before an event's first crossing and after its last that detection reads:
     the onset placed back by up to the slow channel's change window (a + 2b samples) or 2m,
     the isolation's baseline (3 PRE periods) and the mode's (PRE_SECONDS), the signature and
-    the mode's windows after the onset (WINDOW, POST_SECONDS, RAMP_SECONDS, DRIFT_SECONDS)."""
+    the mode's windows after the onset (SIGNATURE_SAMPLES, POST_SECONDS, RAMP_SECONDS,
+    DRIFT_SECONDS)."""
     from tdofdi_cli import detect, modes
 
     m = filter_length(log_step)
@@ -106,7 +107,7 @@ def event_margins(
     pre = max(3 * detect.PRE, int(np.ceil(modes.PRE_SECONDS * per_second)), modes.CLEAN_START)
     back = max(a + 2 * b, c + 2 * d, 2 * m) + pre + 3 * detect.PRE + config.warmup + 4
     after = max(modes.POST_SECONDS, modes.RAMP_SECONDS, modes.DRIFT_SECONDS) * per_second
-    fwd = SIGNATURE_SAMPLES + int(np.ceil(after)) + max(modes.SENSOR_WINDOW, 2 * m) + 4
+    fwd = SIGNATURE_SAMPLES + int(np.ceil(after)) + max(SIGNATURE_SAMPLES, 2 * m) + 4
     return back, fwd
 
 

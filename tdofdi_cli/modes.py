@@ -65,13 +65,13 @@ from typing import Any
 
 import numpy as np
 
+from tdofdi_cli.channels import SIGNATURE_SAMPLES
 from tdofdi_cli.logs.types import JointLog, segment_end, segment_start
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.observer import Residuals
 
-# Samples after the onset over which a sensor signature is read (as isolate's WINDOW).
-SENSOR_WINDOW = 8
-# Drift: the rate is read over this long after the kink (s; at least SENSOR_WINDOW samples).
+# Drift: the rate is read over this long after the kink (s; at least SIGNATURE_SAMPLES, the
+# samples after the onset over which a sensor signature is read).
 DRIFT_SECONDS = 0.04
 # ρ above which a sensor fault is a drift.
 DRIFT_SHARE = 0.5
@@ -182,12 +182,12 @@ def _sensor(
         # Right after a gap: e has no level before the onset to refer to. The size is the
         # reading's jump that isolation measured; a drift cannot be told from a bias here.
         return Mode("bias", fallback)
-    span = max(SENSOR_WINDOW, int(round(DRIFT_SECONDS / T)))
+    span = max(SIGNATURE_SAMPLES, int(round(DRIFT_SECONDS / T)))
     hi = min(last + 1, stop, k0 + span + 1)
     dq_step = np.diff(_rebuilt_error(log, res, e, model, j, k0, first, hi), prepend=0.0)
     if dq_step.size < 3:
         return Mode("bias", fallback)
-    w = min(len(dq_step), SENSOR_WINDOW + 1)
+    w = min(len(dq_step), SIGNATURE_SAMPLES + 1)
     dq = float(dq_step[:w].sum())
     share = w * dq_step[w - 1] / dq if dq != 0 else 0.0
     if share > DRIFT_SHARE:
