@@ -25,7 +25,7 @@ joint. :func:`annotate` then, on the report:
   ``type == "sensor"`` never mistakes an alarm for a sensor fault), ``cause_type`` the class
   of the fault that caused it, ``caused_by`` its joint;
 - adds ``onset_iso`` (and ``end_iso``) when the log's time is absolute
-  (:func:`absolute`);
+  (:func:`tdofdi_cli.wallclock.is_absolute`);
 - rounds the estimated figures to :data:`DIGITS` significant digits (they are estimates:
   more digits would only be noise).
 """
@@ -34,40 +34,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from datetime import datetime, timezone
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-if TYPE_CHECKING:  # report.py imports this module for the time rule: keep it light
+from tdofdi_cli.wallclock import is_absolute, iso_sample
+
+if TYPE_CHECKING:  # for the annotations only
     from tdofdi_cli.logs.types import JointLog
     from tdofdi_cli.model import NominalModel
     from tdofdi_cli.observer import Residuals
 
-# Log times at or after this many seconds since 1970 are epoch stamps (2001-09-09T01:46:40Z):
-# a controller's uptime or a time counted from the recording's start is far below it.
-EPOCH_FROM = 1e9
-# ... and before this one (2286-11-20): larger numbers are not seconds (ns, µs stamps).
-EPOCH_UNTIL = 1e10
 # Significant digits of the estimated figures in the machine-readable reports.
 DIGITS = 4
 FIGURES = ("size", "rate", "ratio", "rise_time")
-
-
-def absolute(start_time: float | None) -> bool:
-    """Whether a log's time is absolute (wall clock): its first sample's time, in seconds,
-    lies between :data:`EPOCH_FROM` and :data:`EPOCH_UNTIL` (Unix epoch). MCAP and bag log
-    times are epoch stamps; a CSV ``time`` column is when it holds them."""
-    return start_time is not None and EPOCH_FROM <= start_time < EPOCH_UNTIL
-
-
-def iso(t: float, sample_time: float | None = None) -> str:
-    """ISO 8601 UTC of an epoch time in seconds: to the millisecond (2023-11-14T22:13:20.001Z),
-    or to the microsecond when the log's ``sample_time`` is below 1 ms."""
-    stamp = datetime.fromtimestamp(round(t, 6), tz=timezone.utc)
-    text = stamp.strftime("%Y-%m-%dT%H:%M:%S.%f")
-    fine = sample_time is not None and sample_time < 1e-3
-    return (text if fine else text[:-3]) + "Z"
 
 
 def significant(x: float, digits: int = DIGITS) -> float:
@@ -142,10 +122,10 @@ def annotate(
     for ev in faults + alarms:
         if "end_offset" in ev:
             ev["end_time"] = round(float(res.start_time) + ev["end_offset"], 9)
-        if absolute(report.get("start_time")):
-            ev["onset_iso"] = iso(ev["onset_time"], res.sample_time)
+        if is_absolute(report.get("start_time")):
+            ev["onset_iso"] = iso_sample(ev["onset_time"], res.sample_time)
             if "end_time" in ev:
-                ev["end_iso"] = iso(ev["end_time"], res.sample_time)
+                ev["end_iso"] = iso_sample(ev["end_time"], res.sample_time)
     faults.sort(key=lambda f: f["onset_offset"])
     alarms.sort(key=lambda f: f["onset_offset"])
     report["faults"], report["alarms"] = faults, alarms

@@ -12,8 +12,7 @@ import math
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from tdofdi_cli.events import absolute
-from tdofdi_cli.events import iso as iso_time
+from tdofdi_cli.wallclock import is_absolute, iso_sample
 
 FORMATS = ("table", "json", "jsonl", "csv")
 
@@ -270,8 +269,8 @@ def render_table(reports: list[dict[str, Any]]) -> str:
             f"  {r['samples']} samples, T = {r['sample_time'] * 1e3:.4g} ms, "
             f"{r.get('duration', 0.0):.2f} s"
             + (
-                f", from {iso_time(r['start_time'], r['sample_time'])}"
-                if absolute(r.get("start_time"))
+                f", from {iso_sample(r['start_time'], r['sample_time'])}"
+                if is_absolute(r.get("start_time"))
                 else ""
             )
         )
