@@ -233,6 +233,10 @@ def _block_size(value: Any) -> int:
     return -(-int(x) // ANCHOR) * ANCHOR
 
 
+# The quantile ``--method quantile`` bounds at when ``quantile`` is not set.
+DEFAULT_QUANTILE = 0.999
+
+
 def _quantile(value: Any) -> float | None:
     if value is None:
         return None
@@ -442,7 +446,7 @@ class Settings:
         coerce=_quantile,
         metavar="Q",
         what="a number between 0.5 and 1",
-        help="Quantile for --method quantile (0.999 when not given).",
+        help=f"Quantile for --method quantile ({DEFAULT_QUANTILE:g} when not given).",
     )
     encoder_resolution: float | None = setting(
         None,

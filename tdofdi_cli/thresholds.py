@@ -82,14 +82,13 @@ from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.observer import ObserverConfig, Residuals
-from tdofdi_cli.settings import check, default
+from tdofdi_cli.settings import DEFAULT_QUANTILE, check, default
 from tdofdi_cli.tails import TARGET_HOURS, expected_rate, tail_bounds
 from tdofdi_cli.wallclock import plural
 
 log = logging.getLogger(__name__)
 
 FORMAT_VERSION = 1
-DEFAULT_QUANTILE = 0.999
 # A leave-one-out peak |ν| beyond this marks a calibration log as an outlier (likely faulty).
 OUTLIER = 3.0
 
@@ -197,7 +196,9 @@ class Thresholds:
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "thresholds") -> Thresholds:
         """Thresholds from a thresholds file's JSON object, every field checked first
-        (:func:`check_fields`)."""
+        (:func:`check_fields`). How the bounds were made (``method``, ``margin``,
+        ``quantile``) is shown, never used; a file that lacks one of them reads as the
+        field's default here (what ``calibrate`` writes without options)."""
         check_fields(data, source)
         lower = np.asarray(data["lower"], dtype=float)
         upper = np.asarray(data["upper"], dtype=float)
@@ -205,14 +206,15 @@ class Thresholds:
             raise BadThresholds(f"{source} is damaged: bounds must straddle zero")
         floor = data.get("floor")
         spread_ = data.get("spread")
+        made: dict[str, Any] = {k: data[k] for k in ("method", "quantile") if k in data}
+        if "margin" in data:
+            made["margin"] = float(data["margin"])
         return cls(
             components=list(data["components"]),
             lower=lower,
             upper=upper,
             config=data["config"],
-            method=data.get("method", "extremes"),
-            margin=float(data.get("margin", default("margin"))),
-            quantile=data.get("quantile"),
+            **made,
             floor=None if floor is None else np.asarray(floor, dtype=float),
             spread=None if spread_ is None else np.asarray(spread_, dtype=float),
             statistics=data.get("statistics", {}),
@@ -656,6 +658,11 @@ def declustering_gaps(
     return np.concatenate([np.full(n, gap[g]) for g in layout(observer)])
 
 
+def quantile_used(quantile: float | None) -> float:
+    """The quantile ``--method quantile`` bounds at: ``quantile``, or the default when None."""
+    return DEFAULT_QUANTILE if quantile is None else quantile
+
+
 def bounds(
     logs: list[np.ndarray],
     method: str,
@@ -706,7 +713,7 @@ def bounds(
     if method == "extremes":
         lo, hi = np.nanmin(stacked, axis=0), np.nanmax(stacked, axis=0)
     elif method == "quantile":
-        q = DEFAULT_QUANTILE if quantile is None else quantile
+        q = quantile_used(quantile)
         lo, hi = np.nanquantile(stacked, 1 - q, axis=0), np.nanquantile(stacked, q, axis=0)
     else:
         raise BadOptions(f"unknown calibration method {method!r} (tail, extremes or quantile)")
@@ -822,9 +829,7 @@ def calibrate(
         config=configuration(model, config, T, m, _logging(runs)),
         method=method,
         margin=margin,
-        quantile=(quantile if quantile is not None else DEFAULT_QUANTILE)
-        if method == "quantile"
-        else None,
+        quantile=quantile_used(quantile) if method == "quantile" else None,
         floor=floor,
         spread=np.max([spread(st) for st in full_stats], axis=0),
         created=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
