@@ -51,14 +51,16 @@ from tdofdi_cli.channels import (
     ANCHOR,
     SIGNATURE_SAMPLES,
     crossings,
+    events_of,
     filter_length,
     held,
     held_lengths,
     held_rows,
+    monitored_values,
+    quiet_limit,
     quiet_seconds,
     reach,
     slow_lengths,
-    statistics,
 )
 from tdofdi_cli.envelope import Envelope
 from tdofdi_cli.logs.spill import paged_zeros, release
@@ -94,7 +96,8 @@ def event_margins(
     """Rows before an event's first crossing and after its last that detection reads:
     the onset placed back by up to the slow channel's change window (a + 2b samples) or 2m,
     the isolation's baseline (3 PRE periods) and the mode's (PRE_SECONDS), the signature and
-    the mode's windows after the onset (WINDOW, POST_SECONDS, RAMP_SECONDS, DRIFT_SECONDS)."""
+    the mode's windows after the onset (SIGNATURE_SAMPLES, POST_SECONDS, RAMP_SECONDS,
+    DRIFT_SECONDS)."""
     from tdofdi_cli import detect, modes
 
     m = filter_length(log_step)
@@ -104,7 +107,7 @@ def event_margins(
     pre = max(3 * detect.PRE, int(np.ceil(modes.PRE_SECONDS * per_second)), modes.CLEAN_START)
     back = max(a + 2 * b, c + 2 * d, 2 * m) + pre + 3 * detect.PRE + config.warmup + 4
     after = max(modes.POST_SECONDS, modes.RAMP_SECONDS, modes.DRIFT_SECONDS) * per_second
-    fwd = SIGNATURE_SAMPLES + int(np.ceil(after)) + max(modes.SENSOR_WINDOW, 2 * m) + 4
+    fwd = SIGNATURE_SAMPLES + int(np.ceil(after)) + max(SIGNATURE_SAMPLES, 2 * m) + 4
     return back, fwd
 
 
@@ -156,7 +159,9 @@ class Block:
 
 
 class BlockPath:
-    """One log's block-wise processing: the log, the observer, the block size and history."""
+    """One log's block-wise processing: the log, the observer, the block size and history;
+    ``groups`` (2 or more, :func:`~tdofdi_cli.channels.monitored_groups`): the statistics
+    monitored."""
 
     def __init__(
         self,
@@ -185,7 +190,7 @@ class BlockPath:
         assert start % ANCHOR == 0
         lo = max(0, start - self.history)
         n = self.model.n
-        spare = (self.groups - 2) * n if self.groups >= 3 else 0
+        spare = (self.groups - 2) * n
         rows = self.log.rows(lo, stop) if isinstance(self.log, StreamedLog) else None
         part = rows_of(self.log, lo, stop) if rows is None else rows
         if isinstance(self.config, MomentumConfig):
@@ -201,7 +206,7 @@ class BlockPath:
         res.log_step = self.log_step
         res.row0 = lo
         with_held(res, part.position, self.inertia, lo)
-        stats = statistics(res, share=True, groups=self.groups) if self.groups >= 3 else res.values
+        stats = monitored_values(res, self.groups, share=True)
         k = start - lo
         self.readings.add(part.position[k:], part.torque[k:])
         if self.envelope is not None:  # the envelope's pieces of these rows
@@ -255,7 +260,7 @@ def detect_blocks(
     from tdofdi_cli.detect import envelope_warnings, report_events
 
     log, n, groups = path.log, path.model.n, path.groups
-    width = groups * n if groups >= 3 else 2 * n
+    width = groups * n
     peak = np.zeros(width)
     hits: list[np.ndarray] = []
     window = filter_length(log.log_step)
@@ -294,7 +299,7 @@ def detect_blocks(
     envelope = envelope_warnings(log, th, path.envelope.result())
     path.envelope = None
     idx = np.concatenate(hits) if hits else np.zeros(0, dtype=np.int64)
-    events = _events(idx, log.time, quiet)
+    events = events_of(idx, log.time, quiet)
     values, pred, over_all = capture.finish(path, th, events)
     res = Residuals(
         joints=path.model.joints,
@@ -399,7 +404,7 @@ class WindowCapture:
         self.back, self.fwd = margins
         self.ref = 3 * PRE  # grid periods of readings before a run (detect._position_jump)
         self.before = self.back + self.ref
-        self.quiet = quiet * (1 + 1e-9)  # channels.find_events' rule
+        self.quiet = quiet_limit(quiet)  # channels.find_events' rule
         # rows a quiet time can span: rows are about log_step apart, and never closer than a
         # period less the stamps' jitter
         per_quiet = int(np.ceil(quiet / (0.5 * min(log.sample_time, log.log_step))))
@@ -592,15 +597,6 @@ def _missing(windows: list[tuple[int, int]], have: list[tuple[int, int]]) -> lis
         if at < hi:
             out.append((at, hi))
     return out
-
-
-def _events(idx: np.ndarray, time: np.ndarray, quiet: float) -> list[tuple[int, int]]:
-    """:func:`channels.find_events` on the rows that cross (the same numbers, the same
-    operations)."""
-    if idx.size == 0:
-        return []
-    splits = np.flatnonzero(np.diff(time[idx]) > quiet * (1 + 1e-9)) + 1
-    return [(int(g[0]), int(g[-1])) for g in np.split(idx, splits)]
 
 
 def _union(lo: np.ndarray, hi: np.ndarray) -> list[tuple[int, int]]:

@@ -64,6 +64,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from tdofdi_cli.anchor import ANCHOR as ANCHOR  # window sums restart at its rows
 from tdofdi_cli.observer import Residuals
 
 # The statistics, in column order; their units.
@@ -201,6 +202,18 @@ def channel_groups(res: Residuals) -> int:
     return len(layout(res.observer))
 
 
+def monitored_groups(components: int, n: int) -> int:
+    """How many statistics per joint ``components`` bounds (or columns) of n joints cover,
+    in :func:`layout` order: the residual (31)'s two (r_pos, r_tau) at least."""
+    return max(2, components // n)
+
+
+def with_channels(groups: int) -> bool:
+    """Whether the first ``groups`` statistics reach past the residual (31) to the window
+    channels (f_tau, ...), which read the prediction error."""
+    return groups > 2
+
+
 def prediction_error(res: Residuals) -> np.ndarray:
     """The residuals' torque prediction error e(k) = T⁻¹ M̂(q(k-1)) η̂_d,v(k), N m:
     ``res.prediction`` (``compute_residuals(..., prediction=True)``: defined right after a gap,
@@ -257,15 +270,6 @@ def filtered_torque(
         f /= m
 
     return _window_statistic(e, res.grid, width, per_sample, res.row0, step, out)
-
-
-# Window sums restart at every ANCHOR-th row of the log (counted from its first row): the
-# running sum a window statistic is the difference of starts at the anchor before the
-# window's last row, less the window's reach. So a statistic at row k is the same sequence of
-# operations on the same numbers however the log is cut into blocks (blocks start at
-# anchors: :mod:`tdofdi_cli.blocks`), and a long log's running sums stay short (no
-# accumulated rounding over hours).
-ANCHOR = 8192
 
 
 def reach(width: int, per_sample: float) -> int:
@@ -416,10 +420,16 @@ def monitored(res: Residuals, groups: int) -> tuple[list[str], np.ndarray]:
     """Names and values (N, groups n) of the first ``groups`` statistics (2: the residual
     (31) alone; 3: with the filtered channel; 4: with the slow one too, where the method has
     them)."""
-    groups = min(groups, channel_groups(res))
-    if groups <= 2:
-        return statistic_names(res.joints, 2, res.observer), res.values
-    return statistic_names(res.joints, groups, res.observer), statistics(res, groups=groups)
+    groups = max(2, min(groups, channel_groups(res)))
+    return statistic_names(res.joints, groups, res.observer), monitored_values(res, groups)
+
+
+def monitored_values(res: Residuals, groups: int, share: bool = False) -> np.ndarray:
+    """Values (N, groups n) of the first ``groups`` statistics: the residuals' own values
+    for 2, else :func:`statistics` (``share`` as there)."""
+    if not with_channels(min(groups, channel_groups(res))):
+        return res.values
+    return statistics(res, share=share, groups=groups)
 
 
 def normalised(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -459,13 +469,22 @@ def crossings(
 def find_events(over: np.ndarray, time: np.ndarray, quiet: float) -> list[tuple[int, int]]:
     """Clusters of True in ``over`` (N,) whose crossings are less than ``quiet`` seconds of
     ``time`` (N,) apart; [first, last] sample index of each."""
-    idx = np.flatnonzero(over)
+    return events_of(np.flatnonzero(over), time, quiet)
+
+
+def events_of(idx: np.ndarray, time: np.ndarray, quiet: float) -> list[tuple[int, int]]:
+    """:func:`find_events` of the rows ``idx`` (sorted) that cross."""
     if idx.size == 0:
         return []
-    # A small tolerance: quiet is a multiple of the period, and k T sums carry float noise.
-    splits = np.flatnonzero(np.diff(time[idx]) > quiet * (1 + 1e-9)) + 1
+    splits = np.flatnonzero(np.diff(time[idx]) > quiet_limit(quiet)) + 1
     groups = np.split(idx, splits)
     return [(int(g[0]), int(g[-1])) for g in groups]
+
+
+def quiet_limit(quiet: float) -> float:
+    """The largest time between two crossings of one event, s: ``quiet`` with a small
+    tolerance (quiet is a multiple of the period, and k T sums carry float noise)."""
+    return quiet * (1 + 1e-9)
 
 
 def change_point(e: np.ndarray, k_end: int, m: int) -> int:

@@ -38,6 +38,7 @@ from dataclasses import MISSING, Field, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from tdofdi_cli.anchor import ANCHOR
 from tdofdi_cli.errors import BadOptions, BadSettings
 
 DEFAULT_CONFIG = "tdofdi.toml"
@@ -224,12 +225,16 @@ def _bool(value: Any) -> bool:
 
 
 def _block_size(value: Any) -> int:
-    """Rows per block: a whole number >= 8192 (the window statistics' anchor,
-    tdofdi_cli.channels.ANCHOR), rounded up to a multiple of it."""
+    """Rows per block: a whole number >= ANCHOR (the window statistics' anchor), rounded up
+    to a multiple of it."""
     x = _number(value)
-    if not (math.isfinite(x) and x == int(x) and x >= 8192):
-        raise ValueError(f"must be a whole number of rows >= 8192, not {value!r}")
-    return -(-int(x) // 8192) * 8192
+    if not (math.isfinite(x) and x == int(x) and x >= ANCHOR):
+        raise ValueError(f"must be a whole number of rows >= {ANCHOR}, not {value!r}")
+    return -(-int(x) // ANCHOR) * ANCHOR
+
+
+# The quantile ``--method quantile`` bounds at when ``quantile`` is not set.
+DEFAULT_QUANTILE = 0.999
 
 
 def _quantile(value: Any) -> float | None:
@@ -357,11 +362,11 @@ class Settings:
         scope=OBSERVER,
         coerce=_block_size,
         metavar="ROWS",
-        what="a whole number of rows >= 8192",
+        what=f"a whole number of rows >= {ANCHOR}",
         help="Samples per block (detect, residuals): a log longer than this is observed and "
         "detected block by block, with the observer's and the channels' state carried across "
         "block edges, so that memory depends on the block, not on the log's length; the "
-        "results are those of the whole log. Rounded up to a multiple of 8192.",
+        f"results are those of the whole log. Rounded up to a multiple of {ANCHOR}.",
     )
     sample_time: float | None = setting(
         None,
@@ -441,7 +446,7 @@ class Settings:
         coerce=_quantile,
         metavar="Q",
         what="a number between 0.5 and 1",
-        help="Quantile for --method quantile (0.999 when not given).",
+        help=f"Quantile for --method quantile ({DEFAULT_QUANTILE:g} when not given).",
     )
     encoder_resolution: float | None = setting(
         None,
