@@ -25,8 +25,11 @@ import pytest
 from tdofdi_cli.logs import instants
 from tdofdi_cli.simulate.recorder import Recorder, record
 
+from .blockcases import streaming
 from .helpers import run
 from .workers import in_workers, tdofdi
+
+__all__ = ["streaming"]  # the fixture, used by name
 
 # The recorder of every log but its rate: receive jitter, a few late deliveries, repeated
 # reads, 4-decimal positions, µs stamps.
@@ -210,6 +213,42 @@ def test_a_poller_with_regular_stamps_is_placed_by_the_steps_its_readings_tell()
         assert placed <= 1.01 * stamps, (rate, placed, stamps)
         better += placed < 0.5 * stamps
     assert better >= 9
+
+
+def test_a_long_poller_log_that_streams_is_placed_as_the_whole_log(
+    tmp_path: Path, streaming: None
+) -> None:
+    """A poller's CSV long enough to stream (every CSV here): its clean grid is checked on
+    its first rows' readings, and it is placed by the steps they tell, as read whole."""
+    from tdofdi_cli.logs import read_log
+    from tdofdi_cli.logs.stream import StreamedLog
+
+    t = np.arange(0.0, 12.0, 1e-3)
+    q = np.stack([0.5 * np.sin(2 * np.pi * f * t + f) for f in (0.2, 0.31, 0.43)], axis=1)
+    rec = Recorder(rate=435.0, jitter=0.0, latency=0.001, decimals=6, stamp_resolution=1e-6)
+    out = record(t, q, 0.1 * q, None, rec, np.random.default_rng(3))
+    order = np.argsort(out.stamps, kind="stable")
+    path = tmp_path / "poller.csv"
+    with path.open("w") as f:
+        f.write("time,pos.a,pos.b,pos.c,tau.a,tau.b,tau.c\n")
+        for k in order:
+            f.write(
+                ",".join(
+                    [
+                        f"{out.stamps[k]:.6f}",
+                        *(f"{x:.9g}" for x in out.position[k]),
+                        *(f"{x:.9g}" for x in out.torque[k]),
+                    ]
+                )
+            )
+            f.write("\n")
+    joints = ("a", "b", "c")
+    streamed = read_log(str(path), joints, stream=True)
+    whole = read_log(str(path), joints)
+    assert not isinstance(streamed, StreamedLog)  # its time base needs its values
+    np.testing.assert_array_equal(streamed.time, whole.time)
+    regular = np.abs(np.diff(whole.time) - np.median(np.diff(whole.time))).max()
+    assert regular > 0.5e-3  # placed on the steps the readings tell, not the stamps' grid
 
 
 def test_late_deliveries_in_a_steady_log_do_not_make_a_finer_grid() -> None:

@@ -390,6 +390,22 @@ def _polled(g: np.ndarray, T: float, q: np.ndarray, moving_step: float) -> bool:
     return roughness(at, q[:n], runs) > POLLED * roughness(told, q[:n], runs)
 
 
+def _probed(g: np.ndarray, T: float, stand_in: np.ndarray, probe: np.ndarray | None) -> bool:
+    """:func:`_polled` on a streamed log's first rows: ``stand_in`` the kept rows' stand-ins
+    (their raw row numbers, or zeros where every raw row is kept: :func:`.stream.stand_ins`),
+    ``probe`` the positions of its first raw rows."""
+    if probe is None:
+        return False
+    n = min(len(g), POLL_PROBE)
+    col = stand_in[:n, 0]
+    rows = np.arange(n) if n > 1 and col[1] == 0 else col.astype(np.int64)
+    m = int(np.searchsorted(rows, len(probe)))  # the kept rows the probe holds
+    if m < min(n, POLL_PROBE // 20):
+        return False
+    q = probe[rows[:m]]
+    return _polled(g[:m], T, q, _MOVING_RESOLUTIONS * _position_resolution(q))
+
+
 def _place(
     t: np.ndarray,
     q: np.ndarray,
@@ -399,6 +415,7 @@ def _place(
     warnings: list[str],
     gap_after: np.ndarray,
     stand_in: bool = False,
+    probe: np.ndarray | None = None,
 ) -> _Placement:
     """Sample time and place of every row (see the module docstring, steps 4-5).
 
@@ -410,7 +427,8 @@ def _place(
     if grid_fit is not None:
         T, g, fit = grid_fit
         if fit.fits and (logging_pattern(step_counts(g))[1] == 1 or clean_clock(t, T)):
-            if stand_in or not _polled(g, T, q, moving_step):
+            polled = _probed(g, T, q, probe) if stand_in else _polled(g, T, q, moving_step)
+            if not polled:
                 return _Placement(T, g, "timestamps", fit)
     if stand_in:  # the readings are compared on the log's values: they are not here
         raise NeedsValues
@@ -511,11 +529,14 @@ def condition(
     want_velocity: bool = False,
     stand_in: bool = False,
     consume: bool = False,
+    probe: np.ndarray | None = None,
 ) -> JointLog:
     """Handle the defects of ``raw`` (see the module docstring) and build the JointLog.
 
     ``stand_in``: ``raw`` holds stand-ins for the values of a log that has velocities
-    (:mod:`.stream`); NeedsValues where they would place the samples. ``consume``: ``raw``
+    (:mod:`.stream`); NeedsValues where they would place the samples. ``probe``: with
+    stand-ins, the positions of the log's first raw rows, on which a clean grid is checked
+    for a poller's (:func:`_polled`; NeedsValues for one). ``consume``: ``raw``
     gives its arrays up (left empty), so that its times are let go before the grid's times
     are made (a streamed log's time base: one log-sized array less at its peak)."""
     warnings = list(raw.warnings)
@@ -612,7 +633,7 @@ def condition(
         )
 
     # 4-5. Sample time and placement (see the module docstring).
-    placed = _place(t, q, v, sample_time, moving_step, warnings, gap_after, stand_in)
+    placed = _place(t, q, v, sample_time, moving_step, warnings, gap_after, stand_in, probe)
     if placed.instants is not None:
         return _stamped(
             raw, placed, path, fmt, joints, t, q, u, v, want_velocity, warnings, defects

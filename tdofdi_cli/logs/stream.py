@@ -45,7 +45,13 @@ import numpy as np
 
 from tdofdi_cli.anchor import ANCHOR
 from tdofdi_cli.logs.csvlog import CsvReader, MixedTime
-from tdofdi_cli.logs.defects import MAX_REPEAT_RUN, NeedsValues, RawSamples, faulty_joints
+from tdofdi_cli.logs.defects import (
+    MAX_REPEAT_RUN,
+    POLL_PROBE,
+    NeedsValues,
+    RawSamples,
+    faulty_joints,
+)
 from tdofdi_cli.logs.pieces import repeats, spans
 from tdofdi_cli.logs.spill import Column, Spill, log_zeros, paged_zeros, spill_budget
 from tdofdi_cli.logs.types import JointLog
@@ -244,6 +250,8 @@ def plan_csv(
     runs = RepeatRuns(n)
     has_vel = False
     spill = Spill(spill_budget())  # the values, for the second pass (parsed once)
+    probe: list[np.ndarray] = []  # the first rows' positions (defects.condition's probe)
+    probed = 0
     try:
         try:
             for _, arrays in reader.chunks():
@@ -251,6 +259,9 @@ def plan_csv(
                 assert q is not None and u is not None
                 has_vel = v is not None
                 spill.add(q, u, v)
+                if probed < PROBE_ROWS:
+                    probe.append(np.array(q[: PROBE_ROWS - probed]))
+                    probed += len(probe[-1])
                 # the time column as the screen sees it: finite, or NaN where infinite
                 tt = tf if tf is not None else np.zeros(len(q))
                 tally.chunk(tt, {"position": q, "torque": u, "velocity": v})
@@ -290,7 +301,15 @@ def plan_csv(
         del t, good
         try:
             plan = condition(
-                raw, path, reader.cmap.name, joints, sample_time, False, stand_in=True, consume=True
+                raw,
+                path,
+                reader.cmap.name,
+                joints,
+                sample_time,
+                False,
+                stand_in=True,
+                consume=True,
+                probe=np.vstack(probe) if probe else None,
             )
         except NeedsValues as err:
             raise Unstreamable(
@@ -305,6 +324,11 @@ def plan_csv(
     finally:
         for c in (usable, ints, floats):
             c.close()
+
+
+# Raw rows whose positions the first pass keeps for the poller's check (twice the check's
+# samples: rows the time base drops among them).
+PROBE_ROWS = 2 * POLL_PROBE
 
 
 def in_order(t: np.ndarray, good: np.ndarray) -> bool:
