@@ -277,10 +277,10 @@ def detect_blocks(
         event_margins(path.config, log.sample_time, path.log_step),
         quiet,
     )
-    held = (capture.values, capture.pred, capture.over, log.position, log.torque, log.velocity)
+    mapped = (capture.values, capture.pred, capture.over, log.position, log.torque, log.velocity)
 
     def let_go() -> None:  # the pages read and written, to the page cache (logs.spill.release)
-        release(*held, log.time, log.grid)
+        release(*mapped, log.time, log.grid)
 
     widened: str | None = None
     for i, blk in enumerate(path.blocks()):
