@@ -73,7 +73,7 @@ def test_calibrate_defaults_record_the_method_and_its_bounds(sim: Any) -> None:
     stats = data["statistics"]
     assert data["lower"] == [-x for x in data["upper"]]  # symmetric
     assert len(data["spread"]) == len(data["components"])
-    assert data["components"][-1] == "s_tau.joint6"
+    assert data["components"][-1] == "h_tau.joint6"
     assert set(stats["envelope"]) == {"speed", "acceleration", "torque"}
     assert not any(x["outlier"] for x in data["leave_one_out"])
 
