@@ -47,7 +47,14 @@ import numpy as np
 from tdofdi_cli.errors import BadLog
 from tdofdi_cli.logs.pieces import spans
 from tdofdi_cli.logs.spill import Spill, log_zeros, spill_budget, tidy
-from tdofdi_cli.logs.stream import Chunk, RepeatRuns, StreamedLog, Unstreamable, stand_ins
+from tdofdi_cli.logs.stream import (
+    PROBE_ROWS,
+    Chunk,
+    RepeatRuns,
+    StreamedLog,
+    Unstreamable,
+    stand_ins,
+)
 from tdofdi_cli.logs.stream import streamed_log as _streamed_log
 
 if TYPE_CHECKING:
@@ -271,6 +278,7 @@ class TopicPlan:
         self.has_vel = False
         self.rows = 0
         self.source: TopicRows | Spill | None = None
+        self.probe: np.ndarray | None = None  # the first raw rows' positions (samples)
 
     def samples(self, pos: TopicData, tq: TopicData) -> RawSamples:
         """The raw samples, with :func:`~.stream.stand_ins` for the values (steps 1 and 2)."""
@@ -297,9 +305,14 @@ class TopicPlan:
         t = plan.raw.time
         got = 0
         spill = Spill(spill_budget())  # the values, for the block pass (decoded twice, not 3x)
+        probe: list[np.ndarray] = []  # the first rows' positions (defects.condition's probe)
+        probed = 0
         try:
             for r0, q, u, v in rows.chunks():
                 spill.add(q, u, v)  # as read, before the screen marks them
+                if probed < PROBE_ROWS:
+                    probe.append(np.array(q[: PROBE_ROWS - probed]))
+                    probed += len(probe[-1])
                 tt = t[r0 : r0 + len(q)]
                 if tally_v is not None:
                     assert v is not None
@@ -326,6 +339,7 @@ class TopicPlan:
             runs.check(t, usable, self.sample_time, bool(plan.velocity and rows.any_velocity))
             self.tally = tally_v if self.has_vel else tally
             self.rows = N
+            self.probe = np.vstack(probe) if probe else None
             rows.velocity = self.want_velocity and self.has_vel  # what the blocks read
         except BaseException:  # a log that cannot stream: its spill file closed now
             spill.close()
@@ -354,6 +368,7 @@ class TopicPlan:
                 False,
                 True,
                 consume=True,
+                probe=self.probe,
             )
         except NeedsValues as err:
             raise Unstreamable(
