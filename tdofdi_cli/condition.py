@@ -32,7 +32,7 @@ import numpy as np
 
 from tdofdi_cli.events import significant
 from tdofdi_cli.friction import FIT_MIN_SAMPLES, FIT_MOVING, FRICTION_VELOCITY, smooth_sign
-from tdofdi_cli.model import NominalModel
+from tdofdi_cli.model import Friction, NominalModel
 
 # The histogram of |e|: log-spaced bins from LOW to HIGH N m (below LOW: the first bin).
 BINS = 200  # per decade
@@ -84,16 +84,15 @@ def _finite(x: float) -> float | None:
 class ConditionMeter:
     """Accumulates a log's condition figures over its rows, in order (:meth:`add`)."""
 
-    def __init__(self, model: NominalModel, observer: str, friction: str) -> None:
+    def __init__(self, model: NominalModel, observer: str, friction: Friction) -> None:
         n = model.n
         self.joints = model.joints
         self.model, self.observer = model.name, observer
-        viscous, coulomb, eps = np.zeros(n), np.zeros(n), np.full(n, FRICTION_VELOCITY)
-        if friction == "fit" and model.friction_fit is not None:
-            viscous, coulomb, eps = model.friction_fit.coefficients()
-        elif friction == "urdf":
-            viscous, coulomb = model.friction_coefficients
-        self.viscous, self.coulomb, self.eps = viscous, coulomb, eps
+        law = model.friction_law(friction)
+        viscous, coulomb, eps = (
+            (np.zeros(n), np.zeros(n), FRICTION_VELOCITY) if law is None else law
+        )
+        self.viscous, self.coulomb, self.eps = viscous, coulomb, np.full(n, eps)
         self.xtx = np.zeros((n, 3, 3))
         self.xty = np.zeros((n, 3))
         self.square = np.zeros(n)

@@ -25,7 +25,7 @@ import numpy as np
 from tdofdi_cli.channels import prediction_error
 from tdofdi_cli.friction import FRICTION_VELOCITY, FrictionFit, identify_friction
 from tdofdi_cli.logs.types import JointLog
-from tdofdi_cli.model import NominalModel
+from tdofdi_cli.model import IDENTIFIED, NominalModel, identified
 from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
 
@@ -43,7 +43,7 @@ def without_friction(config: ObserverConfig | MomentumConfig) -> bool:
     """Whether residuals computed with ``config`` on a model with no friction identified
     have the e :func:`fit_friction` starts from (its first pass): ``--friction fit`` and,
     for the time-delayed observer, delay compensation (e is its η̂_d)."""
-    if config.friction != "fit":
+    if not identified(config.friction):
         return False
     return isinstance(config, MomentumConfig) or config.delay_compensation
 
@@ -73,7 +73,7 @@ def fit_friction(
             from tdofdi_cli.momentum import compute_residuals as momentum_residuals
             from tdofdi_cli.momentum import friction_velocity
 
-            cfg = replace(config, friction="fit")
+            cfg = replace(config, friction=IDENTIFIED)
             if given is not None:
                 errors.append(prediction_error(given))
                 velocities.append(friction_velocity(log, given, cfg))
@@ -81,7 +81,7 @@ def fit_friction(
             e0 = prediction_error(momentum_residuals(log, zero, cfg))
             e1 = prediction_error(momentum_residuals(log, unit, cfg))
         else:
-            td = replace(config, friction="fit", delay_compensation=True)
+            td = replace(config, friction=IDENTIFIED, delay_compensation=True)
             e0 = (
                 prediction_error(given)
                 if given is not None

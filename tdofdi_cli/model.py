@@ -45,7 +45,18 @@ if TYPE_CHECKING:
 
 Dynamics = Literal["gravity", "full", "none"]
 Inertia = Literal["diagonal", "full"]
+# The ``friction`` setting (its default is the settings table's): which friction n̂ holds and
+# where its coefficients come from, :meth:`NominalModel.friction_law`.
 Friction = Literal["none", "urdf", "fit"]
+# The setting whose coefficients calibration identifies and the thresholds carry.
+IDENTIFIED: Friction = "fit"
+
+
+def identified(friction: object) -> bool:
+    """Whether the ``friction`` setting takes coefficients calibration identified
+    (:data:`IDENTIFIED`, kept in the thresholds), not the URDF's ("urdf") or none ("none")."""
+    return friction == IDENTIFIED
+
 
 # Samples per rneaInParallel call: bounds the memory of the batch path (about 40 MB a chunk
 # for a 7-joint arm) while keeping the per-call overhead negligible.
@@ -254,37 +265,52 @@ class NominalModel:
         other.friction_fit = fit
         return other
 
+    def identified_friction(self, friction: Friction) -> FrictionFit | None:
+        """The identified friction n̂ holds for this ``friction`` setting: :attr:`friction_fit`
+        with "fit", None with the other settings or before friction was identified."""
+        return self.friction_fit if identified(friction) else None
+
+    def friction_law(
+        self, friction: Friction
+    ) -> tuple[np.ndarray, np.ndarray, float | np.ndarray] | None:
+        """The coefficients of n̂'s friction term for this ``friction`` setting, (B, F_c, v_ε):
+        "urdf" the URDF's B and F_c (zero where it gives none), v_ε =
+        :data:`FRICTION_VELOCITY`; "fit" the identified ones (:meth:`identified_friction`).
+        None: n̂ holds no friction ("none", or "fit" before friction was identified)."""
+        if friction == "urdf":
+            viscous, coulomb = self.friction_coefficients
+            return viscous, coulomb, FRICTION_VELOCITY
+        fit = self.identified_friction(friction)
+        return None if fit is None else fit.coefficients()
+
     def has_friction(self, friction: Friction) -> bool:
-        """Whether n̂ holds a friction term for this ``friction`` setting: "urdf" always (zero
-        where the URDF has none), "fit" once friction was identified."""
-        return friction == "urdf" or (friction == "fit" and self.friction_fit is not None)
+        """Whether n̂ holds a friction term for this ``friction`` setting
+        (:meth:`friction_law`)."""
+        return self.friction_law(friction) is not None
 
     def friction(
         self,
         v: np.ndarray,
+        source: Friction,
         sign_velocity: np.ndarray | None = None,
-        source: Friction = "urdf",
     ) -> np.ndarray:
-        """τ_f(v) = B v + F_c tanh(v_s / v_ε), (n,) or (N, n) like ``v``, N m; v_s, the
-        velocity the Coulomb term's sign is read from, is ``sign_velocity`` (default v).
-        ``source`` "urdf": the URDF's B and F_c, v_ε = :data:`FRICTION_VELOCITY`; "fit": the
-        identified B, F_c and v_ε (:attr:`friction_fit`; zero when none was identified)."""
-        eps: float | np.ndarray = FRICTION_VELOCITY
-        if source == "fit":
-            if self.friction_fit is None:
-                return np.zeros(np.shape(v))
-            viscous, coulomb, eps = self.friction_fit.coefficients()
-        else:
-            viscous, coulomb = self.friction_coefficients
+        """τ_f(v) = B v + F_c tanh(v_s / v_ε), (n,) or (N, n) like ``v``, N m, with the
+        coefficients of the ``source`` setting (:meth:`friction_law`; zero when n̂ holds no
+        friction); v_s, the velocity the Coulomb term's sign is read from, is
+        ``sign_velocity`` (default v)."""
+        law = self.friction_law(source)
+        if law is None:
+            return np.zeros(np.shape(v))
+        viscous, coulomb, eps = law
         if sign_velocity is None:
             return joint_friction(v, viscous, coulomb, eps)
         return viscous * np.asarray(v, dtype=float) + coulomb * smooth_sign(sign_velocity, eps)
 
     def bias(
-        self, q: np.ndarray, v: np.ndarray, dynamics: Dynamics, friction: Friction = "none"
+        self, q: np.ndarray, v: np.ndarray, dynamics: Dynamics, friction: Friction
     ) -> np.ndarray:
-        """n̂(q, v): the terms ``dynamics`` selects, plus τ_f(v) with ``friction="urdf"``,
-        (n,), N m."""
+        """n̂(q, v): the terms ``dynamics`` selects, plus the τ_f(v) of the ``friction``
+        setting (:meth:`friction_law`; "none": the rigid-body terms only), (n,), N m."""
         if dynamics == "gravity":
             out = self.gravity(q)
         elif dynamics == "full":
@@ -345,10 +371,10 @@ class NominalModel:
         v: np.ndarray | None,
         dynamics: Dynamics,
         inertia: Inertia,
-        friction: Friction = "none",
+        friction: Friction,
     ) -> BatchTerms:
         """M̂ and n̂ at every sample of q (N, n) [and v (N, n)], in log order; n̂ includes
-        τ_f(v) with ``friction="urdf"`` (v then required).
+        the τ_f(v) of the ``friction`` setting (:meth:`friction_law`; v then required).
 
         Full M̂: one ``rneaInParallel`` pass gives g and n more give M̂'s columns
         (M̂ e_i = rnea(q, 0, e_i) - g(q)); armature is included by Pinocchio's rnea.
@@ -458,13 +484,13 @@ class NominalModel:
         v: np.ndarray,
         u: np.ndarray,
         dynamics: Dynamics,
-        friction: Friction = "none",
+        friction: Friction,
     ) -> np.ndarray:
         """M̂(q)⁻¹ (u - n̂(q, v)) at every sample, full M̂, (N, n) log order, rad/s².
 
         Pinocchio's ``abaInParallel``: aba(q, v, u) for full n̂, aba(q, 0, u) for gravity only,
-        and the same on the gravity-free model for none; with ``friction="urdf"`` on
-        u - τ_f(v).
+        and the same on the gravity-free model for none; with friction in n̂
+        (:meth:`friction_law`) on u - τ_f(v).
         """
         import pinocchio as pin
 

@@ -379,7 +379,7 @@ def _decoupled(
     if inertia == "full":
         return e[rows, j].astype(float)
     q = log.position[rows[::DECOUPLE_STRIDE]]
-    diag = model.batch_terms(q, None, "none", "diagonal").inertia
+    diag = model.batch_terms(q, None, "none", "diagonal", "none").inertia
     unit = np.zeros_like(q)
     unit[:, j] = 1.0
     weights = model.batch_inertia_product(q, unit) / diag

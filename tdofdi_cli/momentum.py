@@ -191,7 +191,7 @@ def friction_torque(model: NominalModel, v: np.ndarray, friction: str) -> np.nda
 
 
 def momentum_terms(
-    model: NominalModel, q: np.ndarray, v: np.ndarray, friction: str = "none"
+    model: NominalModel, q: np.ndarray, v: np.ndarray, friction: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """p = M̂(q) v and n̂_p = g(q) − C(q, v)ᵀ v + τ̂_f(v) at every sample, (N, n) each, log
     order; two ``rneaInParallel`` passes (module docstring: Cᵀ v = Ṁ v − C v)."""
@@ -318,7 +318,7 @@ def _block_terms(
 
 
 def momentum_terms_reference(
-    model: NominalModel, q: np.ndarray, v: np.ndarray, friction: str = "none"
+    model: NominalModel, q: np.ndarray, v: np.ndarray, friction: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """p and n̂_p of one sample (n,) by ``crba``, ``computeCoriolisMatrix`` and
     ``computeGeneralizedGravity``: independent of the differences of :func:`momentum_terms`."""

@@ -401,7 +401,7 @@ def reference_segment(
     def f(xq: np.ndarray, xv: np.ndarray, uk: np.ndarray, vk: np.ndarray, h: float) -> np.ndarray:
         """A_d x + h_d(x) + B_d(x) u, eqs. (9)-(11), over a step h; the Coulomb term's sign
         read from the measured velocity vk (see :func:`reference_segment`)."""
-        n_hat = model.bias(xq, xv, config.dynamics)
+        n_hat = model.bias(xq, xv, config.dynamics, "none")  # its friction: below, sign of vk
         if friction:
             n_hat += model.friction(xv, sign_velocity=vk, source=config.friction)
         acc = np.linalg.solve(inertia(xq), uk - n_hat)

@@ -29,7 +29,7 @@ from tdofdi_cli.condition import ConditionMeter
 from tdofdi_cli.errors import BadOptions, TdofdiError, ThresholdsMismatch
 from tdofdi_cli.logs import JointLog, read_log
 from tdofdi_cli.logs.stream import StreamedLog
-from tdofdi_cli.model import NominalModel
+from tdofdi_cli.model import NominalModel, identified
 from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.observer import ObserverConfig, Residuals, compute_residuals
 from tdofdi_cli.settings import Settings, default, option_name
@@ -176,7 +176,7 @@ def inertia_max(log: JointLog, model: NominalModel, stride: int = 10) -> np.ndar
     """Per joint, the largest diagonal entry of M̂ over the log (every ``stride``-th sample:
     M̂ varies smoothly with the configuration)."""
     q = log.position[::stride]
-    return model.batch_terms(q, None, "none", "diagonal").inertia.max(axis=0)
+    return model.batch_terms(q, None, "none", "diagonal", "none").inertia.max(axis=0)
 
 
 class Analysis:
@@ -204,7 +204,7 @@ class Analysis:
             robot=settings.robot, urdf=settings.urdf, joints=settings.joints
         )
         fit = thresholds.friction_fit if thresholds is not None else None
-        if settings.friction == "fit" and fit is not None and len(fit.viscous) == self.model.n:
+        if identified(settings.friction) and fit is not None and len(fit.viscous) == self.model.n:
             # the friction calibration identified (detect, plot, residuals with thresholds);
             # for other joints check_match below says that the joints differ
             self.model = self.model.with_friction(fit)
@@ -335,7 +335,7 @@ class Analysis:
                 on_log(run)
             runs.append(run)
         s = self.settings
-        if s.friction == "fit":  # identify, then the runs' residuals with it
+        if identified(s.friction):  # identify, then the runs' residuals with it
             from tdofdi_cli.frictionfit import fit_friction, without_friction
 
             reuse = (

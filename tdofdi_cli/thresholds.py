@@ -79,7 +79,7 @@ from tdofdi_cli.envelope import log_envelope, merge
 from tdofdi_cli.errors import BadOptions, BadThresholds, ThresholdsMismatch
 from tdofdi_cli.friction import FrictionFit
 from tdofdi_cli.logs.types import JointLog
-from tdofdi_cli.model import NominalModel
+from tdofdi_cli.model import NominalModel, identified
 from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.observer import ObserverConfig, Residuals
 from tdofdi_cli.settings import DEFAULT_QUANTILE, check, default
@@ -471,8 +471,9 @@ def configuration(
         "observer": {"observer": config.observer, **config.describe()},
         "detector": {"filter_samples": filter_samples},
     }
-    if config.friction == "fit" and model.friction_fit is not None:
-        out["observer"]["friction_fit"] = model.friction_fit.to_dict()
+    fit = model.identified_friction(config.friction)
+    if fit is not None:
+        out["observer"]["friction_fit"] = fit.to_dict()
     if logging is not None:
         out["logging"] = logging
     return out
@@ -519,9 +520,9 @@ def check_match(
     for key, value in want["observer"].items():
         if key in obs and _norm(obs[key]) != _norm(value):
             diffs.append(f"{key} {_show(value)} (thresholds) vs {_show(obs[key])}")
-    if config.friction == "fit" and want["observer"].get("friction") == "fit":
+    if identified(config.friction) and identified(want["observer"].get("friction")):
         fit = want["observer"].get("friction_fit")
-        mine_fit = model.friction_fit
+        mine_fit = model.identified_friction(config.friction)
         if (fit is None) != (mine_fit is None):  # neither: no friction on either side
             diffs.append(
                 "friction fit: no identified friction "

@@ -49,7 +49,7 @@ def kinematic_log(
         tau = model.rnea(qc, model.columns(qd), model.columns(qdd))
         u = model.to_log(tau.T) + rng.normal(0.0, 0.05, q.shape)
     else:
-        terms = model.batch_terms(q, None, "gravity", "diagonal")
+        terms = model.batch_terms(q, None, "gravity", "diagonal", "none")
         u = terms.inertia * qdd + terms.bias + rng.normal(0.0, 0.05, q.shape)
     joints = tuple(model.joints)
     return JointLog("<synthetic>", "memory", joints, t, start, q, u, T, grid.astype(np.int64))

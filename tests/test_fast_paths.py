@@ -33,7 +33,7 @@ def test_composite_pass_is_used_and_matches_crba(model):
     assert model.composite is not None
     rng = np.random.default_rng(3)
     q = rng.uniform(-np.pi, np.pi, (50, model.n))
-    terms = model.batch_terms(q, None, "gravity", "diagonal")
+    terms = model.batch_terms(q, None, "gravity", "diagonal", "none")
     for k in range(len(q)):
         np.testing.assert_allclose(
             terms.inertia[k], np.diag(model.inertia(q[k])), rtol=1e-12, atol=1e-12
@@ -47,7 +47,7 @@ def test_composite_pass_equals_rnea_passes(model, dynamics):
     N = 10_000  # several chunks, a partial last one
     q = rng.uniform(-np.pi, np.pi, (N, model.n))
     v = rng.uniform(-2, 2, (N, model.n))
-    fast = model.batch_terms(q, v, dynamics, "diagonal")
+    fast = model.batch_terms(q, v, dynamics, "diagonal", "none")
     slow = model._batch_terms_rnea(q, v, dynamics, "diagonal")
     np.testing.assert_allclose(fast.inertia, slow.inertia, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fast.bias, slow.bias, rtol=1e-11, atol=1e-11)
@@ -58,7 +58,7 @@ def test_prismatic_joints_fall_back_to_rnea_passes():
     assert model.composite is None
     rng = np.random.default_rng(5)
     q = rng.uniform(-1, 1, (20, model.n)) * 0.02
-    terms = model.batch_terms(q, None, "gravity", "diagonal")
+    terms = model.batch_terms(q, None, "gravity", "diagonal", "none")
     for k in range(len(q)):
         np.testing.assert_allclose(terms.inertia[k], np.diag(model.inertia(q[k])), atol=1e-12)
         np.testing.assert_allclose(terms.bias[k], model.gravity(q[k]), atol=1e-11)
@@ -72,8 +72,8 @@ def test_aba_and_gravity_free_rnea_match_formed_inertia(model, dynamics):
     v = rng.uniform(-2, 2, (N, model.n))
     u = rng.uniform(-30, 30, (N, model.n))
     x = rng.uniform(-1, 1, (N, model.n))
-    terms = model.batch_terms(q, v, dynamics, "full")
-    acc = model.batch_acceleration(q, v, u, dynamics)
+    terms = model.batch_terms(q, v, dynamics, "full", "none")
+    acc = model.batch_acceleration(q, v, u, dynamics, "none")
     prod = model.batch_inertia_product(q, x)
     for k in range(N):
         M = terms.inertia[k]
@@ -89,7 +89,7 @@ def _formed_segment(q, v, u, T, model, config):
     out = np.full((L, 2 * n), np.nan)
     z0 = 1 if config.velocity == "difference" else 0
     vv = np.where(np.isfinite(v), v, 0.0)
-    terms = model.batch_terms(q[z0 : L - 1], vv[z0 : L - 1], config.dynamics, "full")
+    terms = model.batch_terms(q[z0 : L - 1], vv[z0 : L - 1], config.dynamics, "full", "none")
     M = terms.inertia
     acc = np.linalg.solve(M, (u[z0 : L - 1] - terms.bias)[..., None])[..., 0]
     eta_q = q[z0 + 1 :] - q[z0:-1] - T * v[z0:-1]

@@ -48,12 +48,14 @@ def test_nominal_friction_is_the_plants(model: NominalModel) -> None:
     v = np.linspace(-0.05, 0.05, 6 * 11).reshape(11, 6)
     plant = Plant(model.model, model.model.damping, model.model.friction)
     assert plant.friction_velocity == FRICTION_VELOCITY
-    np.testing.assert_array_equal(model.friction(v), np.array([plant.friction(x) for x in v]))
+    np.testing.assert_array_equal(
+        model.friction(v, "urdf"), np.array([plant.friction(x) for x in v])
+    )
     B, Fc = model.friction_coefficients
     np.testing.assert_allclose(B, [5.80182, 9.49687, 3.98043, 0.411645, 0.427283, 0.215823])
-    np.testing.assert_array_equal(model.friction(v), joint_friction(v, B, Fc))
+    np.testing.assert_array_equal(model.friction(v, "urdf"), joint_friction(v, B, Fc))
     # well past v_ε the Coulomb term is F_c sign(v)
-    np.testing.assert_allclose(model.friction(np.full(6, -1.0)), -B - Fc, rtol=1e-12)
+    np.testing.assert_allclose(model.friction(np.full(6, -1.0), "urdf"), -B - Fc, rtol=1e-12)
 
 
 def test_friction_coefficients_follow_the_logs_joint_order() -> None:

@@ -47,7 +47,7 @@ def test_pendulum_terms_match_closed_form(pendulum):
 
 def test_pendulum_batch_terms_match_closed_form(pendulum):
     q = np.linspace(-2.5, 2.5, 101)[:, None]
-    terms = pendulum.batch_terms(q, None, "gravity", "diagonal")
+    terms = pendulum.batch_terms(q, None, "gravity", "diagonal", "none")
     np.testing.assert_allclose(terms.inertia[:, 0], IYY + MASS * LENGTH**2, rtol=1e-12)
     np.testing.assert_allclose(terms.bias[:, 0], MASS * G0 * LENGTH * np.sin(q[:, 0]), atol=1e-12)
 
@@ -57,15 +57,15 @@ def test_batch_terms_match_single_sample_terms_on_puma():
     rng = np.random.default_rng(1)
     q = rng.uniform(-2, 2, (40, 6))
     v = rng.uniform(-1, 1, (40, 6))
-    full = model.batch_terms(q, v, "full", "full")
-    diag = model.batch_terms(q, v, "gravity", "diagonal")
+    full = model.batch_terms(q, v, "full", "full", "none")
+    diag = model.batch_terms(q, v, "gravity", "diagonal", "none")
     for k in range(40):
         M = model.inertia(q[k])
         np.testing.assert_allclose(full.inertia[k], M, atol=1e-10)
         np.testing.assert_allclose(diag.inertia[k], np.diag(M), atol=1e-10)
         np.testing.assert_allclose(full.bias[k], model.nonlinear(q[k], v[k]), atol=1e-10)
         np.testing.assert_allclose(diag.bias[k], model.gravity(q[k]), atol=1e-10)
-    assert np.all(model.batch_terms(q, v, "none", "diagonal").bias == 0)
+    assert np.all(model.batch_terms(q, v, "none", "diagonal", "none").bias == 0)
 
 
 def test_builtin_puma_matches_published_gravity_load():

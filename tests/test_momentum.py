@@ -47,9 +47,9 @@ def test_terms_match_pinocchio_coriolis_matrix(robot: str) -> None:
     n = robot_model.n
     q = rng.uniform(-np.pi, np.pi, (60, n))
     v = rng.uniform(-3, 3, (60, n)) * np.repeat([1.0, 1e-3, 1e-6], 20)[:, None]
-    p, n_p = momentum_terms(robot_model, q, v)
+    p, n_p = momentum_terms(robot_model, q, v, "none")
     for k in range(len(q)):
-        pr, nr = momentum_terms_reference(robot_model, q[k], v[k])
+        pr, nr = momentum_terms_reference(robot_model, q[k], v[k], "none")
         assert np.allclose(p[k], pr, rtol=0, atol=1e-9 * (1 + np.abs(pr).max()))
         assert np.allclose(n_p[k], nr, rtol=0, atol=1e-9 * (1 + np.abs(nr).max()))
 
@@ -175,7 +175,7 @@ def discrete_log(
     q[1] = Q0 + T * np.array([0.2, -0.1, 0.3, 0.1, -0.2, 0.4])
     for k in range(1, N - 1):
         vk = (q[k] - q[k - 1]) / T
-        pk, npk = momentum_terms_reference(model, q[k], vk)
+        pk, npk = momentum_terms_reference(model, q[k], vk, "none")
         u[k] += npk  # gravity (and C^T v) compensated: a bounded motion
         force = u[k] - npk
         if kf is not None and k >= kf:

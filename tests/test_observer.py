@@ -282,9 +282,9 @@ def test_variable_step_compensates_a_constant_model_error(model):
     c = np.array([2.0, -3.0, 1.0, 0.5, -0.5, 0.2])  # rad/s² the model lacks
     for k in range(L - 1):  # the discrete model (9) over the step T_(k+1), plus c
         h = steps[k + 1]
-        u[k] = model.bias(q[k], v[k], "gravity") + 0.5
+        u[k] = model.bias(q[k], v[k], "gravity", "none") + 0.5
         M = np.diag(np.diag(model.inertia(q[k])))
-        acc = np.linalg.solve(M, u[k] - model.bias(q[k], v[k], "gravity")) + c
+        acc = np.linalg.solve(M, u[k] - model.bias(q[k], v[k], "gravity", "none")) + c
         q[k + 1] = q[k] + h * v[k]
         v[k + 1] = v[k] + h * acc
     out = np.empty((L, 2 * n))
