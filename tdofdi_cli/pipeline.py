@@ -27,7 +27,7 @@ from tdofdi_cli.blocks import Block, BlockPath, pose_inertia, with_held
 from tdofdi_cli.channels import GROUPS, layout, monitored_groups, prediction_error
 from tdofdi_cli.condition import ConditionMeter
 from tdofdi_cli.errors import BadOptions, TdofdiError, ThresholdsMismatch
-from tdofdi_cli.logs import JointLog, read_log
+from tdofdi_cli.logs import JointLog, ReadOptions, read_log
 from tdofdi_cli.logs.stream import StreamedLog
 from tdofdi_cli.model import NominalModel, identified
 from tdofdi_cli.momentum import MomentumConfig
@@ -223,22 +223,10 @@ class Analysis:
 
         ``stream``: a long CSV file may be read for its time base only, its values then
         block by block (``logs.stream.StreamedLog``; when the block-wise path applies)."""
-        s = self.settings
         # The log's own time base, whatever the thresholds' logs had (their steps are a
         # statistic that the bounds scale with, never a setting the log is read with).
-        jlog = read_log(
-            path,
-            self.model.joints,
-            sample_time=s.sample_time,
-            want_velocity=s.velocity == "logged",
-            position_topic=s.position_topic,
-            torque_topic=s.torque_topic,
-            time_source=s.time_source,
-            torque_pairing=s.torque_pairing,
-            columns=s.columns,
-            time_unit=s.time_unit,
-            stream=stream and self.streams(),
-        )
+        options = ReadOptions.from_settings(self.settings)
+        jlog = read_log(path, self.model.joints, options, stream=stream and self.streams())
         log.info(
             "%s: %s, %d samples, T = %.6g s", path, jlog.format, jlog.samples, jlog.sample_time
         )

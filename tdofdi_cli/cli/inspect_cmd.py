@@ -88,7 +88,7 @@ def command(log: str, fmt: str, **kwargs: Any) -> None:
     Exit status: 0 the log was read (even with defects), 2 it could not be read at all.
     """
     from tdofdi_cli.inspect_thresholds import describe_thresholds, looks_like_thresholds
-    from tdofdi_cli.logs import inspect_log
+    from tdofdi_cli.logs import ReadOptions, inspect_log
     from tdofdi_cli.model import NominalModel
 
     if looks_like_thresholds(log):
@@ -102,17 +102,7 @@ def command(log: str, fmt: str, **kwargs: Any) -> None:
     # The joints the other commands would read (the default model's too): inspect's "usable"
     # is what residuals, calibrate and detect would find.
     joints = settings.joints or NominalModel.load(robot=settings.robot, urdf=settings.urdf).joints
-    report = inspect_log(
-        log,
-        joints=joints,
-        sample_time=settings.sample_time,
-        position_topic=settings.position_topic,
-        torque_topic=settings.torque_topic,
-        time_source=settings.time_source,
-        torque_pairing=settings.torque_pairing,
-        columns=settings.columns,
-        time_unit=settings.time_unit,
-    )
+    report = inspect_log(log, joints, ReadOptions.from_settings(settings))
     if fmt == "json":
         click.echo(json.dumps(report, indent=2, default=_plain))
         return

@@ -18,9 +18,11 @@ from __future__ import annotations
 import logging
 import os
 from contextlib import nullcontext
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from tdofdi_cli.errors import BadLog
+from tdofdi_cli.logs.options import ReadOptions
 from tdofdi_cli.logs.remote import url_aware
 from tdofdi_cli.logs.types import JointLog
 from tdofdi_cli.wallclock import iso_or_none, plural
@@ -31,7 +33,7 @@ if TYPE_CHECKING:
 
 _log = logging.getLogger(__name__)
 
-__all__ = ["JointLog", "read_log", "inspect_log"]
+__all__ = ["JointLog", "ReadOptions", "read_log", "inspect_log"]
 
 
 def _read_topics(
@@ -71,12 +73,7 @@ def _topic_joint_log(
     path: str,
     fmt: str,
     joints: tuple[str, ...],
-    sample_time: float | None,
-    want_velocity: bool,
-    position_topic: str | None,
-    torque_topic: str | None,
-    time_source: str,
-    torque_pairing: str,
+    options: ReadOptions,
     consume: bool = False,
     plan: TopicPlan | None = None,
 ) -> JointLog:
@@ -85,14 +82,21 @@ def _topic_joint_log(
     from tdofdi_cli.logs.plausible import screen
     from tdofdi_cli.logs.topics import build_samples, damage_warning, select_signals
 
+    o = options
     lost = damage_warning(tlog.topics, tlog.damage)
     try:
         pos, tq, notes, picks = select_signals(
-            tlog.topics, joints, position_topic, torque_topic, path
+            tlog.topics, joints, o.position_topic, o.torque_topic, path
         )
         if plan is None:
             raw = build_samples(
-                pos, tq, joints, time_source, torque_pairing, consume, want_velocity=want_velocity
+                pos,
+                tq,
+                joints,
+                o.time_source,
+                o.torque_pairing,
+                consume,
+                want_velocity=o.want_velocity,
             )
         else:
             raw = plan.samples(pos, tq)
@@ -112,7 +116,7 @@ def _topic_joint_log(
         )
         if plan is None:
             log = condition(
-                screen(raw, path, joints), path, fmt, joints, sample_time, want_velocity
+                screen(raw, path, joints), path, fmt, joints, o.sample_time, o.want_velocity
             )
         else:
             log = plan.log(raw)
@@ -145,17 +149,14 @@ def _damage_dict(tlog: TopicLog) -> dict[str, Any]:
 def read_log(
     path: str,
     joints: tuple[str, ...],
-    sample_time: float | None = None,
-    want_velocity: bool = False,
-    position_topic: str | None = None,
-    torque_topic: str | None = None,
-    time_source: str = "header",
-    torque_pairing: str = "next",
-    columns: str | None = None,
-    time_unit: str = "auto",
+    options: ReadOptions | None = None,
+    *,
     stream: bool = False,
+    **changes: Any,
 ) -> JointLog:
-    """Read the log at ``path`` (``-``: a CSV log on stdin) for ``joints`` (model order).
+    """Read the log at ``path`` (``-``: a CSV log on stdin) for ``joints`` (model order), with
+    ``options`` (default: the settings table's defaults), ``changes`` (fields of
+    :class:`ReadOptions` by name: ``want_velocity=True``, ...) replacing some of them.
 
     ``stream``: a CSV file whose text (gzip: decompressed, :func:`.csvlog.text_size`) is
     ``csvlog.CHUNKED_BYTES`` or more, an MCAP file or bag of
@@ -164,15 +165,14 @@ def read_log(
     base allows (:mod:`.stream`, :mod:`.topicstream`); otherwise, and for every other log
     (stdin too), the whole log is read.
 
-    Topic, time-source and pairing choices apply to MCAP and bags; ``columns`` (a column
-    mapping, see :mod:`.csvlog`) to CSV. Warnings (what was picked, defects found, damage)
-    are in ``JointLog.warnings``, counts in ``JointLog.defects``, the signals used in
-    ``JointLog.signals``.
+    Warnings (what was picked, defects found, damage) are in ``JointLog.warnings``, counts in
+    ``JointLog.defects``, the signals used in ``JointLog.signals``.
     """
     from tdofdi_cli.logs import topicstream
     from tdofdi_cli.logs.detect import sniff
     from tdofdi_cli.logs.source import is_stream
 
+    o = replace(options or ReadOptions(), **changes)
     joints = tuple(joints)
     fmt = sniff(path)
     if fmt == "csv":
@@ -183,29 +183,36 @@ def read_log(
         if stream and not is_stream(path) and text_size(path) >= CHUNKED_BYTES:
             from tdofdi_cli.logs.stream import read_streamed
 
-            streamed = read_streamed(path, joints, sample_time, want_velocity, columns, time_unit)
+            streamed = read_streamed(
+                path, joints, o.sample_time, o.want_velocity, o.columns, o.time_unit
+            )
             if streamed is not None:
                 return streamed
             _log.info("%s: read whole (its time base needs its values)", path)
 
-        raw, layout = read_csv_samples(path, joints, sample_time, want_velocity, columns, time_unit)
+        raw, layout = read_csv_samples(path, joints, o)
         raw = screen(raw, path, joints)
-        return condition(raw, path, layout, joints, sample_time, want_velocity)
-    only, effort = topic_filter(position_topic, torque_topic)
-    args = (path, fmt, joints, sample_time, want_velocity, position_topic, torque_topic)
-    choices = (time_source, torque_pairing)
+        return condition(raw, path, layout, joints, o.sample_time, o.want_velocity)
+    only, effort = topic_filter(o.position_topic, o.torque_topic)
     if stream and not is_stream(path) and (_size(path) or 0) >= topicstream.STREAMED_BYTES:
         tlog = _read_topics(path, fmt, only, effort, track=joints)  # no values kept
         plan = topicstream.TopicPlan(
-            path, fmt, joints, sample_time, want_velocity, time_source, torque_pairing, effort
+            path,
+            fmt,
+            joints,
+            o.sample_time,
+            o.want_velocity,
+            o.time_source,
+            o.torque_pairing,
+            effort,
         )
         try:
-            return _topic_joint_log(tlog, *args, *choices, plan=plan)
+            return _topic_joint_log(tlog, path, fmt, joints, o, plan=plan)
         except topicstream.Unstreamable:
             _log.info("%s: read whole (its time base needs its values)", path)
         del tlog, plan
     tlog = _read_topics(path, fmt, only, effort)
-    return _topic_joint_log(tlog, *args, *choices, consume=True)
+    return _topic_joint_log(tlog, path, fmt, joints, o, consume=True)
 
 
 def _csv_joints(path: str) -> tuple[str, ...]:
@@ -225,15 +232,11 @@ def _csv_joints(path: str) -> tuple[str, ...]:
 def inspect_log(
     path: str,
     joints: tuple[str, ...] | None = None,
-    sample_time: float | None = None,
-    position_topic: str | None = None,
-    torque_topic: str | None = None,
-    time_source: str = "header",
-    torque_pairing: str = "next",
-    columns: str | None = None,
-    time_unit: str = "auto",
+    options: ReadOptions | None = None,
+    **changes: Any,
 ) -> dict[str, Any]:
-    """Describe a log: the ``tdofdi inspect --format json`` object (keys below).
+    """Describe a log: the ``tdofdi inspect --format json`` object (keys below), read with
+    ``options`` and ``changes`` as :func:`read_log` reads it, without its velocities.
 
     ``log``, ``format``, ``size_bytes``; ``topics`` (topic, type, encoding, messages, rate_hz,
     joint_names of JointState topics; empty for CSV); ``joints`` (``requested``: the model's
@@ -266,6 +269,7 @@ def inspect_log(
     from tdofdi_cli.logs.container import describe_container
     from tdofdi_cli.logs.detect import sniff
 
+    o = replace(options or ReadOptions(), **changes, want_velocity=False)
     fmt = sniff(path)
     container = describe_container(path, fmt) if path != "-" else describe_container(path, "csv")
     out: dict[str, Any] = {
@@ -287,7 +291,7 @@ def inspect_log(
         "start_time": None,
         "duration": None,
         "sample_time": None,
-        "sample_time_source": "given" if sample_time else "estimated",
+        "sample_time_source": "given" if o.sample_time else "estimated",
         "jitter": None,
         "placement": None,
         "pairing": None,
@@ -310,7 +314,7 @@ def inspect_log(
     }
     tlog = None
     if fmt != "csv":
-        tlog = _read_topics(path, fmt, None, {torque_topic} if torque_topic else None)
+        tlog = _read_topics(path, fmt, None, {o.torque_topic} if o.torque_topic else None)
         out["damage"] = _damage_dict(tlog)
         for td in tlog.topics.values():
             row = td.describe()
@@ -329,21 +333,10 @@ def inspect_log(
             from tdofdi_cli.logs.defects import condition
             from tdofdi_cli.logs.plausible import screen
 
-            raw, layout = read_csv_samples(path, js, sample_time, False, columns, time_unit)
+            raw, layout = read_csv_samples(path, js, o)
             out["format"] = layout
-            return condition(screen(raw, path, js), path, layout, js, sample_time, False)
-        return _topic_joint_log(
-            tlog,
-            path,
-            fmt,
-            js,
-            sample_time,
-            False,
-            position_topic,
-            torque_topic,
-            time_source,
-            torque_pairing,
-        )
+            return condition(screen(raw, path, js), path, layout, js, o.sample_time, False)
+        return _topic_joint_log(tlog, path, fmt, js, o)
 
     log = None
     if joints:
@@ -377,7 +370,7 @@ def inspect_log(
         # A CSV is described (exit 0, usable false) when its header is one tdofdi reads and no
         # option was forced on it; text in no known layout, or a --sample-time/--time-unit the
         # data contradicts, is an error.
-        forced = sample_time is not None or time_unit != "auto"
+        forced = o.sample_time is not None or o.time_unit != "auto"
         if tlog is None and (not log_joints or forced):
             raise BadLog(out["error"])
         return out

@@ -41,7 +41,7 @@ import re
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,6 +51,9 @@ from tdofdi_cli.logs.detect import GZIP_ERRORS, GZIP_MAGIC
 from tdofdi_cli.logs.pieces import count, diffs, median, spans
 from tdofdi_cli.logs.spill import log_zeros
 from tdofdi_cli.quote import shown
+
+if TYPE_CHECKING:
+    from tdofdi_cli.logs.options import ReadOptions
 
 _UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 TIME_UNITS = ("auto", *_UNITS)
@@ -454,17 +457,11 @@ class _Columns:
 
 
 def read_csv_samples(
-    path: str,
-    joints: tuple[str, ...],
-    sample_time: float | None = None,
-    want_velocity: bool = False,
-    columns: str | ColumnMap | None = None,
-    time_unit: str = "auto",
+    path: str, joints: tuple[str, ...], options: ReadOptions
 ) -> tuple[RawSamples, str]:
-    """Read the columns the observer needs; returns the raw samples and the layout name.
-
-    ``time_unit``: ``auto`` (recognised) or one of s, ms, us, ns (see the module docstring)."""
-    return csv_reader(path, joints, sample_time, want_velocity, columns, time_unit).read()
+    """Read the columns the observer needs; returns the raw samples and the layout name."""
+    o = options
+    return csv_reader(path, joints, o.sample_time, o.want_velocity, o.columns, o.time_unit).read()
 
 
 @dataclass
@@ -604,13 +601,14 @@ class CsvReader:
 def csv_reader(
     path: str,
     joints: tuple[str, ...],
-    sample_time: float | None = None,
-    want_velocity: bool = False,
-    columns: str | ColumnMap | None = None,
-    time_unit: str = "auto",
+    sample_time: float | None,
+    want_velocity: bool,
+    columns: str | ColumnMap | None,
+    time_unit: str,
 ) -> CsvReader:
     """The layout of the CSV log at ``path`` for ``joints`` (BadLog, BadOptions when the
-    header does not give what the observer needs)."""
+    header does not give what the observer needs); ``time_unit``: ``auto`` (recognised) or
+    one of s, ms, us, ns (see the module docstring)."""
     if time_unit not in TIME_UNITS:
         raise BadOptions(f"--time-unit must be one of {', '.join(TIME_UNITS)}, not {time_unit!r}")
 
