@@ -306,3 +306,24 @@ def test_bad_command_tables_are_one_error_line(workdir, table, fragments):
     with open("tdofdi.toml", "a") as fh:
         fh.write("\n" + table)
     one_line_error(run("detect", "sensor.csv"), *fragments)
+
+
+def test_which_thresholds_file_each_command_uses(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from tdofdi_cli.cli.common import THRESHOLDS_FILE, thresholds_file
+
+    monkeypatch.chdir(tmp_path)
+    none, named = SimpleNamespace(thresholds=None), SimpleNamespace(thresholds="cell.json")
+    for use in ("write", "need"):  # calibrate, detect
+        assert thresholds_file("mine.json", named, use) == "mine.json"
+        assert thresholds_file(None, named, use) == "cell.json"
+        assert thresholds_file(None, none, use) == THRESHOLDS_FILE
+    # plot: the settings file's when it exists, else residuals only
+    assert thresholds_file(None, named, "bounds") is None
+    (tmp_path / "cell.json").write_text("{}")
+    assert thresholds_file(None, named, "bounds") == "cell.json"
+    assert thresholds_file(None, none, "bounds") is None
+    # residuals: only the one given
+    assert thresholds_file(None, named, "given") is None
+    assert thresholds_file("mine.json", named, "given") == "mine.json"

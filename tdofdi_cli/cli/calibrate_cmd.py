@@ -11,6 +11,7 @@ from tdofdi_cli.cli.common import (
     output_file,
     progress,
     refuse_overwriting_inputs,
+    thresholds_file,
     warn,
 )
 from tdofdi_cli.cli.options import (
@@ -63,7 +64,8 @@ def command(logs: tuple[str, ...], output: str | None, force: bool, **kwargs: An
         )
     if "-" in paths and len(paths) > 1:
         raise BadOptions("stdin (-) can only be the only log")
-    target = output or settings.thresholds or "thresholds.json"
+    target = thresholds_file(output, settings, "write")
+    assert target is not None
     refuse_overwriting_inputs({"-o": target}, settings, paths)
     if Path(target).exists() and not force:
         raise BadOptions(f"{target} exists; use --force to overwrite it")

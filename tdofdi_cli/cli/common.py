@@ -118,6 +118,34 @@ def refuse_overwriting_inputs(
     )
 
 
+# The thresholds file calibrate writes and detect reads when neither the command line nor
+# the settings file names one.
+THRESHOLDS_FILE = "thresholds.json"
+
+
+def thresholds_file(given: str | None, settings: Any, use: str) -> str | None:
+    """Which thresholds file a command uses, by what it does with it (``use``):
+
+    - ``write`` (calibrate) and ``need`` (detect): the one given (-o, --thresholds), else the
+      settings file's ``thresholds``, else :data:`THRESHOLDS_FILE`;
+    - ``bounds`` (plot: bounds drawn when there are any): the one given, else the settings
+      file's when it exists (a note says when it does not), else none;
+    - ``given`` (residuals: the residuals of the thresholds' model when asked for): the one
+      given, else none."""
+    if given is not None or use == "given":
+        return given
+    named = getattr(settings, "thresholds", None)
+    if use in ("write", "need"):
+        return named or THRESHOLDS_FILE
+    if named is not None:
+        import os
+
+        if os.path.lexists(named):  # read, or refused by what it is
+            return str(named)
+        note(f"no thresholds ({named} does not exist): residuals only")
+    return None
+
+
 @contextmanager
 def progress(items: list[Any], label: str) -> Iterator[Any]:
     """A progress bar on stderr over ``items`` on a terminal; the bare items otherwise."""

@@ -11,7 +11,13 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from tdofdi_cli.cli.common import output_file, progress, refuse_overwriting_inputs, warn
+from tdofdi_cli.cli.common import (
+    output_file,
+    progress,
+    refuse_overwriting_inputs,
+    thresholds_file,
+    warn,
+)
 from tdofdi_cli.cli.options import (
     SettingsCommand,
     all_observer_options,
@@ -132,7 +138,8 @@ def command(
     residual_files = per_log_path(residuals_out, paths, "--residuals-out")
     plot_files = per_log_path(plot_path, paths, "--plot")
     settings = pop_settings(kwargs)
-    th_path = thresholds_path or settings.thresholds or "thresholds.json"
+    th_path = thresholds_file(thresholds_path, settings, "need")
+    assert th_path is not None
     if not os.path.lexists(th_path):  # a FIFO, a dangling link: refused by what it is below
         raise BadOptions(
             f"no thresholds file {th_path}: run tdofdi calibrate on fault-free logs first, "

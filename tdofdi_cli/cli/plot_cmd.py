@@ -6,7 +6,13 @@ from typing import Any
 
 import click
 
-from tdofdi_cli.cli.common import note, output_file, refuse_overwriting_inputs, warn
+from tdofdi_cli.cli.common import (
+    note,
+    output_file,
+    refuse_overwriting_inputs,
+    thresholds_file,
+    warn,
+)
 from tdofdi_cli.cli.options import (
     SettingsCommand,
     all_observer_options,
@@ -42,19 +48,13 @@ def command(log: str, thresholds_path: str | None, output: str, **kwargs: Any) -
     lines, samples beyond them red, the onset of each detected fault and alarm a vertical
     line, and the title carries the verdict.
     """
-    import os
 
     from tdofdi_cli.pipeline import Analysis
     from tdofdi_cli.plot import save_residual_plot
     from tdofdi_cli.thresholds import load_thresholds
 
     settings = pop_settings(kwargs)
-    th_path = thresholds_path
-    if th_path is None and settings.thresholds is not None:
-        if os.path.lexists(settings.thresholds):  # read, or refused by what it is
-            th_path = settings.thresholds
-        else:
-            note(f"no thresholds ({settings.thresholds} does not exist): residuals only")
+    th_path = thresholds_file(thresholds_path, settings, "bounds")
     th = load_thresholds(th_path) if th_path is not None else None
     refuse_overwriting_inputs(
         {"-o": output}, settings, [log], ("the thresholds file", th_path), thresholds=th

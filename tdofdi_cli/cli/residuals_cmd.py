@@ -6,7 +6,7 @@ from typing import Any
 
 import click
 
-from tdofdi_cli.cli.common import output_file, refuse_overwriting_inputs, warn
+from tdofdi_cli.cli.common import output_file, refuse_overwriting_inputs, thresholds_file, warn
 from tdofdi_cli.cli.options import (
     SettingsCommand,
     all_observer_options,
@@ -47,6 +47,7 @@ def command(log: str, output: str | None, thresholds_path: str | None, **kwargs:
     from tdofdi_cli.thresholds import check_match, load_thresholds
 
     settings = pop_settings(kwargs)
+    thresholds_path = thresholds_file(thresholds_path, settings, "given")
     th = load_thresholds(thresholds_path) if thresholds_path is not None else None
     refuse_overwriting_inputs(
         {"-o": output}, settings, [log], ("the thresholds file", thresholds_path), thresholds=th
