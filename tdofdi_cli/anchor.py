@@ -11,3 +11,8 @@ accumulated rounding over hours).
 """
 
 ANCHOR = 8192
+
+
+def whole_anchors(rows: int) -> int:
+    """``rows`` rounded up to a whole number of anchors, at least one (a block's rows)."""
+    return max(ANCHOR, -(-int(rows) // ANCHOR) * ANCHOR)

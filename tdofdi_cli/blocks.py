@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from tdofdi_cli.anchor import whole_anchors
 from tdofdi_cli.channels import (
     ANCHOR,
     SIGNATURE_SAMPLES,
@@ -174,7 +175,7 @@ class BlockPath:
         self.log = log
         self.model = model
         self.config = config
-        self.block = max(ANCHOR, -(-int(block_size) // ANCHOR) * ANCHOR)
+        self.block = whole_anchors(block_size)
         self.groups = groups
         self.log_step = log.log_step
         self.history = history(config, log.sample_time, self.log_step)

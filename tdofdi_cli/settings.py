@@ -38,7 +38,7 @@ from dataclasses import MISSING, Field, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from tdofdi_cli.anchor import ANCHOR
+from tdofdi_cli.anchor import ANCHOR, whole_anchors
 from tdofdi_cli.errors import BadOptions, BadSettings
 
 DEFAULT_CONFIG = "tdofdi.toml"
@@ -230,7 +230,7 @@ def _block_size(value: Any) -> int:
     x = _number(value)
     if not (math.isfinite(x) and x == int(x) and x >= ANCHOR):
         raise ValueError(f"must be a whole number of rows >= {ANCHOR}, not {value!r}")
-    return -(-int(x) // ANCHOR) * ANCHOR
+    return whole_anchors(int(x))
 
 
 # The quantile ``--method quantile`` bounds at when ``quantile`` is not set.
