@@ -364,9 +364,7 @@ def first_order(
     if L == 0:
         return y
     zero = np.all(a == 0.0, axis=0)  # y = x
-    la = np.log(np.where(zero, 1.0, np.maximum(a, 1e-300)))  # < 0
-    worst = float(-la.min()) if la.size else 0.0
-    B = int(min(_BLOCK, L, max(1, np.floor(_GEOMETRIC_RANGE / max(worst, 1e-300)))))
+    la, B = _log_and_block(a, zero, L)
     carry = np.zeros(n)
     for s in range(0, L, B):
         e = min(L, s + B)
@@ -382,6 +380,14 @@ def first_order(
     return y
 
 
+def _log_and_block(a: np.ndarray, zero: np.ndarray, L: int) -> tuple[np.ndarray, int]:
+    """log a (< 0; 0 where a is 0, those columns being y = x) and the rows of a block of
+    :func:`first_order`, short enough that 1/A stays finite (``_GEOMETRIC_RANGE``)."""
+    la = np.log(np.where(zero, 1.0, np.maximum(a, 1e-300)))
+    worst = float(-la.min()) if la.size else 0.0
+    return la, int(min(_BLOCK, L, max(1, np.floor(_GEOMETRIC_RANGE / max(worst, 1e-300)))))
+
+
 def _first_order_constant(
     x: np.ndarray, a: np.ndarray, powers: dict[Any, tuple[np.ndarray, np.ndarray]]
 ) -> np.ndarray:
@@ -392,9 +398,7 @@ def _first_order_constant(
     if L == 0:
         return y
     zero = a == 0.0  # y = x
-    la = np.log(np.where(zero, 1.0, np.maximum(a, 1e-300)))  # < 0
-    worst = float(-la.min()) if la.size else 0.0
-    B = int(min(_BLOCK, L, max(1, np.floor(_GEOMETRIC_RANGE / max(worst, 1e-300)))))
+    la, B = _log_and_block(a, zero, L)
     carry = np.zeros(n)
     for s in range(0, L, B):
         e = min(L, s + B)

@@ -67,6 +67,7 @@ from tdofdi_cli.channels import (
     crossings,
     filter_length,
     find_events,
+    group_slice,
     held_lengths,
     layout,
     normalised,
@@ -605,11 +606,21 @@ def quantisation_floor(
 HELD_CALIBRATION = 1.0
 
 
-def held_floor(floor: np.ndarray, groups: int, n: int) -> np.ndarray:
+def _held_columns(observer: str, groups: int, n: int) -> tuple[slice, slice] | None:
+    """The columns of the slow channel and of the held one in the first ``groups``
+    statistics of ``observer``'s layout, or None when the held one is not among them."""
+    slow, still = group_slice(observer, "s_tau", n), group_slice(observer, "h_tau", n)
+    if slow is None or still is None or still.stop > groups * n:
+        return None
+    return slow, still
+
+
+def held_floor(floor: np.ndarray, groups: int, n: int, observer: str) -> np.ndarray:
     """The quantisation floor of every group: the held channel's is the slow channel's (the
     same values, where the joint is held)."""
-    if groups > 4 and len(floor) == 4 * n:
-        return np.concatenate([floor, floor[3 * n : 4 * n]])
+    cols = _held_columns(observer, groups, n)
+    if cols is not None and len(floor) == cols[1].start:
+        return np.concatenate([floor, floor[cols[0]]])
     return floor
 
 
@@ -619,29 +630,31 @@ def held_floor(floor: np.ndarray, groups: int, n: int) -> np.ndarray:
 HELD_SHARE = 0.5
 
 
-def held_share(lower: np.ndarray, upper: np.ndarray, groups: int) -> tuple[np.ndarray, np.ndarray]:
+def held_share(
+    lower: np.ndarray, upper: np.ndarray, groups: int, observer: str
+) -> tuple[np.ndarray, np.ndarray]:
     """The bounds with the held channel's raised to :data:`HELD_SHARE` of the slow one's."""
-    if groups < 5:
+    cols = _held_columns(observer, groups, len(upper) // groups)
+    if cols is None:
         return lower, upper
-    n = len(upper) // groups
-    slow, still = slice(3 * n, 4 * n), slice(4 * n, 5 * n)
+    slow, still = cols
     upper, lower = upper.copy(), lower.copy()
     upper[still] = np.maximum(upper[still], HELD_SHARE * upper[slow])
     lower[still] = np.minimum(lower[still], HELD_SHARE * lower[slow])
     return lower, upper
 
 
-def unheld(logs: list[np.ndarray], groups: int, step: float) -> None:
+def unheld(logs: list[np.ndarray], groups: int, step: float, observer: str) -> None:
     """The held channel's columns of the calibration statistics (``logs``, in place) emptied
     (NaN) for the joints held still for less than :data:`HELD_CALIBRATION` in them all."""
-    if groups < 5 or not logs:
+    cols = _held_columns(observer, groups, logs[0].shape[1] // groups) if logs else None
+    if cols is None:
         return
-    n = logs[0].shape[1] // groups
-    cols = slice(4 * n, 5 * n)
-    held = sum(np.isfinite(x[:, cols]).sum(axis=0) for x in logs)
+    still = cols[1]
+    held = sum(np.isfinite(x[:, still]).sum(axis=0) for x in logs)
     short = held * step < HELD_CALIBRATION
     for x in logs:
-        x[:, cols][:, short] = np.nan
+        x[:, still][:, short] = np.nan
 
 
 def declustering_gaps(
@@ -814,13 +827,13 @@ def calibrate(
         floor = config.quantisation_floor(resolution, inertia_max, T_log, m, slow_lengths(T_log)[0])
     else:
         floor = quantisation_floor(resolution, inertia_max, T_log, config.velocity, m)
-    floor = held_floor(floor, groups, len(runs[0].log.joints))
-    unheld(res_per_log, groups, T_log)
+    floor = held_floor(floor, groups, len(runs[0].log.joints), config.observer)
+    unheld(res_per_log, groups, T_log, config.observer)
     episode = config.episode(T_log) if isinstance(config, MomentumConfig) else None
     lower, upper, fits = bounds(
         res_per_log, method, margin, quantile, floor, T_log, groups, episode, config.observer
     )
-    lower, upper = held_share(lower, upper, groups)
+    lower, upper = held_share(lower, upper, groups, config.observer)
 
     names = statistic_names(runs[0].residuals.joints, groups, config.observer)
     th = Thresholds(

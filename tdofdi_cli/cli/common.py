@@ -6,9 +6,12 @@ import logging
 import sys
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import AbstractContextManager, contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
+
+if TYPE_CHECKING:
+    from tdofdi_cli.settings import Settings
 
 
 class _ClickHandler(logging.Handler):
@@ -123,7 +126,7 @@ def refuse_overwriting_inputs(
 THRESHOLDS_FILE = "thresholds.json"
 
 
-def thresholds_file(given: str | None, settings: Any, use: str) -> str | None:
+def thresholds_file(given: str | None, settings: Settings, use: str) -> str | None:
     """Which thresholds file a command uses, by what it does with it (``use``):
 
     - ``write`` (calibrate) and ``need`` (detect): the one given (-o, --thresholds), else the
@@ -134,7 +137,7 @@ def thresholds_file(given: str | None, settings: Any, use: str) -> str | None:
       given, else none."""
     if given is not None or use == "given":
         return given
-    named = getattr(settings, "thresholds", None)
+    named = settings.thresholds
     if use in ("write", "need"):
         return named or THRESHOLDS_FILE
     if named is not None:
