@@ -93,7 +93,11 @@ def defective(log: JointLog, name: str) -> JointLog:
         q = log.position.copy()
         q[EDGE + 5] = q[EDGE + 4]
         return replace(log, position=q)
-    if name == "repeated positions, jittery clock":  # a repeated read or a slow joint?
+    if name == "repeated reading":  # positions and torques again, stamped late, clean clock
+        q, u = log.position.copy(), log.torque.copy()
+        q[EDGE + 5], u[EDGE + 5] = q[EDGE + 4], u[EDGE + 4]
+        return replace(log, position=q, torque=u)
+    if name == "repeated positions, jittery clock":  # its torques changed: a sample
         q = log.position.copy()
         q[EDGE + 5] = q[EDGE + 4]
         step = float(np.median(np.diff(log.time)))

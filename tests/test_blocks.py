@@ -186,11 +186,19 @@ def test_detect_and_residuals_commands_with_a_small_block_size(shared, tmp_path)
 
 
 # -- long CSV files: the time base from one pass, the values block by block -----------------
-# (a reading repeated with its own stamp on a clean clock and without logged velocities is a
-# sample: the readings do not decide it, and the log streams)
-STREAMED = [*CASES, "nan rows", "implausible", "gzip", "repeated positions"]
-# (read whole: sorting moves rows; a row that repeats its stamp and readings)
-WHOLE = ["out of order", "repeated", "repeated positions, jittery clock"]
+# (positions repeated with their own stamp and other torques, without logged velocities, are
+# a sample on any clock: the log streams)
+STREAMED = [
+    *CASES,
+    "nan rows",
+    "implausible",
+    "gzip",
+    "repeated positions",
+    "repeated positions, jittery clock",
+]
+# (read whole: sorting moves rows; a row that repeats its stamp and readings, or its
+# positions and torques)
+WHOLE = ["out of order", "repeated", "repeated reading"]
 
 
 # quick: a plain CSV, a gzip-compressed one and one read whole

@@ -79,6 +79,39 @@ def test_repeated_stamps_and_positions_dropped():
     assert log.segments() == [(0, N)]
 
 
+def test_a_whole_repeated_row_among_regular_stamps_is_dropped():
+    """A host recorder that reads the same state twice, the second read stamped late among
+    otherwise regular stamps (a clean clock): positions and torques all repeat, and the row
+    is dropped; a slow joint's identical positions through a coarse encoder, whose torques
+    change, stay samples."""
+    t, q, _, u = clean()
+    rows = np.insert(np.arange(N), 700, 699)  # row 700 reads row 699's state again
+    tt = t[rows].copy()
+    tt[700] = t[699] + 0.9 * T  # delivered late; row 701 follows 0.1 T after it
+    log = log_of(tt, q[rows], None, u[rows])
+    assert log.defects["jitter"]["clean_clock"] is True
+    assert log.defects["repeated_positions"] == 1 and log.samples == N
+    np.testing.assert_array_equal(log.position, q)
+    slow = q.copy()
+    slow[:, 0] = np.round(slow[:, 0], 2)  # coarse: runs of identical readings while it moves
+    assert log_of(t, slow, None, u).samples == N
+
+
+def test_one_joint_moving_alone_has_its_repeats_dropped():
+    """Only joint 0 moves (the others at rest, their torques zero, as in a single-joint
+    sweep): a row where it alone changed is a sample, one where it repeats is a repeat."""
+    t, q3, _, _ = clean()
+    rng = np.random.default_rng(1)
+    tt = np.sort(t + rng.normal(0, 0.2 * T, N))  # a jittery host clock
+    q = np.zeros((N, 7))  # seven joints: two of them may be faulty (defects.faulty_joints)
+    q[:, 0] = q3[:, 0]
+    rows = np.insert(np.arange(N), [400, 1300], [399, 1299])
+    stamps = np.insert(tt, [400, 1300], [tt[399] + 0.5 * T, tt[1299] + 0.5 * T])
+    raw = RawSamples(time=stamps, t0=0.0, position=q[rows], torque=np.zeros((N + 2, 7)))
+    log = condition(raw, "test", "test", tuple(f"j{i}" for i in range(7)))
+    assert log.defects["repeated_positions"] == 2 and log.samples == N
+
+
 def test_rest_and_frozen_sensor_are_not_repeats():
     t, q, v, u = clean()
     q[1000:1050] = q[1000]  # frozen reading while the velocity says it moves: a fault

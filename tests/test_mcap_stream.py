@@ -123,7 +123,8 @@ def test_a_streamed_mcap_log_gives_the_whole_logs_report(
 # stream (a reading repeated with its own stamp on a clean clock, without logged velocities,
 # is a sample: its values do not decide it)
 DEFECTS = ["nan rows", "implausible", "repeated", "repeated positions"]
-WHOLE = ["out of order"]  # read whole: sorting moves rows
+# read whole: sorting moves rows; a repeated reading (positions and torques) needs them
+WHOLE = ["out of order", "repeated reading"]
 
 
 @pytest.mark.parametrize("name", slow_unless(("repeated", "out of order"), DEFECTS + WHOLE))

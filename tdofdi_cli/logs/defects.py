@@ -91,6 +91,9 @@ from tdofdi_cli.wallclock import plural
 
 # A logger that reads the same robot state twice repeats it once or a few times in a row.
 MAX_REPEAT_RUN = 4
+# Rows before a row that tell whether a joint is moving into it (:func:`same_as_before`):
+# beyond a run of repeats.
+REPEAT_CONTEXT = MAX_REPEAT_RUN + 2
 # Jumps of up to this many periods are "skipped samples"; longer ones are "gaps".
 MAX_SKIP = 5
 # Clean clock: this quantile of |Δt/T - round(Δt/T)| stays below CLEAN_CLOCK periods.
@@ -164,31 +167,37 @@ def clean_clock(t: np.ndarray, T: float) -> bool:
 
 
 def _repeat_rows(
-    q: np.ndarray, v: np.ndarray | None, T: float, moving_step: float, clean: bool
+    q: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray | None,
+    T: float,
+    moving_step: float,
+    clean: bool,
 ) -> np.ndarray:
     """Rows (indices) that repeat the row before: short runs of identical positions while
     moving.
 
     Moving: the logged velocity moves a joint by more than ``moving_step`` in a period; without
-    velocities, the positions change before and after the run and the clock is jittery (with
-    a clean clock, identical readings with their own stamps are real samples of a slow joint
-    seen through a coarse encoder).
+    velocities, the positions change before and after the run, and either the clock is
+    jittery or every torque repeats too. On a clean clock identical positions with their own
+    stamps are real samples of a slow joint seen through a coarse encoder, whose torques
+    still change; a row whose positions and torques all repeat while the arm moves is the
+    same state read twice, however it is stamped (one host stamp late among regular ones).
 
-    A row is identical to the one before when all joints but ``faulty_joints(n)`` read the
-    same (a drifting sensor changes its joint's reading in a repeated row too); moving is
-    judged on the joints that read the same."""
+    Which rows read the same as the one before: :func:`same_as_before`."""
     n = len(q)
     none = np.zeros(0, dtype=np.int64)
     if n < 2:
         return none
-    need = q.shape[1] - faulty_joints(q.shape[1])
     # Runs of identical rows, [start, stop), from where "the same as the row before"
     # changes, piece by piece (no log-sized mask).
     starts: list[np.ndarray] = []
     stops: list[np.ndarray] = []
     was = False  # row 0 repeats nothing
     for s in spans(n - 1):
-        same = (q[s.start + 1 : s.stop + 1] == q[s]).sum(axis=1) >= need
+        c = min(s.start, REPEAT_CONTEXT)  # the rows before the piece's, for their motion
+        piece = slice(s.start - c, s.stop + 1)
+        same = same_as_before(q[piece], None if v is not None else u[piece])[c:]
         flips = np.flatnonzero(np.diff(np.r_[was, same])) + s.start + 1
         (starts if not was else stops).append(flips[::2])
         (stops if not was else starts).append(flips[1::2])
@@ -206,15 +215,39 @@ def _repeat_rows(
             # Logged velocity says the state should have changed within one period.
             cols = (q[a - 1 : b] == q[a - 1]).all(axis=0)
             moving = bool(cols.any() and np.max(np.abs(v[a - 1 : b][:, cols])) * T > moving_step)
-        elif clean:
-            moving = False
         else:
             before = a - 1 >= 1 and np.any(q[a - 1] != q[a - 2])
             after = b < n and np.any(q[b] != q[b - 1])
-            moving = bool(before and after)
+            repeated = not clean or bool((u[a:b] == u[a - 1]).all())
+            moving = bool(before and after and repeated)
         if moving:
             out.append(np.arange(a, b))
     return np.concatenate(out) if out else none
+
+
+def same_as_before(q: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
+    """Whether each row from the second on reads as the row before it, (L − 1,), from its
+    positions ``q`` (L, n) and, given, its torques ``u`` (L, n).
+
+    Positions: every joint the same, or all but ``faulty_joints(n)`` the same with one of
+    those moving (its reading in the row before differs from :data:`REPEAT_CONTEXT` − 1 rows
+    earlier, before any run of repeats; a drifting sensor changes its joint's reading in a
+    repeated row too; joints at rest read the same in every sample, and a row where only
+    the moving ones changed is a sample of its own, as when one joint moves alone).
+    Torques: all but ``faulty_joints(n)`` the same, the evidence a log without velocities
+    has that the same state was read twice (a new sample's torques change with their noise,
+    where positions rounded to a few decimals may not; a logger may read positions and
+    torques at different instants, so that with logged velocities, the stronger evidence,
+    they are not asked for)."""
+    eq = q[1:] == q[:-1]
+    moved = np.zeros_like(eq)
+    w = REPEAT_CONTEXT - 1
+    moved[w:] = q[w:-1] != q[: -1 - w]
+    need = q.shape[1] - faulty_joints(q.shape[1])
+    same = eq.all(axis=1) | ((eq.sum(axis=1) >= need) & (eq & moved).any(axis=1))
+    if u is None:
+        return same
+    return same & ((u[1:] == u[:-1]).sum(axis=1) >= need)
 
 
 def _unusable(t: np.ndarray, q: np.ndarray, u: np.ndarray, v: np.ndarray | None) -> np.ndarray:
@@ -607,7 +640,7 @@ def condition(
     moving_step = _MOVING_RESOLUTIONS * resolution
     T_guess = float(sample_time) if sample_time is not None else median_step(t)
     clean_guess = clean_clock(t, T_guess)
-    dup_pos = np.setdiff1d(_repeat_rows(q, v, T_guess, moving_step, clean_guess), dup_stamp)
+    dup_pos = np.setdiff1d(_repeat_rows(q, u, v, T_guess, moving_step, clean_guess), dup_stamp)
     defects["repeated_stamps"] = int(defects.get("repeated_stamps", 0)) + len(dup_stamp)
     defects["repeated_positions"] = len(dup_pos)
     if defects["repeated_stamps"]:

@@ -48,9 +48,10 @@ from tdofdi_cli.logs.csvlog import CsvReader, MixedTime
 from tdofdi_cli.logs.defects import (
     MAX_REPEAT_RUN,
     POLL_PROBE,
+    REPEAT_CONTEXT,
     NeedsValues,
     RawSamples,
-    faulty_joints,
+    same_as_before,
 )
 from tdofdi_cli.logs.pieces import repeats, spans
 from tdofdi_cli.logs.spill import Column, Spill, log_zeros, paged_zeros, spill_budget
@@ -269,7 +270,7 @@ def plan_csv(
                 if want_velocity and v is not None:
                     ok &= np.isfinite(v).all(axis=1)
                 usable.add(ok)
-                runs.chunk(q[ok])
+                runs.chunk(q[ok], u[ok], v is not None)
                 if ti is not None:
                     ints.add(ti)
                 if tf is not None:
@@ -402,49 +403,57 @@ def streamed_log(plan: JointLog, rows: int, source: RawRows, velocity: bool) -> 
 class RepeatRuns:
     """The short runs (at most MAX_REPEAT_RUN rows) of rows that repeat the row before (all
     joints but the faulty ones read the same: ``defects._repeat_rows``' rule), over a log's
-    usable rows chunk after chunk, as [start, stop) in usable-row numbers."""
+    usable rows chunk after chunk, as [start, stop) in usable-row numbers, each with whether
+    every torque of its rows repeats too."""
 
     def __init__(self, n: int) -> None:
         self.n = n
-        self.last: np.ndarray | None = None
+        self.last = np.zeros((0, n))
+        self.last_u = np.zeros((0, n))
         self.rows = 0  # usable rows seen
         self.run_start: int | None = None  # the open run's first row
-        self.short: list[tuple[int, int]] = []
+        self.run_torque = True  # whether the open run's torques repeat so far
+        self.short: list[tuple[int, int, bool]] = []
 
-    def chunk(self, q: np.ndarray) -> None:
+    def chunk(self, q: np.ndarray, u: np.ndarray, velocities: bool) -> None:
+        """The next usable rows' positions and torques; ``velocities``: the log has them
+        (:func:`.defects.same_as_before` then reads the positions alone)."""
         if len(q) == 0:
             return
-        full = q if self.last is None else np.vstack([self.last[None], q])
-        same = (full[1:] == full[:-1]).sum(axis=1) >= self.n - faulty_joints(self.n)
-        if self.last is None:
-            same = np.concatenate([[False], same])
-        self.last = q[-1].copy()
+        # the rows before the chunk (the motion into its first rows)
+        full, full_u = np.vstack([self.last, q]), np.vstack([self.last_u, u])
+        same = np.r_[False, same_as_before(full, None if velocities else full_u)]
+        same = same[len(self.last) :]
+        same_u = np.r_[False, (full_u[1:] == full_u[:-1]).all(axis=1)][len(self.last) :]
+        self.last, self.last_u = full[-REPEAT_CONTEXT:].copy(), full_u[-REPEAT_CONTEXT:].copy()
         base = self.rows
         self.rows += len(q)
         d = np.diff(np.concatenate([[0], same.astype(np.int8), [0]]))
         starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
         if self.run_start is not None and not (same.size and same[0]):
-            self._close(self.run_start, base)  # the open run ended at the chunk's edge
+            self._close(self.run_start, base, self.run_torque)  # it ended at the chunk's edge
             self.run_start = None
         for a, b in zip(starts, stops):
             a_abs = base + int(a)
+            torque = bool(same_u[a:b].all())
             if a == 0 and self.run_start is not None:
                 a_abs = self.run_start  # the open run goes on
+                torque = torque and self.run_torque
             self.run_start = None
             if b == len(same):
-                self.run_start = a_abs  # open at the chunk's end
+                self.run_start, self.run_torque = a_abs, torque  # open at the chunk's end
             else:
-                self._close(a_abs, base + int(b))
+                self._close(a_abs, base + int(b), torque)
 
-    def _close(self, a: int, b: int) -> None:
+    def _close(self, a: int, b: int, torque: bool) -> None:
         if b - a <= MAX_REPEAT_RUN:
-            self.short.append((a, b))
+            self.short.append((a, b, torque))
             if len(self.short) > 100000:
                 raise Unstreamable("many short runs of repeated positions")
 
     def finish(self) -> None:
         if self.run_start is not None:
-            self._close(self.run_start, self.rows)
+            self._close(self.run_start, self.rows, self.run_torque)
             self.run_start = None
 
     def check(
@@ -453,16 +462,17 @@ class RepeatRuns:
         """Unstreamable where a short run of repeated rows needs the readings: it is dropped
         only where the arm moved (a run of rows that repeat their stamp too, ``t`` the raw
         rows' times, ``usable`` theirs, is the stamps' business alone). On a clean clock and
-        without logged velocities none is dropped, whatever the readings
-        (:func:`.defects._repeat_rows`: identical readings with their own stamps are a slow
-        joint's samples through a coarse encoder, an arm at rest's)."""
-        if not self.short:
+        without logged velocities only runs whose torques repeat too can be dropped
+        (:func:`.defects._repeat_rows`: identical positions with their own stamps and other
+        torques are a slow joint's samples through a coarse encoder, an arm at rest's)."""
+        runs = self.short
+        if not velocities and runs and _clean(t, usable, sample_time):
+            runs = [r for r in runs if r[2]]
+        if not runs:
             return
-        if not velocities and _clean(t, usable, sample_time):
-            return
-        at = np.unique(np.concatenate([np.arange(a - 1, b) for a, b in self.short]))
+        at = np.unique(np.concatenate([np.arange(a - 1, b) for a, b, _ in runs]))
         tg = dict(zip(at.tolist(), _usable_times(t, usable, at).tolist()))
-        for a, b in self.short:
+        for a, b, _ in runs:
             if any(tg[k] != tg[k - 1] for k in range(a, b)):
                 raise Unstreamable("short runs of repeated positions")
 

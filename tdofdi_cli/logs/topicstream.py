@@ -320,12 +320,12 @@ class TopicPlan:
                 tally.chunk(tt, {"position": q, "torque": u})
                 ok = np.isfinite(q).all(axis=1) & np.isfinite(u).all(axis=1)
                 usable[r0 : r0 + len(q)] = ok
-                runs.chunk(q[ok])
+                runs.chunk(q[ok], u[ok], bool(plan.velocity))  # positions alone: the wider rule
                 if runs_v is not None and usable_v is not None:
                     assert v is not None
                     ok_v = ok & np.isfinite(v).all(axis=1)
                     usable_v[r0 : r0 + len(q)] = ok_v
-                    runs_v.chunk(q[ok_v])
+                    runs_v.chunk(q[ok_v], u[ok_v], True)
                 got = r0 + len(q)
                 tidy()  # the pages of the plan's file-backed arrays this chunk read
             trim_heap()
