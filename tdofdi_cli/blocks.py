@@ -283,10 +283,10 @@ def detect_blocks(
     def let_go() -> None:  # the pages read and written, to the page cache (logs.spill.release)
         release(*mapped, log.time, log.grid)
 
-    widened: str | None = None
+    changed: list[str] = []
     for i, blk in enumerate(path.blocks()):
         if i == 0:  # the log's own spread, from its first block (Thresholds.for_log)
-            th, widened = th.for_log(blk.stats)
+            th, changed = th.for_log(blk.stats, log.log_step)
         over, top = crossings(blk.stats, th.lower, th.upper)
         np.maximum(peak, top, out=peak)
         rows = np.flatnonzero(over.any(axis=1)) + blk.start
@@ -330,8 +330,7 @@ def detect_blocks(
         envelope=envelope,
         between=let_go,
     )
-    if widened:
-        report["warnings"].append(widened)
+    report["warnings"].extend(changed)
     return report, res, values
 
 

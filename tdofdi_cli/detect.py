@@ -89,7 +89,7 @@ from tdofdi_cli.logs.types import JointLog, segment_start
 from tdofdi_cli.model import NominalModel
 from tdofdi_cli.momentum import MomentumConfig
 from tdofdi_cli.observer import ObserverConfig, Residuals
-from tdofdi_cli.thresholds import Thresholds
+from tdofdi_cli.thresholds import Thresholds, in_step_range, step_span
 from tdofdi_cli.wallclock import plural
 
 # Samples after the onset over which the signature is read, and before it for the baseline.
@@ -450,12 +450,11 @@ def detect(
     n = len(res.joints)
     groups = monitored_groups(len(th.components), n)
     stats = monitored_values(res, groups, share=True)
-    th, widened = th.for_log(stats)
+    th, changed = th.for_log(stats, log.log_step)
     over, peak = crossings(stats, th.lower, th.upper)
     events = find_events(np.asarray(over.any(axis=1)), res.time, quiet_seconds(res.step))
     report = report_events(log, res, th, model, config, stats, over, peak, events)
-    if widened:
-        report["warnings"].append(widened)
+    report["warnings"].extend(changed)
     return report
 
 
@@ -710,28 +709,18 @@ def report_events(
     return annotate(report, log, res, model, config.inertia, between)
 
 
-# A log's typical step this far beyond the calibration logs' (a factor either way) is
-# outside the calibrated range.
-STEP_RANGE = 1.25
-
-
 def step_warnings(log: JointLog, th: Thresholds) -> list[str]:
     """A warning when the log's typical step lies outside the calibration logs' range (the
     bounds hold for the steps they were calibrated on; another step's noise is met by
     scaling each bound to the log's own spread, :meth:`Thresholds.for_log`)."""
-    steps = [x.get("log_step") for x in th.statistics.get("logs", []) if x.get("log_step")]
-    if not steps or log.samples < 2:
+    span = th.step_range()
+    if span is None or log.samples < 2:
         return []
-    lo, hi, mine = min(steps), max(steps), log.log_step
-    if lo / STEP_RANGE <= mine <= hi * STEP_RANGE:
+    mine = log.log_step
+    if in_step_range(mine, *span):
         return []
-    calibrated = (
-        f"{lo * 1e3:.4g} ms"
-        if f"{lo:.4g}" == f"{hi:.4g}"
-        else (f"{lo * 1e3:.4g}-{hi * 1e3:.4g} ms")
-    )
     return [
-        f"steps of {mine * 1e3:.4g} ms (median), outside the {calibrated} of the calibration "
+        f"steps of {mine * 1e3:.4g} ms (median), outside the {step_span(*span)} of the calibration "
         "logs: each bound is held to at least the log's own spread; calibrate on logs at "
         "this rate for bounds made for it"
     ]

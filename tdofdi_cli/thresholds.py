@@ -132,16 +132,61 @@ class Thresholds:
         except (KeyError, TypeError, ValueError) as err:
             raise BadThresholds(f"thresholds: damaged friction_fit ({err})") from err
 
-    def for_log(self, stats: np.ndarray) -> tuple[Thresholds, str | None]:
+    def step_range(self, c: int | None = None) -> tuple[float, float] | None:
+        """The shortest and longest typical step (s) of the calibration logs, or of those
+        that had a value of component ``c``; None when the thresholds record none."""
+        steps = [
+            float(x["log_step"])
+            for x in self.statistics.get("logs", [])
+            if x.get("log_step")
+            and (c is None or (len(x.get("max") or []) > c and x["max"][c] is not None))
+        ]
+        return (min(steps), max(steps)) if steps else None
+
+    def for_log(self, stats: np.ndarray, step: float) -> tuple[Thresholds, list[str]]:
         """These bounds for a log whose statistics are ``stats`` (its first rows: at most a
-        block, the same in the whole-log and the block-wise path): each position-channel
-        bound times max(1, its spread in the log over the calibration's, :func:`spread`), so
-        that a log whose step, timing or resolution make its readings noisier than every
-        calibration log's is held to its own noise, not the calibration's (no sensor fault
-        smaller than what the log's timing and resolution produce); and what was widened,
-        in words."""
-        if self.spread is None or len(self.spread) != stats.shape[1]:
-            return self, None
+        block, the same in the whole-log and the block-wise path) and whose typical step is
+        ``step`` (s), and what was changed, in words:
+
+        - each position-channel bound times max(1, its spread in the log over the
+          calibration's, :func:`spread`), so that a log whose step, timing or resolution
+          make its readings noisier than every calibration log's is held to its own noise,
+          not the calibration's (no sensor fault smaller than what the log's timing and
+          resolution produce);
+        - the filtered channel unwatched on a log whose step lies outside the steps of the
+          calibration logs that had it (:data:`STEP_RANGE`): it compares e's means over
+          windows of a few samples, whose healthy spread (e's noise from the readings'
+          resolution and the instants, the model's error within a window) the step sets,
+          and it is the one channel that only some timings have (the momentum observer's
+          on a grid), so that one log at one rate may be all it was calibrated on."""
+        th, notes = self._filtered_for(step)
+        if th.spread is None or len(th.spread) != stats.shape[1]:
+            return th, notes
+        widened = th.widened(stats)
+        return (widened[0], notes + widened[1]) if widened else (th, notes)
+
+    def _filtered_for(self, step: float) -> tuple[Thresholds, list[str]]:
+        cols = [i for i, c in enumerate(self.components) if c.startswith("f_tau.")]
+        cols = [i for i in cols if self.watched(i)]
+        if not cols:
+            return self, []
+        ranges = {i: self.step_range(i) for i in cols}
+        off = [i for i, r in ranges.items() if r and not in_step_range(step, *r)]
+        if not off:
+            return self, []
+        lower, upper = self.lower.copy(), self.upper.copy()
+        lower[off], upper[off] = -UNMONITORED, UNMONITORED
+        lo = min(r[0] for i, r in ranges.items() if i in off and r)
+        hi = max(r[1] for i, r in ranges.items() if i in off and r)
+        return replace(self, lower=lower, upper=upper), [
+            f"the filtered torque channel is not watched: the calibration logs that had it "
+            f"were at steps of {step_span(lo, hi)}, this log's are {step * 1e3:.4g} ms"
+        ]
+
+    def widened(self, stats: np.ndarray) -> tuple[Thresholds, list[str]] | None:
+        """The position-channel bounds widened to the log's own spread (:meth:`for_log`),
+        and what was widened, in words; None where nothing is."""
+        assert self.spread is not None
         mine = spread(stats)
         # a calibrated spread under the quantisation floor's says nothing of the noise (a
         # quantised statistic that was mostly zero): the floor's share stands for it
@@ -156,16 +201,16 @@ class Thresholds:
         noise = [c.startswith("r_pos.") for c in self.components]
         factor = np.where(noise, factor, 1.0)
         if not np.any(factor > 1.0):
-            return self, None
+            return None
         th = replace(self, lower=self.lower * factor, upper=self.upper * factor)
         wide = [(f, c) for f, c in zip(factor, self.components) if f >= WIDENED]
         if not wide:
-            return th, None
+            return th, []
         worst = max(wide)
-        return th, (
+        return th, [
             f"noisier than the calibration logs: bounds of {plural(len(wide), 'component')} "
             f"widened in proportion, up to x{worst[0]:.3g} ({worst[1]})"
-        )
+        ]
 
     def watched(self, c: int) -> bool:
         """Whether component ``c`` is watched: a bound other than :data:`UNMONITORED` (a
@@ -657,6 +702,19 @@ def unheld(logs: list[np.ndarray], groups: int, step: float, observer: str) -> N
         x[:, still][:, short] = np.nan
 
 
+def unfiltered(logs: list[np.ndarray], groups: int) -> None:
+    """The filtered channel's columns of the calibration statistics (``logs``, in place)
+    emptied (NaN) unless every calibration log has values of them: the momentum observer
+    computes it on a grid only, and its bound from some of the logs (one rate, one motion)
+    holds for those alone (:meth:`Thresholds.for_log` leaves it to the steps it had)."""
+    cols = group_slice("momentum", "f_tau", logs[0].shape[1] // groups) if logs else None
+    if cols is None or groups <= layout("momentum").index("f_tau"):
+        return
+    if any(not np.isfinite(x[:, cols]).any() for x in logs):
+        for x in logs:
+            x[:, cols] = np.nan
+
+
 def declustering_gaps(
     n: int, T: float, episode: int | None = None, observer: str = "td"
 ) -> np.ndarray:
@@ -753,6 +811,24 @@ def _floored(
 # The bound of a statistic that no calibration log had a value of: never crossed (finite, so
 # that the thresholds file stays JSON).
 UNMONITORED = float(np.finfo(float).max)
+
+# A log's typical step this far beyond the calibration logs' (a factor either way) is
+# outside the calibrated range.
+STEP_RANGE = 1.25
+
+
+def in_step_range(step: float, lo: float, hi: float) -> bool:
+    """Whether a typical ``step`` lies within the calibrated ``lo``-``hi`` (:data:`STEP_RANGE`)."""
+    return lo / STEP_RANGE <= step <= hi * STEP_RANGE
+
+
+def step_span(lo: float, hi: float) -> str:
+    """Calibrated steps in words: "2 ms" or "2-4.5 ms"."""
+    return (
+        f"{lo * 1e3:.4g} ms" if f"{lo:.4g}" == f"{hi:.4g}" else f"{lo * 1e3:.4g}-{hi * 1e3:.4g} ms"
+    )
+
+
 # A component's bounds widened this many times or more are named in the log's warning.
 WIDENED = 1.5
 # Rows of a log's statistics its spread is taken on: the first anchor chunk (the whole-log
@@ -829,6 +905,8 @@ def calibrate(
         floor = quantisation_floor(resolution, inertia_max, T_log, config.velocity, m)
     floor = held_floor(floor, groups, len(runs[0].log.joints), config.observer)
     unheld(res_per_log, groups, T_log, config.observer)
+    if config.observer == "momentum":
+        unfiltered(res_per_log, groups)
     episode = config.episode(T_log) if isinstance(config, MomentumConfig) else None
     lower, upper, fits = bounds(
         res_per_log, method, margin, quantile, floor, T_log, groups, episode, config.observer

@@ -165,3 +165,33 @@ def test_leave_one_out_counts_a_spike_below_a_lower_bound_as_an_alarm(runs, mode
     assert loo["spiky"]["alarms"] == 1
     assert loo["spiky"]["peak_over_threshold"] == pytest.approx(5.0)
     assert loo["run0"]["alarms"] == 0
+
+
+def test_the_filtered_channel_is_watched_where_every_calibration_log_had_it(runs, model, analysis):
+    """The momentum observer's filtered channel exists on a grid only: calibrated on a grid
+    log beside a host-stamped one it is not watched (its bound would be that one log's);
+    on grid logs alone it is, on logs whose step lies within theirs."""
+    from dataclasses import replace
+
+    from tdofdi_cli.channels import statistics
+    from tdofdi_cli.momentum import MomentumConfig
+
+    config = analysis.config
+    assert isinstance(config, MomentumConfig)
+    stamped = replace(runs[0], residuals=replace(runs[0].residuals, on_grid=False))
+    mixed = calibrate([stamped, runs[1]], model, config)
+    on_grid = calibrate(runs, model, config)
+    f_tau = [i for i, c in enumerate(on_grid.components) if c.startswith("f_tau.")]
+    assert f_tau and not any(mixed.watched(i) for i in f_tau)
+    assert all(on_grid.watched(i) for i in f_tau)
+    stats = statistics(runs[2].residuals)
+    same, notes = on_grid.for_log(stats, 1e-3)
+    assert all(same.watched(i) for i in f_tau) and notes == []
+    slower, notes = on_grid.for_log(stats, 2e-3)  # twice the calibrated step
+    assert not any(slower.watched(i) for i in f_tau)
+    assert notes == [
+        "the filtered torque channel is not watched: the calibration logs that had it were "
+        "at steps of 1 ms, this log's are 2 ms"
+    ]
+    others = [i for i in range(len(on_grid.components)) if i not in f_tau]
+    np.testing.assert_array_equal(slower.upper[others], on_grid.upper[others])
