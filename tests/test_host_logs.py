@@ -400,3 +400,25 @@ def test_a_sub_sampled_controller_with_friction_calibrates_on_mixed_steps_and_fi
         f = rep["faults"][0]
         assert (f["joint"], f["type"]) == (truth["joint"], "actuator")
         assert abs(f["onset_offset"] - truth["onset_offset"]) <= 0.1
+
+
+def test_the_readings_instants_always_increase(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Readings whose steps drift from the stamps faster than the offsets' median follows
+    (here: told 4.5 and 0.25 times the stamps' steps, in turns of 12 samples) would place
+    samples out of order: that run keeps the instants it was given; a run whose steps agree
+    is placed by them."""
+    n = 200
+    t = np.arange(n) * 1e-3
+    q = np.zeros((n, 2))
+
+    def told(tt: np.ndarray, qq: np.ndarray, moving_step: float) -> np.ndarray:
+        h = np.diff(tt)
+        wild = np.where((np.arange(len(h)) // 12) % 2 == 0, 4.5, 0.25) * h
+        return wild if len(tt) > 100 else h * np.where(np.arange(len(h)) % 2 == 0, 0.8, 1.2)
+
+    monkeypatch.setattr(instants, "implied_steps", told)
+    runs = [(0, 150), (150, 200)]
+    out = instants.motion(t, q, runs, 1e-4)
+    assert np.all(np.diff(out) > 0)
+    np.testing.assert_array_equal(out[:150], t[:150])  # the wild run: as given
+    assert not np.allclose(out[150:], t[150:])  # the other: placed by its readings

@@ -55,6 +55,10 @@ SMOOTH_HALF = 8
 # median of theirs, :func:`motion`), and the chord's reach either side of the step, samples.
 MOTION_JOINTS = 2
 MOTION_CHORD = 2
+# A run whose readings' instants have a step shorter than this share of the step they tell
+# (or of the stamps' where they tell none), or that overlap the runs beside it, keeps the
+# instants it was given: the instants always increase.
+MOTION_MIN_STEP = 0.2
 # The roughness caps each sample's term at this percentile of them: one fault's spike (a
 # sensor bias is a jump of the reading) must not decide how the stamps are read.
 ROUGH_CAP = 99.5
@@ -187,8 +191,9 @@ def motion(
     """Instants from the steps the readings tell (module docstring): per run, the
     cumulative sum C of :func:`implied_steps` (the step of ``t`` where the readings tell
     none, or an implausible one: under a fifth or over five times it), plus the median of
-    t − C over :data:`SMOOTH_HALF` samples either side; twice, the chords taken on the
-    instants of the pass before."""
+    t − C over :data:`SMOOTH_HALF` samples either side, where they increase
+    (:data:`MOTION_MIN_STEP`; else the run keeps its instants); twice, the chords taken on
+    the instants of the pass before."""
     w = SMOOTH_HALF
     at = np.array(t, dtype=float)
     for _ in range(passes):
@@ -204,6 +209,16 @@ def motion(
             windows = np.lib.stride_tricks.sliding_window_view(
                 np.pad(off, w, mode="edge"), 2 * w + 1
             )
-            out[a:b] = C + np.median(windows, axis=1)
+            placed = C + np.median(windows, axis=1)
+            # a run whose readings' steps drift from the stamps faster than the offsets'
+            # median follows reads out of order there: it keeps the instants it was given
+            after = out[a - 1] if a > 0 else -np.inf
+            before = at[b] if b < len(at) else np.inf
+            if (
+                np.all(np.diff(placed) >= MOTION_MIN_STEP * np.diff(C))
+                and after < placed[0]
+                and placed[-1] < before
+            ):
+                out[a:b] = placed
         at = out
     return at
