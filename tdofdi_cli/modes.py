@@ -107,11 +107,14 @@ class Mode:
     figures: dict[str, float] = field(default_factory=dict)
     end: int | None = None  # sample index at which it ended, when the mode shows it (freeze)
     alternative: str | None = None  # a mode that fits the data as well (offset: "scale")
+    from_start: bool = False  # already there at its run's first residuals (:func:`_from_start`)
 
     def fields(self) -> dict[str, Any]:
         out: dict[str, Any] = {"mode": self.mode, "size": self.size, **self.figures}
         if self.alternative:
             out["alternative"] = self.alternative
+        if self.from_start:
+            out["from_start"] = True
         return out
 
 
@@ -231,7 +234,14 @@ def _actuator(
     fallback: float,
 ) -> Mode:
     rows, after = _fit_rows(res, e, k0, stop, POST_SECONDS)
-    if after.sum() < 3 or (~after).sum() < 3:
+    if after.sum() < 3:
+        return Mode("offset", fallback)
+    if _run_bounds(res.grid, k0)[0] > k0 - int(round(PRE_SECONDS / res.sample_time)):
+        du = _decoupled(log, e, model, inertia, j, rows)
+        there = _from_start(du, after, log.torque[rows, j])
+        if there is not None:
+            return there
+    if (~after).sum() < 3:
         return Mode("offset", fallback)
     # δu once, on the ramp fit's longer stretch, whose first rows are the step's
     reach, after_reach = _fit_rows(res, e, k0, stop, max(POST_SECONDS, RAMP_SECONDS))
@@ -265,6 +275,30 @@ def _actuator(
         return Mode("offset", float(off[2]), end=end)
     # The command hardly varied: a scale fault of this ratio would look the same.
     return Mode("offset", float(off[2]), {"ratio": ratio}, end=end, alternative="scale")
+
+
+def _from_start(du: np.ndarray, after: np.ndarray, u: np.ndarray) -> Mode | None:
+    """The mode of an actuator fault whose onset lies within :data:`PRE_SECONDS` of its run's
+    start (the log's, or a gap's end) when it was already there before: δu after the onset
+    stands at a level that the rows before it (if any) share, instead of stepping to it. Its
+    size is that level against the nominal model (there is no healthy stretch to step from),
+    an offset o or, when it follows the command, a level and (r − 1) u_j; ``from_start``
+    says so. None
+    when δu steps at the onset (by more than half its level after it)."""
+    level = float(np.median(du[after]))
+    if (~after).sum() >= 3:
+        step = _fit(np.c_[np.ones(len(du)), after.astype(float)], du)[0][1]
+        if abs(step) > 0.5 * abs(level):
+            return None
+    y, x = du[after], u[after]
+    rss_off = float(np.sum((y - level) ** 2))
+    sca, rss_sca = _fit(np.c_[np.ones_like(x), x], y)  # the model's error a level beside it
+    ratio = 1.0 + float(sca[1])
+    dof = max(len(y) - 2, 1)
+    if rss_off - rss_sca > EVIDENCE * rss_sca / dof:
+        mode = "null" if abs(ratio) < NULL_RATIO else "scale"
+        return Mode(mode, level, {"ratio": ratio}, from_start=True)
+    return Mode("offset", level, from_start=True)
 
 
 def _pulse_end(

@@ -26,6 +26,8 @@ FAULTS = {
     "offset": "actuator:5:offset=-1@1.2-1.8",
     "scale": "actuator:3:scale=0.4@1.5",
     "null": "actuator:5:null@1.5",
+    "start": "actuator:2:offset=20@0",
+    "early": "actuator:5:offset=-1@0.05",
 }
 START = 1.7e9  # simulate's default start time of MCAP logs, s since the epoch
 
@@ -98,6 +100,20 @@ def test_offset_size_and_its_end(reports: dict) -> None:
     assert f["size"] == pytest.approx(-1.0, rel=0.2)
     assert f["end_offset"] == pytest.approx(1.8, abs=0.01)
     assert not [a for a in reports["offset"]["alarms"] if a["joint"] == "joint5"]
+
+
+def test_an_offset_already_there_at_the_logs_start_is_its_level(reports: dict) -> None:
+    """A fault there from the first sample has no healthy stretch before it to step from:
+    its size is its level against the model, and ``from_start`` says so; one that starts
+    50 ms in steps from the rows before it, as mid-log."""
+    f = only_fault(reports["start"])
+    assert (f["joint"], f["type"], f["mode"]) == ("joint2", "actuator", "offset")
+    assert f["size"] == pytest.approx(20.0, rel=0.1) and f["from_start"] is True
+    assert f["onset_offset"] < 0.05
+    f = only_fault(reports["early"])
+    assert (f["joint"], f["type"], f["mode"]) == ("joint5", "actuator", "offset")
+    assert f["size"] == pytest.approx(-1.0, rel=0.25) and "from_start" not in f
+    assert f["onset_offset"] == pytest.approx(0.05, abs=0.01)
 
 
 PULSES = {  # an actuator offset of 50 to 400 ms: (joint, size, end)

@@ -263,6 +263,11 @@ REPORT_FIELDS: list[tuple[str, str]] = [
     ),
     ("onset_iso, end_iso", "The same as ISO 8601 UTC dates, when the log's time is absolute."),
     ("end_time, end_offset", "When the fault ends within the log."),
+    (
+        "from_start",
+        "True for an actuator fault already there at the log's first residuals (or a gap's "
+        "end): its size is its level against the model, with no healthy stretch before it.",
+    ),
     ("size, unit", "Estimated size: rad for a sensor fault, N m for an actuator fault."),
     ("rate, ratio", "A drift's rate (rad/s); a scale fault's delivered over commanded torque."),
     ("rise_time", "A ramp's rise time (s): how long the torque error took to reach its size."),
