@@ -20,7 +20,8 @@ Sections (``--only a,b``; all by default):
   1x, 4x and 16x ``--rss-samples`` samples (target: within 30 % of each other, under 600 MB),
   each beside pandas.read_csv of the same file; the same for detect on the 4x and 16x logs
   with a recurring fault (a pulse every 5 s: about 240 and 960 events, whose windows are let
-  go to the page cache as they are analysed). The files of 64 MB and more stream
+  go to the page cache as they are analysed), and with a fault that lasts the whole log (a
+  30 N m torque error on joint 2: one event as long as the log). The files of 64 MB and more stream
   (``tdofdi_cli.blocks``, ``logs/stream.py``).
 - ``mcap-rss``: peak RSS of ``tdofdi detect`` on 6-joint ROS 2 MCAP logs of 1x, 4x and 16x
   ``--rss-samples`` samples (tdofdi's writer: JointState + Float64MultiArray, zstd chunks),
@@ -286,7 +287,7 @@ def main() -> None:
         if "rss" in only:
             base = args.rss_samples
             print(f"rss: peak RSS of tdofdi detect on 6-joint CSV logs, 1x/4x/16x {base} samples")
-            peaks, res_peaks, event_peaks = [], [], []
+            peaks, res_peaks, event_peaks, lasting_peaks = [], [], [], []
             for x in (1, 4, 16):
                 path = write(synthetic_log(model, base * x), d / f"rss{x}.csv")
                 t_ours, rss = peak_rss([*detect, str(path)], env=ENV)
@@ -318,11 +319,19 @@ def main() -> None:
                         f"{rss_ev:6.0f} MiB"
                     )
                     faulty.unlink()
+                    lasting = synthetic_log(model, base * x)
+                    lasting.torque[:, 1] += 30.0  # from the first sample to the last
+                    faulty = write(lasting, d / "rss-lasting.csv")
+                    t_ev, rss_ev = peak_rss([*detect, str(faulty)], env=ENV)
+                    lasting_peaks.append(rss_ev)
+                    print(
+                        f"      with a fault lasting the whole log: detect {t_ev:6.2f} s, peak "
+                        f"{rss_ev:6.0f} MiB"
+                    )
+                    faulty.unlink()
                 path.unlink()
-            print(
-                f"  detect, a fault every 5 s: peak 16x / 4x {event_peaks[1] / event_peaks[0]:.2f}"
-                " (target <= 1.3)"
-            )
+            for what, p in (("a fault every 5 s", event_peaks), ("a lasting fault", lasting_peaks)):
+                print(f"  detect, {what}: peak 16x / 4x {p[1] / p[0]:.2f} (target <= 1.3)")
             for what, p in (("detect", peaks), ("residuals", res_peaks)):
                 print(
                     f"  {what}: peak 4x / 1x {p[1] / p[0]:.2f}, 16x / 4x {p[2] / p[1]:.2f} "

@@ -14,20 +14,21 @@ blocks of rows [s, e), s a multiple of the block size:
 - **Detection.** Each block's statistics are compared with the thresholds as they are made
   (the crossing rule, :func:`channels.crossings`); only the rows that cross and the peak of
   every column are kept. Events are the clusters of those rows (:func:`channels.find_events`
-  on the same numbers). The rows each event's window needs (its rows plus
-  :func:`event_margins` before and after: every row the isolation, the onset placement and
-  the mode read) are written, as the blocks go by, into arrays of the log's shape
-  (:func:`.spill.paged_zeros`: a sparse temporary file's pages, taking nothing where never
-  written) by :class:`WindowCapture`, which holds the last rows of the block before;
-  :func:`tdofdi_cli.detect.report_events` runs on those. After every block, every event and
-  every fault's mode the pages read or written go back to the page cache
-  (:func:`.spill.release`), so a fault that recurs all through a long log does not pile its
-  windows up in memory. Nothing is computed, nor a streamed log read, a second time for an
-  event, and an event of any length, up to the log's end, keeps its alarms and its window.
+  on the same numbers, gathered block by block: :func:`channels.add_events`). The rows each
+  event's window needs (its rows plus :func:`event_margins` before and after: every row the
+  isolation, the onset placement and the mode read) are written, as the blocks go by, into
+  arrays of the log's shape (:func:`.spill.paged_zeros`: a sparse temporary file's pages,
+  taking nothing where never written) by :class:`WindowCapture`, which holds the last rows
+  of the block before; :func:`tdofdi_cli.detect.report_events` runs on those. After every
+  block, every event and every fault's mode the pages read or written go back to the page
+  cache (:func:`.spill.release`), so a fault that recurs all through a long log does not
+  pile its windows up in memory. Nothing is computed, nor a streamed log read, a second time
+  for an event, and an event of any length, up to the log's end, keeps its alarms and its
+  window.
 - **Residual export** (:func:`residual_pieces`): the same blocks, written one after the
   other (``tdofdi residuals``, ``detect --residuals-out``).
 
-What is held for the whole log: the rows that cross and the last rows of a block, when the
+What is held for the whole log: each event's first and last row and a block's last rows; when the
 log streams (a long CSV file, an MCAP file or a bag: :mod:`tdofdi_cli.logs.stream`); its
 time and grid index of every sample (16 bytes) and its event windows (about 1 MB an event
 at 1 kHz with 6 joints) are in temporary files, their pages let go after every block and
@@ -51,8 +52,8 @@ from tdofdi_cli.anchor import whole_anchors
 from tdofdi_cli.channels import (
     ANCHOR,
     SIGNATURE_SAMPLES,
+    add_events,
     crossings,
-    events_of,
     filter_length,
     held,
     held_lengths,
@@ -263,7 +264,7 @@ def detect_blocks(
     log, n, groups = path.log, path.model.n, path.groups
     width = groups * n
     peak = np.zeros(width)
-    hits: list[np.ndarray] = []
+    events: list[tuple[int, int]] = []
     window = filter_length(log.log_step)
     path.envelope = Envelope(log.grid, log.sample_time, window, n)
     # Arrays of the whole log's shape holding the event windows only, written as the
@@ -290,8 +291,7 @@ def detect_blocks(
         over, top = crossings(blk.stats, th.lower, th.upper)
         np.maximum(peak, top, out=peak)
         rows = np.flatnonzero(over.any(axis=1)) + blk.start
-        if rows.size:
-            hits.append(rows)
+        add_events(events, rows, log.time, quiet)
         capture.block(blk, over, rows)
         let_go()
         if on_block is not None:
@@ -299,8 +299,6 @@ def detect_blocks(
         del over, blk
     envelope = envelope_warnings(log, th, path.envelope.result())
     path.envelope = None
-    idx = np.concatenate(hits) if hits else np.zeros(0, dtype=np.int64)
-    events = events_of(idx, log.time, quiet)
     values, pred, over_all = capture.finish(path, th, events)
     res = Residuals(
         joints=path.model.joints,

@@ -481,6 +481,19 @@ def events_of(idx: np.ndarray, time: np.ndarray, quiet: float) -> list[tuple[int
     return [(int(g[0]), int(g[-1])) for g in groups]
 
 
+def add_events(
+    events: list[tuple[int, int]], idx: np.ndarray, time: np.ndarray, quiet: float
+) -> None:
+    """:func:`events_of` as the rows that cross come, a block at a time: the events of
+    ``idx`` (sorted, after every row of ``events``) appended to ``events``, the first joined
+    to the last one when they are within ``quiet`` (the same events as of all the rows at
+    once, held as two indices each: an alarm as long as the log costs no row of it)."""
+    new = events_of(idx, time, quiet)
+    if events and new and time[new[0][0]] - time[events[-1][1]] <= quiet_limit(quiet):
+        events[-1] = (events[-1][0], new.pop(0)[1])
+    events.extend(new)
+
+
 def quiet_limit(quiet: float) -> float:
     """The largest time between two crossings of one event, s: ``quiet`` with a small
     tolerance (quiet is a multiple of the period, and k T sums carry float noise)."""

@@ -257,3 +257,28 @@ def test_a_frozen_readings_end_is_read_from_the_file_past_the_rows_held(model, t
     assert whole.first_change(4, a, log.samples - 1) == b
     assert whole.first_change(4, a + 3, b - 1) is None
     assert np.array_equal(streamed.materialize().position, whole.position)
+
+
+def test_events_gathered_block_by_block_are_the_events_of_the_whole_log() -> None:
+    """Crossings split at random block edges, on irregular instants, some events spanning
+    many blocks (one from the first row to the last): the same [first, last] pairs as of
+    all the rows at once."""
+    from tdofdi_cli.channels import add_events, find_events
+
+    rng = np.random.default_rng(3)
+    for draw in range(40):
+        N = int(rng.integers(50, 3000))
+        time = np.cumsum(rng.uniform(0.5e-3, 3e-3, N))
+        over = np.zeros(N, dtype=bool)
+        for _ in range(int(rng.integers(0, 12))):
+            a = int(rng.integers(0, N))
+            over[a : a + int(rng.integers(1, N // 2 + 2))] = rng.random() < 0.9
+        over |= rng.random(N) < 0.01
+        if draw == 0:
+            over[:] = True
+        quiet = float(rng.choice([2e-3, 0.05, 0.3]))
+        edges = np.unique(np.r_[0, np.sort(rng.integers(0, N, int(rng.integers(0, 30)))), N])
+        events: list[tuple[int, int]] = []
+        for a, b in zip(edges[:-1], edges[1:]):
+            add_events(events, np.flatnonzero(over[a:b]) + a, time, quiet)
+        assert events == find_events(over, time, quiet)
