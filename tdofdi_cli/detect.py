@@ -246,19 +246,29 @@ def _was_moving(log: JointLog, res: Residuals, pre: np.ndarray, hi: int, j: int)
     return pace * float(res.time[hi - 1] - res.time[pre[-1]]) > 2 * float(steps.min())
 
 
-def rise_start(r: np.ndarray, k: int, fraction: float = 0.1) -> int:
+# Samples read at a time going back through r for its rise (:func:`rise_start`).
+RISE_PIECE = 256
+
+
+def rise_start(r: np.ndarray, k: int, floor: int = 0, fraction: float = 0.1) -> int:
     """The sample where the rise of r (1-D) that crosses at k began: back from k while r
     stays on its side of r(k)'s sign and its change from there is over ``fraction`` of
     r(k)'s (a first-order lag rising to a step: its first samples, which any window of the
-    onset must reach back to for a small fault that crosses late)."""
-    x = np.nan_to_num(r[: k + 1], nan=0.0)
-    top = x[k]
+    onset must reach back to for a small fault that crosses late); no further back than
+    ``floor``. Read back from k a piece at a time: the rows before the rise are never read
+    (an event's cost does not grow with the rows before it)."""
+    top = float(np.nan_to_num(r[k], nan=0.0))
     if top == 0:
         return k
-    sign = np.sign(top)
+    sign, least = np.sign(top), fraction * abs(top)
     i = k
-    while i > 0 and np.sign(x[i - 1]) == sign and abs(x[i - 1]) > fraction * abs(top):
-        i -= 1
+    while i > floor:
+        lo = max(floor, i - RISE_PIECE)
+        x = np.nan_to_num(r[lo:i], nan=0.0)
+        stops = np.flatnonzero((np.sign(x) != sign) | (np.abs(x) <= least))
+        if stops.size:
+            return lo + int(stops[-1]) + 1
+        i = lo
     return i
 
 
@@ -541,7 +551,7 @@ def report_events(
             j = fired % n
             r_j = windowed(res, slow=True)[:, j]
             # (no further back than twice r's lag: its level may never fall to a tenth)
-            back = max(rise_start(r_j, k_fire), k_fire - int(2 * res.lag / res.step))
+            back = rise_start(r_j, k_fire, floor=max(0, k_fire - int(2 * res.lag / res.step)))
             onset = change_start(r_j, k_fire, max(4 * m_onset, 2 * (k_fire - back)))
             held = 0  # samples between a torque's change and e's (below)
             if res.on_grid and e is not None:  # e changes where the torque did: to the sample

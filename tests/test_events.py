@@ -3,6 +3,8 @@ fault's end, a fault of their own, or its consequences."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from tdofdi_cli.events import _ends
 
 
@@ -79,3 +81,42 @@ def test_an_external_torque_without_residuals_in_its_rows_keeps_its_signature():
     stats[4, n + 1] = -3.0
     out = _external(sig, stats, th, slice(0, 10), n)
     assert (out.joint, out.type, out.size) == (1, "actuator", -3.0)
+
+
+def test_the_rise_of_r_is_found_reading_back_from_the_crossing_only() -> None:
+    """:func:`rise_start` against the rule read sample by sample from the crossing (back
+    while r keeps its sign and over a tenth of r(k)), on random residuals with NaN, rises
+    longer than a piece and floors; and the rows before the rise are never read."""
+    from tdofdi_cli.detect import RISE_PIECE, rise_start
+
+    def by_sample(r: np.ndarray, k: int, floor: int) -> int:
+        x = np.nan_to_num(r, nan=0.0)
+        if x[k] == 0:
+            return k
+        i = k
+        while i > floor and np.sign(x[i - 1]) == np.sign(x[k]) and abs(x[i - 1]) > 0.1 * abs(x[k]):
+            i -= 1
+        return i
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        N = int(rng.integers(2, 4 * RISE_PIECE))
+        r = rng.normal(0.0, 0.2, N)
+        a = int(rng.integers(0, N))
+        r[a:] += rng.choice([-1.0, 1.0]) * (1 - np.exp(-np.arange(N - a) / rng.uniform(1, 300)))
+        r[rng.random(N) < 0.01] = np.nan
+        k = int(rng.integers(0, N))
+        floor = int(rng.integers(0, k + 1)) if rng.random() < 0.5 else 0
+        assert rise_start(r, k, floor) == by_sample(r, k, floor)
+
+    class Watched(np.ndarray):
+        lowest = 10**9
+
+        def __getitem__(self, key):
+            if isinstance(key, slice):
+                Watched.lowest = min(Watched.lowest, key.start or 0)
+            return np.asarray(self).__getitem__(key)
+
+    r = np.r_[np.zeros(100_000), np.ones(50)].view(Watched)
+    assert rise_start(r, len(r) - 1) == 100_000
+    assert Watched.lowest >= 100_000 - RISE_PIECE
