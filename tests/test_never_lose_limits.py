@@ -648,3 +648,65 @@ def test_a_header_of_very_many_columns_is_read_or_refused_by_its_count(extra, th
     else:
         assert result.exit_code in (0, 1), result.stderr
         assert json.loads(result.stdout)["samples"] == 200
+
+
+# -- lines longer than any row ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("compressed", [False, True], ids=["plain", "gzip"])
+@pytest.mark.parametrize("where", ["middle", "end"])
+def test_a_line_longer_than_any_row_is_skipped_and_counted(
+    compressed, where, logs, thresholds, tmp_path, monkeypatch
+):
+    """A line over the limit (here 4 KiB; 16 MiB in use) in a long CSV text, as a recorder's
+    NUL-filled tail or a binary file's run without line breaks would be, is skipped whole
+    without being held: the report is the log's without it, and a warning counts it."""
+    import gzip
+
+    from tdofdi_cli.logs import csvlog
+
+    monkeypatch.setattr(csvlog, "CHUNKED_BYTES", 0)  # every CSV text is a long one
+    monkeypatch.setattr(csvlog, "LINE_BYTES", 4096)
+    text = Path(logs["actuator"]).read_bytes()
+    lines = text.splitlines(keepends=True)
+    junk = b"\0" * 5000 + (b"\n" if where == "middle" else b"")
+    at = len(lines) // 2 if where == "middle" else len(lines)
+    damaged = b"".join(lines[:at]) + junk + b"".join(lines[at:])
+    path = tmp_path / ("long.csv.gz" if compressed else "long.csv")
+    path.write_bytes(gzip.compress(damaged) if compressed else damaged)
+    kept = path.read_bytes()
+    result = run("detect", "--thresholds", thresholds, "--format", "json", str(path))
+    clean = run("detect", "--thresholds", thresholds, "--format", "json", logs["actuator"])
+    assert result.exit_code == clean.exit_code == 1, result.stderr
+    assert "1 line over" in result.stderr and "skipped" in result.stderr
+    ours, theirs = json.loads(result.stdout)[0], json.loads(clean.stdout)[0]
+    assert ours["samples"] == theirs["samples"]
+    assert ours["faults"] == theirs["faults"]
+    assert path.read_bytes() == kept
+
+
+def test_the_line_guard_drops_exactly_the_long_lines() -> None:
+    """Random line lengths around the limit, random read sizes: the lines within the limit
+    (their newline counted), in order, and a count of the others."""
+    import io
+    import random
+
+    from tdofdi_cli.logs.csvlog import LongLines
+
+    rnd = random.Random(1)
+    for _ in range(2000):
+        limit, piece = rnd.randint(1, 40), rnd.randint(1, 30)
+        sizes = [0, 1, 3, limit - 1, limit, limit + 1, 2 * limit, rnd.randint(0, 100)]
+        lines = [b"x" * rnd.choice(sizes) for _ in range(rnd.randint(0, 12))]
+        data = b"\n".join(lines) + (b"\n" if rnd.random() < 0.5 else b"")
+        parts = data.split(b"\n")
+        if parts[-1] == b"":
+            parts.pop()
+            ends = [b"\n"] * len(parts)
+        else:
+            ends = [b"\n"] * (len(parts) - 1) + [b""]
+        want = [p + e for p, e in zip(parts, ends) if len(p + e) <= limit]
+        guard = LongLines(io.BytesIO(data), limit, piece)
+        got = io.BufferedReader(guard, rnd.randint(1, 50)).read()
+        assert got == b"".join(want)
+        assert guard.dropped == len(parts) - len(want)

@@ -40,8 +40,9 @@ import os
 import re
 import zlib
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 
@@ -51,6 +52,7 @@ from tdofdi_cli.logs.detect import GZIP_ERRORS, GZIP_MAGIC
 from tdofdi_cli.logs.pieces import count, diffs, median, spans
 from tdofdi_cli.logs.spill import log_zeros
 from tdofdi_cli.quote import shown
+from tdofdi_cli.wallclock import plural
 
 if TYPE_CHECKING:
     from tdofdi_cli.logs.options import ReadOptions
@@ -147,6 +149,104 @@ HEADER_BYTES = 16 * 2**20
 # The most columns a CSV log may name: pandas' parser needs about 750 bytes a column however
 # few it keeps (a peak of 186 MB at 100 k columns, 750 MB at 1 M), and no recorder writes more.
 COLUMN_LIMIT = 200_000
+
+
+class LongLines(io.RawIOBase):
+    """A byte stream of ``fh``'s lines less those longer than ``limit`` bytes (their newline
+    counted), which are dropped whole and counted in ``dropped``; ``fh`` is read ``piece``
+    bytes at a time (at most ``limit``), so that no more than ``limit`` bytes of one line are
+    ever held."""
+
+    def __init__(self, fh: BinaryIO | gzip.GzipFile, limit: int, piece: int = 1 << 20) -> None:
+        self.fh, self.limit, self.piece = fh, limit, min(piece, limit)
+        self.partial: list[bytes] = []  # the line being read, while it is within the limit
+        self.held = 0  # its length
+        self.dropping = False  # within a line over the limit
+        self.dropped = 0
+        self.out = b""  # whole lines, given from ``at`` on
+        self.at = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, b: Any) -> int:
+        while self.at >= len(self.out):
+            more = self._next()
+            if more is None:
+                return 0
+            self.out, self.at = more, 0
+        n = min(len(b), len(self.out) - self.at)
+        b[:n] = self.out[self.at : self.at + n]
+        self.at += n
+        return n
+
+    def _next(self) -> bytes | None:
+        """The next whole lines (None at the end of ``fh``)."""
+        while True:
+            block = self.fh.read(self.piece)
+            if not block:  # the end: a last line without its newline
+                if self.dropping:
+                    self.dropping = False
+                    self.dropped += 1
+                tail = b"".join(self.partial)
+                self.partial, self.held = [], 0
+                return tail or None
+            if self.dropping:  # the rest of a line over the limit
+                nl = block.find(b"\n")
+                if nl < 0:
+                    continue
+                self.dropping = False
+                self.dropped += 1
+                block = block[nl + 1 :]
+            last = block.rfind(b"\n")
+            if last < 0:
+                self._hold(block)
+                continue
+            first = block.find(b"\n")
+            head = b""
+            if self.held + first + 1 > self.limit:  # the line held ends here: too long
+                self.dropped += 1
+            else:
+                head = b"".join(self.partial) + block[: first + 1]
+            self.partial, self.held = [], 0
+            body = block[first + 1 : last + 1]
+            self._hold(block[last + 1 :])
+            out = head + body
+            if out:
+                return out
+
+    def _hold(self, piece: bytes) -> None:
+        if self.dropping or not piece:
+            return
+        if self.held + len(piece) > self.limit:
+            self.partial, self.held, self.dropping = [], 0, True
+        else:
+            self.partial.append(piece)
+            self.held += len(piece)
+
+
+# The longest line a chunk-parsed CSV text may hold, bytes (its newline counted). A longer
+# one is no row of a log (a recorder's NUL-filled tail after a power cut, a binary file with
+# no line breaks) and pandas' parser would hold it whole (3.3 GB for a 3 GB line): it is
+# skipped, and the log's warnings count it. The header's limit is the same.
+LINE_BYTES = HEADER_BYTES
+
+
+@contextmanager
+def _lines(source: str | io.BytesIO, compressed: bool) -> Iterator[tuple[BinaryIO, LongLines]]:
+    """The text of ``source`` (decompressed) without its lines over :data:`LINE_BYTES`, for
+    pandas' parser, and the :class:`LongLines` that drops them; closed after."""
+    raw: BinaryIO = source if isinstance(source, io.BytesIO) else open(source, "rb")
+    text: BinaryIO | gzip.GzipFile = gzip.GzipFile(fileobj=raw) if compressed else raw
+    guard = LongLines(text, LINE_BYTES)
+    stream = io.BufferedReader(guard, 1 << 20)
+    try:
+        yield stream, guard
+    finally:
+        stream.close()
+        text.close()
+        if raw is not source:
+            raw.close()
 
 
 def _head(source: str | io.BytesIO, size: int = HEAD_BYTES) -> bytes:
@@ -357,14 +457,19 @@ class _Columns:
         self.capacity: int | None = None
         self.filled: list[np.ndarray | None] | None = None
 
-    def chunked(self, pd: Any, source: str | io.BytesIO, options: dict[str, Any]) -> None:
+    def chunked(self, pd: Any, source: str | io.BytesIO, options: dict[str, Any]) -> int:
+        """Fill the arrays chunk after chunk; the lines over :data:`LINE_BYTES` skipped."""
         # A plain file's lines bound its rows: the arrays are made once and filled in place
         # (pages past the rows read are never touched, so they take no memory).
-        self.capacity = _line_bound(source) if options["compression"] is None else None
-        with pd.read_csv(source, chunksize=CHUNK_ROWS, **options) as reader:
-            for chunk in reader:
-                self.add(pd, chunk, final=False)
+        compressed = options["compression"] is not None
+        self.capacity = None if compressed else _line_bound(source)
+        plain = {**options, "compression": None}
+        with _lines(source, compressed) as (text, guard):
+            with pd.read_csv(text, chunksize=CHUNK_ROWS, **plain) as reader:
+                for chunk in reader:
+                    self.add(pd, chunk, final=False)
         self.finish()
+        return guard.dropped
 
     def add(self, pd: Any, frame: Any, final: bool = True) -> None:
         arrays = self.convert(pd, frame)
@@ -482,6 +587,7 @@ class CsvReader:
     skipped: int
     sample_time: float | None
     time_unit: str
+    long_lines: int = 0  # lines over LINE_BYTES the last chunked pass skipped
 
     def new_columns(self) -> _Columns:
         vel = self.vel_c if self.has_vel else []
@@ -507,7 +613,7 @@ class CsvReader:
                 # A long log: parsed in chunks of rows into its arrays (the frame of the whole
                 # text would be several times their size); the same numbers as one parse.
                 try:
-                    cols.chunked(pd, source, options)
+                    self.long_lines = cols.chunked(pd, source, options)
                 except MixedTime:  # an integer time column in some chunks only: one parse
                     if isinstance(source, io.BytesIO):
                         source.seek(0)
@@ -543,11 +649,14 @@ class CsvReader:
         if isinstance(source, io.BytesIO):
             source.seek(0)
         cols = self.new_columns()
+        plain = {**self.options, "compression": None}
         try:
-            with pd.read_csv(source, chunksize=CHUNK_ROWS, **self.options) as reader:
-                for chunk in reader:
-                    first = cols.converted
-                    yield first, cols.convert(pd, chunk)
+            with _lines(source, self.compressed) as (lines, guard):
+                with pd.read_csv(lines, chunksize=CHUNK_ROWS, **plain) as reader:
+                    for chunk in reader:
+                        first = cols.converted
+                        yield first, cols.convert(pd, chunk)
+                self.long_lines = guard.dropped
         except (*GZIP_ERRORS, UnicodeDecodeError, ValueError, pd.errors.ParserError) as err:
             text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise BadLog(f"{self.path}: not a readable CSV log ({text})") from err
@@ -587,6 +696,11 @@ class CsvReader:
             t0 = 0.0
             unit = None
             warnings.append(f"no time column: samples taken as {sample_time:g} s apart")
+        if self.long_lines:
+            warnings.append(
+                f"{plural(self.long_lines, 'line')} over {LINE_BYTES // 2**20} MiB skipped: "
+                "no row of a log is that long"
+            )
         signals = {
             "layout": cmap.name,
             "time": time_c or "row number",

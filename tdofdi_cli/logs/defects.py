@@ -553,6 +553,16 @@ def _ms(x: float) -> float:
     return round(float(x) * 1e3, 6)
 
 
+def _too_few(path: str, usable: int, warnings: list[str]) -> BadLog:
+    """The error of a log with fewer than :data:`_MIN_SAMPLES` usable samples, with what the
+    reading already said of it (the rows dropped, the lines skipped), its likely cause."""
+    why = f" ({'; '.join(warnings)})" if warnings else ""
+    return BadLog(
+        f"{path}: {plural(usable, 'usable sample')}{why}; the observer needs at least "
+        f"{_MIN_SAMPLES}"
+    )
+
+
 def condition(
     raw: RawSamples,
     path: str,
@@ -605,9 +615,7 @@ def condition(
         t, q, u, gap_after = (without(x, bad) for x in (t, q, u, gap_after))
         v = without(v, bad) if v is not None else None
     if len(t) < _MIN_SAMPLES:
-        raise BadLog(
-            f"{path}: {plural(len(t), 'usable sample')}; the observer needs at least {_MIN_SAMPLES}"
-        )
+        raise _too_few(path, len(t), warnings)
 
     # 2. Out-of-order stamps: sorted (stable), counted as rows earlier than the row before.
     back = sum(int(np.count_nonzero(d < 0)) for d in diffs(t)())
@@ -661,9 +669,7 @@ def condition(
         t, q, u, gap_after = (without(x, drop) for x in (t, q, u, gap_after))
         v = without(v, drop) if v is not None else None
     if len(t) < _MIN_SAMPLES:
-        raise BadLog(
-            f"{path}: {plural(len(t), 'usable sample')}; the observer needs at least {_MIN_SAMPLES}"
-        )
+        raise _too_few(path, len(t), warnings)
 
     # 4-5. Sample time and placement (see the module docstring).
     placed = _place(t, q, v, sample_time, moving_step, warnings, gap_after, stand_in, probe)
