@@ -391,7 +391,11 @@ def _crossed(crossed: np.ndarray, names: list[str], joint: int, n: int) -> list[
 # An event's rows are read a piece at a time (an alarm may last the whole log, and its rows
 # of the statistics would be arrays of the log's size): the same figures as from all at once.
 def _pieces(rows: slice) -> Iterator[slice]:
-    for s in spans(rows.stop - rows.start):
+    """``rows`` a piece (:data:`~tdofdi_cli.logs.pieces.PIECE` rows) at a time, the pages of
+    the file-backed arrays let go between two (:func:`~tdofdi_cli.logs.spill.tidy`): an
+    event as long as the log is read over all of its statistics' columns, a row of them
+    several hundred bytes, in the memory of one piece."""
+    for s in spans(rows.stop - rows.start, tidy_every=1):
         yield slice(rows.start + s.start, rows.start + s.stop)
 
 

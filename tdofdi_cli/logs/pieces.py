@@ -33,11 +33,11 @@ _SAMPLE = 1 << 16  # values in the sample that brackets a rank
 Values = Callable[[], Iterator[np.ndarray]]
 
 
-def spans(n: int, size: int = PIECE) -> Iterator[slice]:
+def spans(n: int, size: int = PIECE, tidy_every: int = TIDY) -> Iterator[slice]:
     """Slices of ``size`` rows covering [0, n); the file-backed pages let go every
-    :data:`TIDY` of them."""
+    ``tidy_every`` of them."""
     for i, a in enumerate(range(0, n, size)):
-        if i and i % TIDY == 0:
+        if i and i % tidy_every == 0:
             tidy()
         yield slice(a, min(n, a + size))
 
