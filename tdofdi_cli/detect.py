@@ -56,7 +56,7 @@ warning per joint (:mod:`tdofdi_cli.envelope`).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -472,6 +472,92 @@ def detect(
     return report
 
 
+@dataclass
+class _Log:
+    """What every event of one log's report reads: the log, its residuals and statistics,
+    where they cross, and the windows and lengths the onset rules use."""
+
+    log: JointLog
+    res: Residuals
+    th: Thresholds
+    model: NominalModel
+    config: ObserverConfig | MomentumConfig
+    stats: np.ndarray
+    over: np.ndarray
+    n: int
+    groups: int
+    names: list[str]
+    channels: list[str]
+    m: int  # the filtered channel's window, samples
+    momentum: bool
+    e: np.ndarray | None  # the torque prediction error, where a rule reads it
+    m_onset: int  # the momentum onset's window, samples
+    quiet: float  # s
+
+    @classmethod
+    def of(
+        cls,
+        log: JointLog,
+        res: Residuals,
+        th: Thresholds,
+        model: NominalModel,
+        config: ObserverConfig | MomentumConfig,
+        stats: np.ndarray,
+        over: np.ndarray,
+    ) -> _Log:
+        n = len(res.joints)
+        groups = monitored_groups(stats.shape[1], n)
+        m = filter_length(res.step)
+        momentum = isinstance(config, MomentumConfig)
+        return cls(
+            log=log,
+            res=res,
+            th=th,
+            model=model,
+            config=config,
+            stats=stats,
+            over=over,
+            n=n,
+            groups=groups,
+            names=statistic_names(res.joints, groups, res.observer),
+            channels=list(layout(res.observer, groups)),
+            m=m,
+            momentum=momentum,
+            e=prediction_error(res) if with_channels(groups) or momentum else None,
+            m_onset=config.onset_window(res.step) if isinstance(config, MomentumConfig) else m,
+            quiet=quiet_seconds(res.step),
+        )
+
+    def when(self, k: int) -> dict[str, float]:
+        return {
+            "onset_time": _seconds(self.res.start_time + self.res.time[k]),
+            "onset_offset": _seconds(self.res.time[k]),
+        }
+
+    def first_residual(self, onset: int, stop: int | None = None) -> int:
+        """``onset``, or the run's first sample with every residual after it (never before
+        the run's first residual); moved no further than ``stop``."""
+        values = self.res.values
+        while onset > 0 and not np.isfinite(values[onset - 1]).all():
+            if stop is not None and onset >= stop:
+                break
+            onset += 1
+        return onset
+
+
+@dataclass
+class _Before:
+    """What the events before tell the next one: the last fault's end and joint (None
+    before the first) and the sign of its size, the previous event's last row, the (joint,
+    class) pairs already reported as faults, and the position-channel crossings ignored."""
+
+    last_fault: tuple[float, str] | None = None
+    last_sign: float = 0.0
+    previous_end: int = -1
+    seen: set[tuple[int, str]] = field(default_factory=set)
+    ignored: int = 0
+
+
 def report_events(
     log: JointLog,
     res: Residuals,
@@ -491,142 +577,47 @@ def report_events(
     warnings when computed already; ``between``: called after each event and each fault's
     mode (the block path lets the pages it read go, :func:`tdofdi_cli.logs.spill.release`).
 
-    Every read of the arrays is within an event's own window (its rows, the signature and
-    mode windows around its onset: :func:`tdofdi_cli.blocks.event_margins`), so the block-wise path
-    (:mod:`tdofdi_cli.blocks`) passes arrays whose other rows were never computed."""
-    n = len(res.joints)
-    groups = monitored_groups(stats.shape[1], n)
-    names = statistic_names(res.joints, groups, res.observer)
-    channel_names = list(layout(res.observer, groups))
-    m = filter_length(res.step)
+    Per event: the channel that fired (:func:`_fired`), its onset and signature by that
+    channel's rule (:func:`_on_r`, :func:`_on_slow`, :func:`_on_other`), then whether it is
+    a fault or an alarm (:func:`_attribute`) and the alarms it caused on other joints
+    (:func:`_consequences`). Every read of the arrays is within an event's own window (its
+    rows, the signature and mode windows around its onset:
+    :func:`tdofdi_cli.blocks.event_margins`), so the block-wise path (:mod:`tdofdi_cli.blocks`)
+    passes arrays whose other rows were never computed."""
+    cx = _Log.of(log, res, th, model, config, stats, over)
+    before = _Before()
     faults: list[dict[str, Any]] = []
     alarms: list[dict[str, Any]] = []
-    seen: set[tuple[int, str]] = set()
-    # Momentum: an event first seen on r (it lags, up to 3/K_O after the fault) has its onset
-    # at e's change point within 2 m_onset samples; r_pos is prompt (as td's first 2n).
-    momentum = isinstance(config, MomentumConfig)
-    e = prediction_error(res) if with_channels(groups) or momentum else None
-    m_onset = config.onset_window(res.step) if isinstance(config, MomentumConfig) else m
-    a_slow, b_slow = slow_lengths(res.step)
-    last_fault: tuple[float, str] | None = None  # end of the last event and its fault's joint
-    last_sign = 0.0  # the sign of that fault's size
-    previous_end = -1
-    ignored = 0  # position-channel crossings that left the reading where it was
-    quiet = quiet_seconds(res.step)
-
-    def when(k: int) -> dict[str, float]:
-        return {
-            "onset_time": _seconds(res.start_time + res.time[k]),
-            "onset_offset": _seconds(res.time[k]),
-        }
-
     for first, last in events:
-        onset = first
-        fresh = False  # a change of e that began after the previous event (the slow channel)
+        fired = _fired(cx, first, last)
+        if fired is None:
+            before.ignored += 1
+            continue
+        group, k_fire = fired
         rows = slice(first, last + 1)
-        # The channel that fired: the fastest statistic crossing within the signature window
-        # of the event's first crossing (a sensor fault's impulse crosses the slow channel at
-        # once too, by its size, but it is the per-sample residual's event).
-        head = over[first : min(last, first + WINDOW) + 1].reshape(-1, groups, n)
-        group = int(np.flatnonzero(head.any(axis=(0, 2)))[0])
-        k_fire = first + int(np.flatnonzero(head[:, group].any(axis=1))[0])
-        if group == 0:
-            j0 = int(np.flatnonzero(head[k_fire - first, 0])[0])
-            if not reading_moved(log, j0, k_fire):
-                # The position channel crossed and the reading is where it was (one sample
-                # off its instant or stale, on a host recorder): no sensor fault; the event
-                # is a torque channel's if one crossed in it, else nothing.
-                torque = _any(over, rows).reshape(groups, n)[1:]
-                if not torque.any():
-                    ignored += 1
-                    continue
-                group = 1 + int(np.flatnonzero(torque.any(axis=1))[0])
-                k_fire = _first(over, rows, slice(group * n, (group + 1) * n))
-        gc = slice(group * n, (group + 1) * n)
+        gc = slice(group * cx.n, (group + 1) * cx.n)
         nu_fire = abs_normalised(stats[k_fire : k_fire + 1, gc], th.lower[gc], th.upper[gc])
-        fired = group * n + int(np.argmax(np.where(over[k_fire, gc], nu_fire[0], -1.0)))
-        channel = channel_names[group]
+        column = group * cx.n + int(np.argmax(np.where(over[k_fire, gc], nu_fire[0], -1.0)))
+        channel = cx.channels[group]
         crossed_cols = _any(over, rows)
-        crossed = np.asarray(crossed_cols.reshape(groups, n).any(axis=0))
-        if momentum and channel == "r_tau":
-            # First seen on the lagging r: where r's rise began (a level, then a step and a
-            # ramp: a first-order lag's response to a step or a ramp of torque), looked for
-            # back to where r was a tenth of its crossing value (a small fault crosses late).
-            j = fired % n
-            r_j = windowed(res, slow=True)[:, j]
-            # (no further back than twice r's lag: its level may never fall to a tenth)
-            back = rise_start(r_j, k_fire, floor=max(0, k_fire - int(2 * res.lag / res.step)))
-            onset = change_start(r_j, k_fire, max(4 * m_onset, 2 * (k_fire - back)))
-            held = 0  # samples between a torque's change and e's (below)
-            if res.on_grid and e is not None:  # e changes where the torque did: to the sample
-                # (a level, then a step and a ramp, as r: a null or scale fault's error
-                # follows the command, which the controller raises as the arm falls behind),
-                # looked for on both sides of r's onset (past the crossing where that is
-                # near: a step needs a few samples after it to be told from noise)
-                around = max(m, ONSET_SAMPLES)
-                end = min(len(e) - 1, onset + 2 * around)
-                onset = change_start(e[:, j], end, 4 * around)
-                # e(k) holds the reading q(k) and the command u(k-1) (tdofdi_cli.momentum):
-                # a reading that changed at row k changes e at row k, a torque from row
-                # k + 1, so an actuator fault's onset is a row before e's change
-                held = 1
-            while onset > 0 and not np.isfinite(res.values[onset - 1]).all():
-                onset += 1  # never before the run's first residual
-            if (
-                last_fault is not None
-                and last_fault[1] == res.joints[j]
-                and res.time[onset] <= last_fault[0] + res.lag
-                and np.sign(r_j[k_fire]) == last_sign
-            ):
-                # the lagging r of the fault the event before found (a window channel saw
-                # its step first): that fault, not a new one
-                previous_end = last
+        fresh = False  # a change of e that began after the previous event (the slow channel)
+        if cx.momentum and channel == "r_tau":
+            placed = _on_r(cx, before, first, last, k_fire, column % cx.n, crossed_cols)
+            if placed is None:  # the lagging r of the fault the event before found
+                before.previous_end = last
                 continue
-            reach = min(last, first + 2 * m_onset)
-            sig = isolate(log, res, th, model, config, onset, stats, crossed, reach)
-            sig = _external(sig, stats, th, rows, n)
-            if sig.type == "actuator" and onset - held > 0:
-                if np.isfinite(res.values[onset - held]).all():
-                    onset -= held
-        elif e is not None and channel in SLOW_CHANNELS:
-            # First seen on the slow channel (or the held one): the start of the change of e.
-            slow = group_slice(res.observer, channel, n)
-            assert slow is not None
-            ratio = np.where(crossed_cols[slow], _peaks(stats, rows, slow, th), 0.0)
-            j = int(np.argmax(ratio))
-            k_peak = _peak_row(stats, rows, slow.start + j, th)
-            changes = e if res.on_grid and e is not None else windowed(res, slow=True)
-            a_w, b_w = (a_slow, b_slow) if channel == "s_tau" else held_lengths(res.step)
-            onset = change_start(changes[:, j], first, a_w + 2 * b_w)
-            while onset > 0 and not np.isfinite(res.values[onset - 1]).all() and onset < first:
-                onset += 1  # never before the run's first residual
-            fresh = onset > previous_end + 1
-            undoing = (
-                last_fault is not None
-                and last_fault[1] == res.joints[j]
-                and np.sign(stats[k_peak, slow][j]) == -last_sign
-            )
-            if not undoing:  # nor before the previous event ended (an end may: it is a step
-                onset = max(onset, previous_end + 1)  # back that the event before held)
-            sig = slow_signature(log, res, model, config, stats, ratio, k_peak, onset)
+            onset, sig = placed
+        elif cx.e is not None and channel in SLOW_CHANNELS:
+            onset, sig, fresh = _on_slow(cx, before, first, last, channel, crossed_cols)
         else:
-            onset = k_fire
-            if e is not None and channel == "f_tau":
-                # First seen on the filtered channel: place the onset at e's change point.
-                j = fired % n
-                onset = change_point(e[:, j], k_fire, m)
-                while onset > 0 and not np.isfinite(res.values[onset - 1]).all():
-                    onset += 1  # never before the run's first residual
-            sig = isolate(log, res, th, model, config, onset, stats, crossed)
-            if momentum and channel == "f_tau":
-                sig = _external(sig, stats, th, rows, n)
+            onset, sig = _on_other(cx, first, last, k_fire, column % cx.n, channel, crossed_cols)
         primary = {
             "joint": res.joints[sig.joint],
             "type": sig.type,
-            **when(onset),
+            **cx.when(onset),
             "size": sig.size,
             "unit": sig.unit,
-            "components": _crossed(crossed_cols, names, sig.joint, n),
+            "components": _crossed(crossed_cols, cx.names, sig.joint, cx.n),
             "channel": channel,
         }
         if onset != first:
@@ -635,55 +626,230 @@ def report_events(
             primary["rate"] = sig.rate
         if sig.mode is not None:
             primary["mode"] = sig.mode
-        key = (sig.joint, sig.type)
-        # The slow channel remembers e over its windows: an event it starts within that
-        # memory of an earlier fault is that fault's echo (a sensor fault's impulse pair
-        # crossing a window edge), not a new fault; unless e changed anew after the earlier
-        # event ended (a fault that recurs: a new step, not the old one leaving a window).
-        echo = (
-            channel in SLOW_CHANNELS
-            and not fresh
-            and last_fault is not None
-            and res.time[first] - last_fault[0]
-            <= sum(SLOW_SECONDS if channel == "s_tau" else HELD_SECONDS) + 2 * quiet
-        )
-        if echo and last_fault is not None and last_fault[1] == res.joints[sig.joint]:
-            pass  # the echo on the fault's own joint is that fault: not listed again
-        elif key in seen or echo:  # the same fault again (its end, a recurrence, an echo)
-            primary["caused_by"] = last_fault[1] if echo and last_fault else res.joints[sig.joint]
-            if echo:  # a consequence whatever its own class (events._ends keeps it one)
-                primary["echo"] = True
-            alarms.append(primary)
-        else:
-            seen.add(key)
-            faults.append(primary)
-        if not echo:
-            last_fault = (float(res.time[last]), str(primary.get("caused_by", primary["joint"])))
-            last_sign = float(np.sign(sig.size))
-        previous_end = last
-        for i in range(n):
-            if i == sig.joint:
-                continue
-            cols = [i + g * n for g in range(groups)]
-            if not crossed_cols[cols].any():
-                continue
-            k_i = _first(over, rows, cols)
-            c = cols[int(np.argmax(_peaks(stats, rows, cols, th)))]
-            alarms.append(
-                {
-                    "joint": res.joints[i],
-                    "type": sig.type,
-                    **when(k_i),
-                    "size": _largest(stats, rows, c),
-                    "unit": "rad" if c < n else "N m",
-                    "components": _crossed(crossed_cols, names, i, n),
-                    "caused_by": res.joints[sig.joint],
-                }
-            )
+        _attribute(cx, before, primary, sig, channel, fresh, first, last, faults, alarms)
+        alarms += _consequences(cx, sig, rows, crossed_cols)
         if between is not None:
             between()
     faults.sort(key=lambda f: f["onset_offset"])
     alarms.sort(key=lambda f: f["onset_offset"])
+    report = _report(cx, peak, faults, alarms, before.ignored, envelope)
+    from tdofdi_cli.events import annotate
+
+    return annotate(report, log, res, model, config.inertia, between)
+
+
+def _fired(cx: _Log, first: int, last: int) -> tuple[int, int] | None:
+    """The statistic group that fired and the row where it did: the fastest one crossing
+    within the signature window of the event's first crossing (a sensor fault's impulse
+    crosses the slow channel at once too, by its size, but it is the per-sample residual's
+    event). A position-channel crossing whose reading is where it was (one sample off its
+    instant or stale, on a host recorder) is no sensor fault: the event is a torque
+    channel's if one crossed in it, else nothing (None)."""
+    n, groups, over = cx.n, cx.groups, cx.over
+    head = over[first : min(last, first + WINDOW) + 1].reshape(-1, groups, n)
+    group = int(np.flatnonzero(head.any(axis=(0, 2)))[0])
+    k_fire = first + int(np.flatnonzero(head[:, group].any(axis=1))[0])
+    if group == 0:
+        j0 = int(np.flatnonzero(head[k_fire - first, 0])[0])
+        if not reading_moved(cx.log, j0, k_fire):
+            rows = slice(first, last + 1)
+            torque = _any(over, rows).reshape(groups, n)[1:]
+            if not torque.any():
+                return None
+            group = 1 + int(np.flatnonzero(torque.any(axis=1))[0])
+            k_fire = _first(over, rows, slice(group * n, (group + 1) * n))
+    return group, k_fire
+
+
+def _crossed_joints(cx: _Log, crossed_cols: np.ndarray) -> np.ndarray:
+    return np.asarray(crossed_cols.reshape(cx.groups, cx.n).any(axis=0))
+
+
+def _on_r(
+    cx: _Log,
+    before: _Before,
+    first: int,
+    last: int,
+    k_fire: int,
+    j: int,
+    crossed_cols: np.ndarray,
+) -> tuple[int, Signature] | None:
+    """Onset and signature of an event first seen on the momentum observer's lagging r
+    (joint ``j``): where r's rise began (a level, then a step and a ramp: a first-order lag's
+    response to a step or a ramp of torque), looked for back to where r was a tenth of its
+    crossing value (a small fault crosses late); on a controller grid, e's change around it.
+    None when it is the lagging r of the fault the event before found (a window channel saw
+    its step first): that fault, not a new one."""
+    res, e = cx.res, cx.e
+    r_j = windowed(res, slow=True)[:, j]
+    # (no further back than twice r's lag: its level may never fall to a tenth)
+    back = rise_start(r_j, k_fire, floor=max(0, k_fire - int(2 * res.lag / res.step)))
+    onset = change_start(r_j, k_fire, max(4 * cx.m_onset, 2 * (k_fire - back)))
+    held = 0  # samples between a torque's change and e's (below)
+    if res.on_grid and e is not None:  # e changes where the torque did: to the sample
+        # (a level, then a step and a ramp, as r: a null or scale fault's error follows the
+        # command, which the controller raises as the arm falls behind), looked for on both
+        # sides of r's onset (past the crossing where that is near: a step needs a few
+        # samples after it to be told from noise)
+        around = max(cx.m, ONSET_SAMPLES)
+        end = min(len(e) - 1, onset + 2 * around)
+        onset = change_start(e[:, j], end, 4 * around)
+        # e(k) holds the reading q(k) and the command u(k-1) (tdofdi_cli.momentum): a
+        # reading that changed at row k changes e at row k, a torque from row k + 1, so an
+        # actuator fault's onset is a row before e's change
+        held = 1
+    onset = cx.first_residual(onset)
+    if (
+        before.last_fault is not None
+        and before.last_fault[1] == res.joints[j]
+        and res.time[onset] <= before.last_fault[0] + res.lag
+        and np.sign(r_j[k_fire]) == before.last_sign
+    ):
+        return None
+    reach = min(last, first + 2 * cx.m_onset)
+    crossed = _crossed_joints(cx, crossed_cols)
+    sig = isolate(cx.log, res, cx.th, cx.model, cx.config, onset, cx.stats, crossed, reach)
+    sig = _external(sig, cx.stats, cx.th, slice(first, last + 1), cx.n)
+    if sig.type == "actuator" and onset - held > 0:
+        if np.isfinite(res.values[onset - held]).all():
+            onset -= held
+    return onset, sig
+
+
+def _on_slow(
+    cx: _Log, before: _Before, first: int, last: int, channel: str, crossed_cols: np.ndarray
+) -> tuple[int, Signature, bool]:
+    """Onset and signature of an event first seen on the slow channel (or the held one):
+    the start of the change of e (of r, off a controller grid) on the joint that crossed it
+    most; never before the previous event ended, unless the change undoes the last fault
+    (its end is a step back that the event before held). Also whether the change began
+    after the previous event (``fresh``: a fault that recurs, not an echo)."""
+    res, stats, th, e = cx.res, cx.stats, cx.th, cx.e
+    assert e is not None
+    rows = slice(first, last + 1)
+    slow = group_slice(res.observer, channel, cx.n)
+    assert slow is not None
+    ratio = np.where(crossed_cols[slow], _peaks(stats, rows, slow, th), 0.0)
+    j = int(np.argmax(ratio))
+    k_peak = _peak_row(stats, rows, slow.start + j, th)
+    changes = e if res.on_grid else windowed(res, slow=True)
+    a_w, b_w = slow_lengths(res.step) if channel == "s_tau" else held_lengths(res.step)
+    onset = change_start(changes[:, j], first, a_w + 2 * b_w)
+    onset = cx.first_residual(onset, stop=first)
+    fresh = onset > before.previous_end + 1
+    undoing = (
+        before.last_fault is not None
+        and before.last_fault[1] == res.joints[j]
+        and np.sign(stats[k_peak, slow][j]) == -before.last_sign
+    )
+    if not undoing:
+        onset = max(onset, before.previous_end + 1)
+    sig = slow_signature(cx.log, res, cx.model, cx.config, stats, ratio, k_peak, onset)
+    return onset, sig, fresh
+
+
+def _on_other(
+    cx: _Log, first: int, last: int, k_fire: int, j: int, channel: str, crossed_cols: np.ndarray
+) -> tuple[int, Signature]:
+    """Onset and signature of an event first seen on the per-sample residual (the row it
+    fired) or the filtered channel (e's change point on joint ``j``)."""
+    onset = k_fire
+    if cx.e is not None and channel == "f_tau":
+        onset = cx.first_residual(change_point(cx.e[:, j], k_fire, cx.m))
+    crossed = _crossed_joints(cx, crossed_cols)
+    sig = isolate(cx.log, cx.res, cx.th, cx.model, cx.config, onset, cx.stats, crossed)
+    if cx.momentum and channel == "f_tau":
+        sig = _external(sig, cx.stats, cx.th, slice(first, last + 1), cx.n)
+    return onset, sig
+
+
+def _attribute(
+    cx: _Log,
+    before: _Before,
+    primary: dict[str, Any],
+    sig: Signature,
+    channel: str,
+    fresh: bool,
+    first: int,
+    last: int,
+    faults: list[dict[str, Any]],
+    alarms: list[dict[str, Any]],
+) -> None:
+    """``primary`` into ``faults``, into ``alarms`` (the same fault again: its end, a
+    recurrence, an echo), or nowhere (an echo on the fault's own joint); ``before`` moved on.
+
+    The slow channel remembers e over its windows: an event it starts within that memory of
+    an earlier fault is that fault's echo (a sensor fault's impulse pair crossing a window
+    edge), not a new fault; unless e changed anew after the earlier event ended (a fault
+    that recurs: a new step, not the old one leaving a window)."""
+    res, last_fault = cx.res, before.last_fault
+    memory = sum(SLOW_SECONDS if channel == "s_tau" else HELD_SECONDS) + 2 * cx.quiet
+    echo = (
+        channel in SLOW_CHANNELS
+        and not fresh
+        and last_fault is not None
+        and res.time[first] - last_fault[0] <= memory
+    )
+    key = (sig.joint, sig.type)
+    if echo and last_fault is not None and last_fault[1] == res.joints[sig.joint]:
+        pass  # the echo on the fault's own joint is that fault: not listed again
+    elif key in before.seen or echo:
+        primary["caused_by"] = last_fault[1] if echo and last_fault else res.joints[sig.joint]
+        if echo:  # a consequence whatever its own class (events._ends keeps it one)
+            primary["echo"] = True
+        alarms.append(primary)
+    else:
+        before.seen.add(key)
+        faults.append(primary)
+    if not echo:
+        before.last_fault = (
+            float(res.time[last]),
+            str(primary.get("caused_by", primary["joint"])),
+        )
+        before.last_sign = float(np.sign(sig.size))
+    before.previous_end = last
+
+
+def _consequences(
+    cx: _Log, sig: Signature, rows: slice, crossed_cols: np.ndarray
+) -> list[dict[str, Any]]:
+    """The alarms an event's fault (on ``sig.joint``) caused on the other joints that
+    crossed in it: each at its first crossing, sized by its largest statistic."""
+    n, res = cx.n, cx.res
+    out = []
+    for i in range(n):
+        if i == sig.joint:
+            continue
+        cols = [i + g * n for g in range(cx.groups)]
+        if not crossed_cols[cols].any():
+            continue
+        k_i = _first(cx.over, rows, cols)
+        c = cols[int(np.argmax(_peaks(cx.stats, rows, cols, cx.th)))]
+        out.append(
+            {
+                "joint": res.joints[i],
+                "type": sig.type,
+                **cx.when(k_i),
+                "size": _largest(cx.stats, rows, c),
+                "unit": "rad" if c < n else "N m",
+                "components": _crossed(crossed_cols, cx.names, i, n),
+                "caused_by": res.joints[sig.joint],
+            }
+        )
+    return out
+
+
+def _report(
+    cx: _Log,
+    peak: np.ndarray,
+    faults: list[dict[str, Any]],
+    alarms: list[dict[str, Any]],
+    ignored: int,
+    envelope: list[str] | None,
+) -> dict[str, Any]:
+    """The log's report of ``faults`` and ``alarms``: status, timing, per-joint status and
+    peaks, warnings."""
+    log, res, n, groups = cx.log, cx.res, cx.n, cx.groups
     faulty = {f["joint"] for f in faults}
     alarmed = {a["joint"] for a in alarms}
     joints = [
@@ -691,7 +857,7 @@ def report_events(
             "joint": jn,
             "status": "fault" if jn in faulty else "alarm" if jn in alarmed else "ok",
             "peak_over_threshold": float(max(peak[i + g * n] for g in range(groups))),
-            "peaks": {channel_names[g]: float(peak[i + g * n]) for g in range(groups)},
+            "peaks": {cx.channels[g]: float(peak[i + g * n]) for g in range(groups)},
         }
         for i, jn in enumerate(res.joints)
     ]
@@ -702,7 +868,7 @@ def report_events(
             "its course right after (a sample off its instant or stale, as host recorders "
             "write them): not sensor faults"
         )
-    report = {
+    return {
         "log": log.path,
         "status": "fault" if faults else "healthy",
         "sample_time": round(float(res.sample_time), 12),
@@ -714,13 +880,10 @@ def report_events(
         "alarms": alarms,
         "joints": joints,
         "warnings": list(log.warnings)
-        + step_warnings(log, th)
-        + (envelope_warnings(log, th) if envelope is None else envelope)
+        + step_warnings(log, cx.th)
+        + (envelope_warnings(log, cx.th) if envelope is None else envelope)
         + notes,
     }
-    from tdofdi_cli.events import annotate
-
-    return annotate(report, log, res, model, config.inertia, between)
 
 
 def step_warnings(log: JointLog, th: Thresholds) -> list[str]:

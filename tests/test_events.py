@@ -120,3 +120,40 @@ def test_the_rise_of_r_is_found_reading_back_from_the_crossing_only() -> None:
     r = np.r_[np.zeros(100_000), np.ones(50)].view(Watched)
     assert rise_start(r, len(r) - 1) == 100_000
     assert Watched.lowest >= 100_000 - RISE_PIECE
+
+
+def test_a_fault_again_or_an_echo_of_the_slow_channel_is_an_alarm() -> None:
+    """:func:`detect._attribute`, the fault-or-alarm rule of an event: a (joint, class)
+    first seen is a fault; seen again, an alarm of its own joint; an event the slow channel
+    starts within its memory of the last fault is that fault's echo (dropped on the fault's
+    joint, an alarm caused by it on another), unless e changed anew after the last event
+    (``fresh``)."""
+    from types import SimpleNamespace
+
+    from tdofdi_cli.detect import Signature, _attribute, _Before
+
+    time = np.arange(10_000) * 1e-3
+    cx = SimpleNamespace(res=SimpleNamespace(time=time, joints=("a", "b")), quiet=0.01)
+
+    def event(joint: int, type_: str = "actuator", size: float = 1.0) -> tuple:
+        sig = Signature(joint=joint, type=type_, size=size, unit="N m", rate=None, persistence=1)
+        return sig, {"joint": ("a", "b")[joint], "type": type_}
+
+    before, faults, alarms = _Before(), [], []
+    sig, primary = event(0)
+    _attribute(cx, before, primary, sig, "r_tau", False, 100, 200, faults, alarms)
+    assert faults == [primary] and not alarms
+    assert before.last_fault == (time[200], "a") and before.previous_end == 200
+    sig, primary = event(0)  # the same joint and class again, long after: its recurrence
+    _attribute(cx, before, primary, sig, "r_tau", False, 5000, 5100, faults, alarms)
+    assert alarms == [primary] and primary["caused_by"] == "a" and "echo" not in primary
+    sig, primary = event(0, "sensor")  # the slow channel right after, on the fault's joint
+    _attribute(cx, before, primary, sig, "s_tau", False, 5200, 5300, faults, alarms)
+    assert len(faults) == 1 and len(alarms) == 1 and before.last_fault == (time[5100], "a")
+    sig, primary = event(1, "sensor")  # ... and on another joint: an alarm the fault caused
+    _attribute(cx, before, primary, sig, "s_tau", False, 5200, 5300, faults, alarms)
+    assert alarms[-1] is primary and primary == {**primary, "caused_by": "a", "echo": True}
+    assert before.last_fault == (time[5100], "a")  # an echo leaves the last fault as it was
+    sig, primary = event(1, "sensor")  # a change of e after the last event: a new fault
+    _attribute(cx, before, primary, sig, "s_tau", True, 5400, 5500, faults, alarms)
+    assert faults[-1] is primary and before.last_fault == (time[5500], "b")
