@@ -148,7 +148,6 @@ def isolate(
     r crosses up to 3/K_O after the onset. The actuator's joint is then the one whose r
     stands highest over its bound (r is decoupled through the full M̂)."""
     n = len(res.joints)
-    T = res.step  # per logged sample (a sub-sampled log: its typical step)
     e = prediction_error(res)
     pre, post = _near(e, res.grid, k0)
     if post.size == 0:
@@ -180,18 +179,7 @@ def isolate(
     q_j = log.position[max(0, k0 - 1) : hi, j]
     frozen = len(q_j) > 3 and bool(np.all(q_j == q_j[0])) and _was_moving(log, res, pre, hi, j)
     if frozen or persistence <= PERSISTENCE:
-        seg_start = segment_start(res.grid, k0)
-        clean_start = k0 > seg_start + config.warmup  # a quiet residual just before onset
-        if clean_start and bool(np.all(np.diff(res.grid[post]) == 1)):
-            # δq from e: Δ²δq = T² E / M̂_jj per period, summed twice over the signature;
-            # this sees through the controller's reaction, which the model predicts.
-            A = E[:, j] * T**2 / Mdiag[j]
-            V = np.cumsum(A)
-            size, rate = float(V.cumsum()[-1]), float(V[-1] / T)
-        else:
-            # Samples missing around the onset: the jump of the reading away from a quadratic
-            # fitted to the readings before it (on the controller grid).
-            size, rate = _position_jump(log, seg_start, k0, j), None
+        size, rate = _reading_error(log, res, config, E[:, j], Mdiag[j], post, k0, j)
         return Signature(
             joint=j,
             type="sensor",
@@ -201,7 +189,50 @@ def isolate(
             persistence=persistence,
             mode="freeze" if frozen else None,
         )
-    # Actuator: decouple the persistent torque step through the full inertia.
+    return _actuator_signature(res, th, config, P, Mfull, allowed, nu, reach, persistence)
+
+
+def _reading_error(
+    log: JointLog,
+    res: Residuals,
+    config: ObserverConfig | MomentumConfig,
+    error: np.ndarray,
+    inertia: float,
+    post: np.ndarray,
+    k0: int,
+    j: int,
+) -> tuple[float, float | None]:
+    """A sensor fault's size (rad) and rate (rad/s, None where it cannot be read) from the
+    change ``error`` of joint j's e over the signature's rows ``post`` and its inertia M̂_jj:
+    Δ²δq = T² E / M̂_jj per period, summed twice, which sees through the controller's
+    reaction (the model predicts it); with samples missing around the onset, or a residual
+    not quiet just before it, the jump of the reading away from a quadratic fitted to the
+    readings before it (on the controller grid)."""
+    T = res.step  # per logged sample (a sub-sampled log: its typical step)
+    seg_start = segment_start(res.grid, k0)
+    clean_start = k0 > seg_start + config.warmup  # a quiet residual just before onset
+    if clean_start and bool(np.all(np.diff(res.grid[post]) == 1)):
+        V = np.cumsum(error * T**2 / inertia)
+        return float(V.cumsum()[-1]), float(V[-1] / T)
+    return _position_jump(log, seg_start, k0, j), None
+
+
+def _actuator_signature(
+    res: Residuals,
+    th: Thresholds,
+    config: ObserverConfig | MomentumConfig,
+    P: np.ndarray,
+    Mfull: np.ndarray,
+    allowed: np.ndarray,
+    nu: np.ndarray,
+    reach: int | None,
+    persistence: float,
+) -> Signature:
+    """An actuator fault's joint and size: the persistent torque step ``P`` (n,) decoupled
+    through the full inertia ``Mfull``, on the allowed joint where it stands highest over
+    its scale (for a lagging residual, ``reach`` given: the joint whose r in ``nu`` does)."""
+    n = len(res.joints)
+    Mdiag = np.diag(Mfull)
     dtau = P if config.inertia == "full" else Mfull @ (P / Mdiag)
     # The step's scale: the filtered channel's bound when there is one (it sees steps); for
     # the momentum observer, whose e is decoupled through the full M̂ already, the
