@@ -710,3 +710,28 @@ def test_the_line_guard_drops_exactly_the_long_lines() -> None:
         got = io.BufferedReader(guard, rnd.randint(1, 50)).read()
         assert got == b"".join(want)
         assert guard.dropped == len(parts) - len(want)
+
+
+def test_a_gzip_text_that_expands_like_a_bomb_is_refused_and_the_others_reported(
+    logs, thresholds, tmp_path, monkeypatch
+):
+    """A gzip CSV whose text grows past the limit's ratio of its compressed bytes (here after
+    1 MiB; 64 MiB in use) is that log's one-line error, before its text is parsed; the log
+    after it in the batch is reported."""
+    import gzip
+
+    from tdofdi_cli.logs import csvlog
+
+    monkeypatch.setattr(csvlog, "CHUNKED_BYTES", 0)
+    monkeypatch.setattr(csvlog, "EXPANSION_AFTER", 2**20)
+    text = Path(logs["healthy0"]).read_bytes() + b"1" * (64 * 2**20) + b"\n"
+    bomb = tmp_path / "bomb.csv.gz"
+    bomb.write_bytes(gzip.compress(text))
+    result = run(
+        "detect", "--thresholds", thresholds, "--format", "jsonl", str(bomb), logs["validation"]
+    )
+    assert result.exit_code == 2, result.stderr
+    errors = [line for line in result.stderr.splitlines() if "error" in line]
+    assert len(errors) == 1 and "expands more than 256 times" in errors[0], result.stderr
+    reports = [json.loads(line) for line in result.stdout.splitlines()]
+    assert [r["status"] for r in reports] == ["error", "healthy"]

@@ -157,7 +157,7 @@ class LongLines(io.RawIOBase):
     bytes at a time (at most ``limit``), so that no more than ``limit`` bytes of one line are
     ever held."""
 
-    def __init__(self, fh: BinaryIO | gzip.GzipFile, limit: int, piece: int = 1 << 20) -> None:
+    def __init__(self, fh: BinaryIO | Expansion, limit: int, piece: int = 1 << 20) -> None:
         self.fh, self.limit, self.piece = fh, limit, min(piece, limit)
         self.partial: list[bytes] = []  # the line being read, while it is within the limit
         self.held = 0  # its length
@@ -232,12 +232,48 @@ class LongLines(io.RawIOBase):
 LINE_BYTES = HEADER_BYTES
 
 
+# The most a gzip CSV may expand, once past its first EXPANSION_AFTER bytes of text: a log's
+# numbers compress 3-10 times, one that repeats a row for hours some 50 times; more is a
+# compression bomb (a 3 GB line in 3 MB), refused before it costs the time of its text.
+EXPANSION_LIMIT = 256
+EXPANSION_AFTER = 64 * 2**20
+
+
+class Expansion:
+    """The decompressed text of ``gz`` (reading ``raw``), refused with BadLog naming ``path``
+    as soon as more than :data:`EXPANSION_AFTER` bytes of it came from fewer than
+    1 / :data:`EXPANSION_LIMIT` as many compressed bytes."""
+
+    def __init__(self, gz: gzip.GzipFile, raw: BinaryIO, path: str) -> None:
+        self.gz, self.raw, self.path = gz, raw, path
+        self.text = 0
+
+    def read(self, size: int = -1) -> bytes:
+        data = self.gz.read(size)
+        self.text += len(data)
+        if self.text > EXPANSION_AFTER and self.text > EXPANSION_LIMIT * max(self.raw.tell(), 1):
+            raise BadLog(
+                f"{self.path}: the gzip text expands more than {EXPANSION_LIMIT} times (a "
+                "compression bomb, or one row repeated for hours): decompress it and give "
+                "the plain file"
+            )
+        return data
+
+    def close(self) -> None:
+        self.gz.close()
+
+
 @contextmanager
-def _lines(source: str | io.BytesIO, compressed: bool) -> Iterator[tuple[BinaryIO, LongLines]]:
-    """The text of ``source`` (decompressed) without its lines over :data:`LINE_BYTES`, for
-    pandas' parser, and the :class:`LongLines` that drops them; closed after."""
+def _lines(
+    source: str | io.BytesIO, compressed: bool, path: str
+) -> Iterator[tuple[BinaryIO, LongLines]]:
+    """The text of ``source`` (decompressed, :class:`Expansion`) without its lines over
+    :data:`LINE_BYTES`, for pandas' parser, and the :class:`LongLines` that drops them;
+    closed after."""
     raw: BinaryIO = source if isinstance(source, io.BytesIO) else open(source, "rb")
-    text: BinaryIO | gzip.GzipFile = gzip.GzipFile(fileobj=raw) if compressed else raw
+    text: BinaryIO | Expansion = (
+        Expansion(gzip.GzipFile(fileobj=raw), raw, path) if compressed else raw
+    )
     guard = LongLines(text, LINE_BYTES)
     stream = io.BufferedReader(guard, 1 << 20)
     try:
@@ -464,7 +500,7 @@ class _Columns:
         compressed = options["compression"] is not None
         self.capacity = None if compressed else _line_bound(source)
         plain = {**options, "compression": None}
-        with _lines(source, compressed) as (text, guard):
+        with _lines(source, compressed, self.path) as (text, guard):
             with pd.read_csv(text, chunksize=CHUNK_ROWS, **plain) as reader:
                 for chunk in reader:
                     self.add(pd, chunk, final=False)
@@ -651,7 +687,7 @@ class CsvReader:
         cols = self.new_columns()
         plain = {**self.options, "compression": None}
         try:
-            with _lines(source, self.compressed) as (lines, guard):
+            with _lines(source, self.compressed, self.path) as (lines, guard):
                 with pd.read_csv(lines, chunksize=CHUNK_ROWS, **plain) as reader:
                     for chunk in reader:
                         first = cols.converted
