@@ -196,6 +196,7 @@ def _placed(rec: Recorder, seed: int) -> tuple[Any, np.ndarray]:
     return log, true
 
 
+@pytest.mark.slow
 def test_a_poller_with_regular_stamps_is_placed_by_the_steps_its_readings_tell() -> None:
     """Loggers polling a 1 kHz controller at rates drawn from 110-900 Hz with clean stamps
     (samples 1-9 controller periods apart, stamps evenly spaced): in most draws the placed

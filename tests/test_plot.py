@@ -119,6 +119,7 @@ def fault_report(joint: str, onset: float) -> dict:
     }
 
 
+@pytest.mark.slow
 def test_a_persistent_fault_stays_visible_in_the_level_and_zoom_panels():
     from tdofdi_cli.plot import ZOOM_AFTER, ZOOM_BEFORE, prediction_level
 
