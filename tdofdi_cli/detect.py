@@ -566,8 +566,9 @@ class _Log:
         }
 
     def first_residual(self, onset: int, stop: int | None = None) -> int:
-        """``onset``, or the run's first sample with every residual after it (never before
-        the run's first residual); moved no further than ``stop``."""
+        """``onset`` moved on until the row before it has every residual (never before the
+        run's first residual: a change needs a row before it to change from), but not past
+        ``stop``."""
         values = self.res.values
         while onset > 0 and not np.isfinite(values[onset - 1]).all():
             if stop is not None and onset >= stop:
