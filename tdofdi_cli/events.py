@@ -129,8 +129,17 @@ def annotate(
     faults.sort(key=lambda f: f["onset_offset"])
     alarms.sort(key=lambda f: f["onset_offset"])
     report["faults"], report["alarms"] = faults, alarms
+    _joint_statuses(report.get("joints", []), faults, alarms)
+    return report
+
+
+def _joint_statuses(
+    joints: list[dict[str, Any]], faults: list[dict[str, Any]], alarms: list[dict[str, Any]]
+) -> None:
+    """Each joint's status from the faults and alarms left (a fault found to be another's
+    end leaves its joint an alarm or ok), and its peaks to four significant digits."""
     faulty = {f["joint"] for f in faults}
-    for j in report.get("joints", []):
+    for j in joints:
         if j["status"] == "alarm" and j["joint"] in faulty:
             j["status"] = "fault"
         elif j["status"] == "fault" and j["joint"] not in faulty:
@@ -139,7 +148,6 @@ def annotate(
             j["peak_over_threshold"] = significant(j["peak_over_threshold"])
         if "peaks" in j:
             j["peaks"] = {c: significant(x) for c, x in j["peaks"].items()}
-    return report
 
 
 def _unestimated(ev: dict[str, Any]) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -23,6 +23,9 @@ from tdofdi_cli.cli.options import (
     verbosity_options,
 )
 from tdofdi_cli.wallclock import plural
+
+if TYPE_CHECKING:
+    from tdofdi_cli.thresholds import Thresholds
 
 
 @click.command("calibrate", cls=SettingsCommand)
@@ -86,6 +89,13 @@ def command(logs: tuple[str, ...], output: str | None, force: bool, **kwargs: An
         f"thresholds from {plural(len(paths), 'log')} ({th.statistics['samples']} samples, "
         f"method {th.method}, margin {th.margin:g}) written to {target}"
     )
+    _tell(th, len(paths))
+
+
+def _tell(th: Thresholds, logs: int) -> None:
+    """What the user should know of the thresholds made from ``logs`` logs, on stderr: the
+    friction identified, the false alarms to expect, the leave-one-out check and the logs
+    it finds standing out."""
     fit = th.friction_fit
     if fit is not None:
         parts = [
@@ -117,7 +127,7 @@ def command(logs: tuple[str, ...], output: str | None, force: bool, **kwargs: An
             )
         if bad:
             warn(
-                f"{len(bad)} of {len(paths)} logs would raise alarms with thresholds from the "
+                f"{len(bad)} of {logs} logs would raise alarms with thresholds from the "
                 "others: add more varied fault-free runs, or raise --margin"
             )
     else:

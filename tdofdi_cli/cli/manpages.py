@@ -494,7 +494,6 @@ def settings_page(group: click.Group) -> str:
     """``tdofdi-settings(5)``: every key of the settings file, from the settings table and the
     commands' own options."""
     from tdofdi_cli import settings as table
-    from tdofdi_cli.cli.options import file_key, section_options
 
     ctx = _context(group)
     takes = _scope_commands(group, ctx)
@@ -542,18 +541,7 @@ def settings_page(group: click.Group) -> str:
             "the options a command requires are for the command line only."
         )
     )
-    for cmd_name in group.list_commands(ctx):
-        command = group.get_command(ctx, cmd_name)
-        assert command is not None
-        options = section_options(command)
-        if not options or "config" not in {p.name for p in command.params}:
-            continue
-        lines.append(f".SS [{escape(cmd_name)}]")
-        cmd_ctx = click.Context(command, info_name=cmd_name, parent=ctx)
-        for key, param in options.items():
-            record = param.get_help_record(cmd_ctx)
-            text = record[1] if record else ""
-            lines.append(_tp(f"{file_key(param)}  ({record[0] if record else key})", text))
+    lines += _command_tables(group, ctx)
     example = (
         'robot = "ur5e"\n'
         'joints = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",\n'
@@ -574,6 +562,27 @@ def settings_page(group: click.Group) -> str:
     lines += [".SH FILES", _tp("tdofdi.toml", "In the working directory or a parent.")]
     lines += [".SH SEE ALSO", f"\\fB{PROG}\\fR(1)"]
     return "\n".join(lines) + "\n"
+
+
+def _command_tables(group: click.Group, ctx: click.Context) -> list[str]:
+    """The settings page's ``[command]`` tables: each command's own options that the
+    settings file may hold, by their file key."""
+    from tdofdi_cli.cli.options import file_key, section_options
+
+    lines = []
+    for cmd_name in group.list_commands(ctx):
+        command = group.get_command(ctx, cmd_name)
+        assert command is not None
+        options = section_options(command)
+        if not options or "config" not in {p.name for p in command.params}:
+            continue
+        lines.append(f".SS [{escape(cmd_name)}]")
+        cmd_ctx = click.Context(command, info_name=cmd_name, parent=ctx)
+        for key, param in options.items():
+            record = param.get_help_record(cmd_ctx)
+            text = record[1] if record else ""
+            lines.append(_tp(f"{file_key(param)}  ({record[0] if record else key})", text))
+    return lines
 
 
 def pages(group: click.Group | None = None) -> dict[str, str]:
