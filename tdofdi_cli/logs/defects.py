@@ -563,6 +563,30 @@ def _too_few(path: str, usable: int, warnings: list[str]) -> BadLog:
     )
 
 
+@dataclass
+class _Rows:
+    """A log's rows as :func:`condition` takes them through its steps: stamps, readings
+    (velocities or None), and where a gap follows each row."""
+
+    t: np.ndarray
+    q: np.ndarray
+    u: np.ndarray
+    v: np.ndarray | None
+    gap_after: np.ndarray
+
+    def drop(self, idx: np.ndarray) -> None:
+        """Without the rows ``idx`` (sorted)."""
+        self.t, self.q, self.u, self.gap_after = (
+            without(x, idx) for x in (self.t, self.q, self.u, self.gap_after)
+        )
+        self.v = without(self.v, idx) if self.v is not None else None
+
+    def gap_before(self, drop: np.ndarray, flagged: np.ndarray) -> None:
+        """A gap after the last row kept before each stretch of the rows ``drop`` that holds
+        one of ``flagged`` (the first row when none is kept before it)."""
+        self.gap_after[np.maximum(_before_stretch(drop, flagged), 0)] = True
+
+
 def condition(
     raw: RawSamples,
     path: str,
@@ -585,22 +609,53 @@ def condition(
     warnings = list(raw.warnings)
     defects: dict[str, Any] = dict(raw.defects)
     t = np.asarray(raw.time, dtype=float)
-    q = np.asarray(raw.position, dtype=float)
-    u = np.asarray(raw.torque, dtype=float)
-    v = None if raw.velocity is None else np.asarray(raw.velocity, dtype=float)
+    rows = _Rows(
+        t=t,
+        q=np.asarray(raw.position, dtype=float),
+        u=np.asarray(raw.torque, dtype=float),
+        v=None if raw.velocity is None else np.asarray(raw.velocity, dtype=float),
+        # (a long log's masks are the indices of its few defective rows, and its arrays are
+        # compacted piece by piece into file-backed arrays: spill.log_zeros)
+        gap_after=log_zeros(len(t), bool),
+    )
+    del t
     if consume:
         raw.time = raw.position = raw.torque = np.zeros(0)
         raw.velocity = None
-    rows = len(t)
-    defects["rows"] = rows
-    # (a long log's masks are the indices of its few defective rows, and its arrays are
-    # compacted piece by piece into file-backed arrays: spill.log_zeros)
-    gap_after = log_zeros(rows, bool)
+    defects["rows"] = len(rows.t)
     if "gap_after" in raw.signals:
-        gap_after[:] = np.asarray(raw.signals.pop("gap_after"), dtype=bool)
+        rows.gap_after[:] = np.asarray(raw.signals.pop("gap_after"), dtype=bool)
+    _drop_unusable(rows, want_velocity, path, defects, warnings)
+    _sort(rows, path, defects, warnings)
+    moving_step = _drop_repeats(rows, sample_time, stand_in, path, defects, warnings)
 
-    # 1. NaN or empty rows -> dropped; the sample after them starts a new segment.
-    bad = _unusable(t, q, u, v if want_velocity else None)
+    # 4-5. Sample time and placement (see the module docstring).
+    placed = _place(
+        rows.t, rows.q, rows.v, sample_time, moving_step, warnings, rows.gap_after, stand_in, probe
+    )
+    if placed.instants is not None:
+        return _stamped(
+            raw,
+            placed,
+            path,
+            fmt,
+            joints,
+            rows.t,
+            rows.q,
+            rows.u,
+            rows.v,
+            want_velocity,
+            warnings,
+            defects,
+        )
+    return _on_grid(raw, placed, path, fmt, joints, rows, want_velocity, warnings, defects)
+
+
+def _drop_unusable(
+    rows: _Rows, want_velocity: bool, path: str, defects: dict[str, Any], warnings: list[str]
+) -> None:
+    """Step 1: NaN or empty rows dropped; the sample after them starts a new segment."""
+    bad = _unusable(rows.t, rows.q, rows.u, rows.v if want_velocity else None)
     nan_rows = len(bad)
     defects["nan_rows"] = nan_rows
     if nan_rows:
@@ -611,14 +666,16 @@ def condition(
         )
         # A gap after the last good row before each dropped stretch.
         before = _before_stretch(bad, bad)
-        gap_after[before[before >= 0]] = True
-        t, q, u, gap_after = (without(x, bad) for x in (t, q, u, gap_after))
-        v = without(v, bad) if v is not None else None
-    if len(t) < _MIN_SAMPLES:
-        raise _too_few(path, len(t), warnings)
+        rows.gap_after[before[before >= 0]] = True
+        rows.drop(bad)
+    if len(rows.t) < _MIN_SAMPLES:
+        raise _too_few(path, len(rows.t), warnings)
 
-    # 2. Out-of-order stamps: sorted (stable), counted as rows earlier than the row before.
-    back = sum(int(np.count_nonzero(d < 0)) for d in diffs(t)())
+
+def _sort(rows: _Rows, path: str, defects: dict[str, Any], warnings: list[str]) -> None:
+    """Step 2: out-of-order stamps sorted (stable), counted as rows earlier than the row
+    before."""
+    back = sum(int(np.count_nonzero(d < 0)) for d in diffs(rows.t)())
     defects["out_of_order"] = int(defects.get("out_of_order", 0)) + back  # + a reader's count
     if defects["out_of_order"]:
         warnings.append(
@@ -626,15 +683,28 @@ def condition(
             "samples sorted by time"
         )
     if back:
-        order = np.argsort(t, kind="stable")
-        t, q, u, gap_after = t[order], q[order], u[order], gap_after[order]
-        v = v[order] if v is not None else None
-    if t[0] == t[-1]:  # sorted: every stamp the same, whatever the readings do
-        raise BadLog(f"{path}: {all_equal(t)}")
+        order = np.argsort(rows.t, kind="stable")
+        rows.t, rows.q, rows.u = rows.t[order], rows.q[order], rows.u[order]
+        rows.gap_after = rows.gap_after[order]
+        rows.v = rows.v[order] if rows.v is not None else None
+    if rows.t[0] == rows.t[-1]:  # sorted: every stamp the same, whatever the readings do
+        raise BadLog(f"{path}: {all_equal(rows.t)}")
 
-    # 3. Repeated samples. A row stamped as the row before is a repeat when it reads the same
-    # positions too; one that moved on is a sample of its own that shares the stamp (a coarse
-    # or queued host clock), and the placement gives it its own instant.
+
+def _drop_repeats(
+    rows: _Rows,
+    sample_time: float | None,
+    stand_in: bool,
+    path: str,
+    defects: dict[str, Any],
+    warnings: list[str],
+) -> float:
+    """Step 3: repeated samples dropped. A row stamped as the row before is a repeat when it
+    reads the same positions too; one that moved on is a sample of its own that shares the
+    stamp (a coarse or queued host clock), and the placement gives it its own instant.
+    Returns the reading change of a moving joint (:data:`_MOVING_RESOLUTIONS`
+    resolutions)."""
+    t, q = rows.t, rows.q
     same = repeats(t)
     if stand_in and len(same):  # whether a row moved on needs its readings
         raise NeedsValues
@@ -648,7 +718,10 @@ def condition(
     moving_step = _MOVING_RESOLUTIONS * resolution
     T_guess = float(sample_time) if sample_time is not None else median_step(t)
     clean_guess = clean_clock(t, T_guess)
-    dup_pos = np.setdiff1d(_repeat_rows(q, u, v, T_guess, moving_step, clean_guess), dup_stamp)
+    dup_pos = np.setdiff1d(
+        _repeat_rows(q, rows.u, rows.v, T_guess, moving_step, clean_guess), dup_stamp
+    )
+    del t, q
     defects["repeated_stamps"] = int(defects.get("repeated_stamps", 0)) + len(dup_stamp)
     defects["repeated_positions"] = len(dup_pos)
     if defects["repeated_stamps"]:
@@ -664,35 +737,37 @@ def condition(
     if len(drop):
         # A gap flag on a dropped row moves to the last kept row before it (the first row
         # when none is).
-        moved = drop[gap_after[drop]]
-        gap_after[np.maximum(_before_stretch(drop, moved), 0)] = True
-        t, q, u, gap_after = (without(x, drop) for x in (t, q, u, gap_after))
-        v = without(v, drop) if v is not None else None
-    if len(t) < _MIN_SAMPLES:
-        raise _too_few(path, len(t), warnings)
+        rows.gap_before(drop, drop[rows.gap_after[drop]])
+        rows.drop(drop)
+    if len(rows.t) < _MIN_SAMPLES:
+        raise _too_few(path, len(rows.t), warnings)
+    return moving_step
 
-    # 4-5. Sample time and placement (see the module docstring).
-    placed = _place(t, q, v, sample_time, moving_step, warnings, gap_after, stand_in, probe)
-    if placed.instants is not None:
-        return _stamped(
-            raw, placed, path, fmt, joints, t, q, u, v, want_velocity, warnings, defects
-        )
+
+def _on_grid(
+    raw: RawSamples,
+    placed: _Placement,
+    path: str,
+    fmt: str,
+    joints: tuple[str, ...],
+    rows: _Rows,
+    want_velocity: bool,
+    warnings: list[str],
+    defects: dict[str, Any],
+) -> JointLog:
+    """The JointLog of a log placed on a controller grid: its time the grid's, its defects'
+    figures and warnings (step 7 of the module docstring)."""
     T, g, placement, fit = placed.T, placed.grid, placed.how, placed.fit
-    v_unusable = placed.v_unusable
+    t = rows.t
+    rows.t = np.zeros(0)  # (``t`` its last holder, let go before the grid's times are made)
     clean = clean_clock(t, T)
-    g = _with_breaks(g, gap_after if placement == "velocities" else None)
+    g = _with_breaks(g, rows.gap_after if placement == "velocities" else None)
     # (piece by piece: a long log's time base holds its times and grid, not temporaries of
     # their size)
     residuals = (fit if fit is not None else GridFit(T, 0.0, g, t)).residuals()
     fitted = fit is not None
     del fit
     jitter = _spread(residuals, median(residuals))
-    steps = step_counts(g)
-    pattern, max_step = logging_pattern(steps)
-    total = sum(steps.values())
-    mean_step = float(g[-1] - g[0]) / total if total else 1.0
-
-    # 7. Report.
     dt = diffs(t)
     step_min, step_max = extremes(dt)
     jit = {
@@ -707,72 +782,16 @@ def condition(
     defects["placement"] = placement
     if placed.roughness:
         defects["roughness"] = {k: float(f"{x:.4g}") for k, x in placed.roughness.items()}
-    defects["logging"] = {
-        "steps": pattern,
-        "mean_step": round(mean_step, 6),
-        "max_step": max_step,
-    }
-    defects["steps"] = _grid_step_statistics(steps, max_step, T)
-    # Jumps: steps beyond the logger's pattern (of 2 periods or more in a fixed-rate log).
-    jumps = {v: c for v, c in steps.items() if v > max_step}
-    skip_jumps = {v: c for v, c in jumps.items() if max_step == 1 and v <= MAX_SKIP}
-    gap_jumps = {v: c for v, c in jumps.items() if v not in skip_jumps}
-    n_skips, n_gaps = sum(skip_jumps.values()), sum(gap_jumps.values())
-    defects["skips"] = n_skips
-    defects["skipped_samples"] = sum((v - 1) * c for v, c in skip_jumps.items())
-    defects["gaps"] = n_gaps
-    if max_step == 1:
-        defects["gap_samples"] = sum((v - 1) * c for v, c in gap_jumps.items())
-    else:  # logged samples lost: at the logger's mean step
-        regular = {v: c for v, c in steps.items() if v <= max_step}
-        mean = sum(v * c for v, c in regular.items()) / sum(regular.values()) if regular else 1.0
-        defects["gap_samples"] = sum(
-            max(int(np.rint(v / mean)) - 1, 1) * c for v, c in gap_jumps.items()
-        )
-    defects["samples"] = int(len(t))
-    defects["segments"] = n_skips + n_gaps + 1
-    if max_step > 1:
+    max_step = _grid_defects(g, T, len(t), defects, warnings)
+    if fitted and not clean:
         warnings.append(
-            f"logged every {'-or-'.join(map(str, pattern))} controller periods of "
-            f"{T * 1e3:.4g} ms ("
-            + (
-                "a logger that misses samples all along"
-                if pattern[0] == 1
-                else "a sub-sampled logger"
-            )
-            + f", mean step {mean_step:.3g} periods): "
-            "the observer steps by each sample's own interval"
+            f"timestamp jitter: steps from {jit['step_min_ms']:.3g} ms to "
+            f"{jit['step_max_ms']:.3g} ms, every stamp within {jit['max_abs_ms']:.3g} ms of a "
+            f"{T * 1e3:.4g} ms grid (std {jit['std_ms']:.3g} ms): samples placed on that grid"
         )
-    if fitted:
-        if not clean:
-            warnings.append(
-                f"timestamp jitter: steps from {jit['step_min_ms']:.3g} ms to "
-                f"{jit['step_max_ms']:.3g} ms, every stamp within {jit['max_abs_ms']:.3g} ms of a "
-                f"{T * 1e3:.4g} ms grid (std {jit['std_ms']:.3g} ms): samples placed on that grid"
-            )
-    else:
-        how = (
-            "samples placed on the controller grid from the logged velocities"
-            if placement == "velocities"
-            else ("no usable" if v_unusable else "no")
-            + " logged velocities, so samples placed by their timestamps (skips the "
-            "timestamps do not show cannot be found)"
-        )
-        warnings.append(
-            f"timestamp jitter: steps from {jit['step_min_ms']:.3g} ms to {jit['step_max_ms']:.3g}"
-            f" ms around {T * 1e3:.4g} ms (std {jit['std_ms']:.3g} ms); {how}"
-        )
-    if n_skips:
-        warnings.append(
-            f"{defects['skipped_samples']} skipped samples in {n_skips} places (increments"
-            f" of 2 to {MAX_SKIP} periods); the observer restarts after each"
-        )
-    if n_gaps:
-        warnings.append(
-            f"{plural(n_gaps, 'gap')} "
-            f"({plural(defects['gap_samples'], 'missing sample')}); the observer restarts "
-            "after each"
-        )
+    elif not fitted:
+        warnings.append(_unfitted_jitter(jit, T, placement, placed.v_unusable))
+    _gap_warnings(defects, warnings)
     signals = dict(raw.signals)
     start_time = float(raw.t0 + t[0])
     del t, residuals, dt  # (the stamps' last holders: the times on the grid replace them)
@@ -788,16 +807,97 @@ def condition(
         joints=tuple(joints),
         time=time,
         start_time=start_time,
-        position=q,
-        torque=u,
+        position=rows.q,
+        torque=rows.u,
         sample_time=T,
         grid=g,
         max_step=max_step,
-        velocity=v if want_velocity else None,
+        velocity=rows.v if want_velocity else None,
         warnings=warnings,
         defects=defects,
         signals=signals,
     )
+
+
+def _unfitted_jitter(jit: dict[str, Any], T: float, placement: str, v_unusable: bool) -> str:
+    """The warning of a log on a grid that no fit of its stamps gave: how its samples were
+    placed (by logged velocities, or by their stamps)."""
+    how = (
+        "samples placed on the controller grid from the logged velocities"
+        if placement == "velocities"
+        else ("no usable" if v_unusable else "no")
+        + " logged velocities, so samples placed by their timestamps (skips the "
+        "timestamps do not show cannot be found)"
+    )
+    return (
+        f"timestamp jitter: steps from {jit['step_min_ms']:.3g} ms to {jit['step_max_ms']:.3g}"
+        f" ms around {T * 1e3:.4g} ms (std {jit['std_ms']:.3g} ms); {how}"
+    )
+
+
+def _grid_defects(
+    g: np.ndarray, T: float, samples: int, defects: dict[str, Any], warnings: list[str]
+) -> int:
+    """The grid's figures among ``defects``: the logger's pattern of periods between
+    samples, the step statistics, skips and gaps (jumps beyond the pattern: of 2 periods or
+    more in a fixed-rate log) and the segments; a sub-sampled logger's warning. Returns the
+    longest step of the pattern."""
+    steps = step_counts(g)
+    pattern, max_step = logging_pattern(steps)
+    total = sum(steps.values())
+    mean_step = float(g[-1] - g[0]) / total if total else 1.0
+    defects["logging"] = {
+        "steps": pattern,
+        "mean_step": round(mean_step, 6),
+        "max_step": max_step,
+    }
+    defects["steps"] = _grid_step_statistics(steps, max_step, T)
+    jumps = {v: c for v, c in steps.items() if v > max_step}
+    skip_jumps = {v: c for v, c in jumps.items() if max_step == 1 and v <= MAX_SKIP}
+    gap_jumps = {v: c for v, c in jumps.items() if v not in skip_jumps}
+    n_skips, n_gaps = sum(skip_jumps.values()), sum(gap_jumps.values())
+    defects["skips"] = n_skips
+    defects["skipped_samples"] = sum((v - 1) * c for v, c in skip_jumps.items())
+    defects["gaps"] = n_gaps
+    if max_step == 1:
+        defects["gap_samples"] = sum((v - 1) * c for v, c in gap_jumps.items())
+    else:  # logged samples lost: at the logger's mean step
+        regular = {v: c for v, c in steps.items() if v <= max_step}
+        mean = sum(v * c for v, c in regular.items()) / sum(regular.values()) if regular else 1.0
+        defects["gap_samples"] = sum(
+            max(int(np.rint(v / mean)) - 1, 1) * c for v, c in gap_jumps.items()
+        )
+    defects["samples"] = samples
+    defects["segments"] = n_skips + n_gaps + 1
+    if max_step > 1:
+        warnings.append(
+            f"logged every {'-or-'.join(map(str, pattern))} controller periods of "
+            f"{T * 1e3:.4g} ms ("
+            + (
+                "a logger that misses samples all along"
+                if pattern[0] == 1
+                else "a sub-sampled logger"
+            )
+            + f", mean step {mean_step:.3g} periods): "
+            "the observer steps by each sample's own interval"
+        )
+    return max_step
+
+
+def _gap_warnings(defects: dict[str, Any], warnings: list[str]) -> None:
+    """The warnings of a grid's skips and gaps (:func:`_grid_defects`' figures)."""
+    n_skips, n_gaps = defects["skips"], defects["gaps"]
+    if n_skips:
+        warnings.append(
+            f"{defects['skipped_samples']} skipped samples in {n_skips} places (increments"
+            f" of 2 to {MAX_SKIP} periods); the observer restarts after each"
+        )
+    if n_gaps:
+        warnings.append(
+            f"{plural(n_gaps, 'gap')} "
+            f"({plural(defects['gap_samples'], 'missing sample')}); the observer restarts "
+            "after each"
+        )
 
 
 def _stamped(
