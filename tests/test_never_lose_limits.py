@@ -533,7 +533,9 @@ def test_a_signal_cleans_up_as_ctrl_c_does(signame, moment, long_csv, tmp_path):
     """``residuals file://LOG -o OUT`` signalled while it reads its local copy of the URL's
     object (in TMPDIR), or while it writes the temporary output beside OUT: what it made is
     removed, OUT is not written, the exit status is 128 + the signal's number, and stderr
-    says which."""
+    says which. The command starts with every signal's default disposition, as from a
+    terminal: a test runner started by nohup or in the background passes SIGHUP or SIGINT
+    on ignored, and the command keeps an ignored signal ignored."""
     import subprocess
     import sys
     import time
@@ -548,6 +550,7 @@ def test_a_signal_cleans_up_as_ctrl_c_does(signame, moment, long_csv, tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env={**os.environ, "TMPDIR": str(tmpdir)},
+        preexec_fn=_default_signals,
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
@@ -564,6 +567,12 @@ def test_a_signal_cleans_up_as_ctrl_c_does(signame, moment, long_csv, tmp_path):
     assert err.decode().strip().splitlines() == [f"tdofdi: {said}"]
     assert list(tmpdir.iterdir()) == [] and list(outdir.iterdir()) == []
     assert long_csv.read_bytes() == before
+
+
+def _default_signals() -> None:
+    """In the child, before the command: SIGINT and SIGHUP at their default disposition."""
+    for s in (signal.SIGINT, signal.SIGHUP):
+        signal.signal(s, signal.SIG_DFL)
 
 
 def test_the_handlers_before_a_command_are_back_after_it(logs):
